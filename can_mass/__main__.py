@@ -1,0 +1,5 @@
+import sys
+
+from can_mass.cli import main
+
+sys.exit(main())

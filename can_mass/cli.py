@@ -1,0 +1,60 @@
+"""The ``can-mass`` command: one entry point, one module per subcommand.
+
+Each subcommand module exposes ``add_subparser(subparsers)`` which registers its
+parser and sets ``func`` (the cantools pattern). ``main`` takes ``argv``
+explicitly so tests call it in-process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from can_mass import __version__
+from can_mass.errors import CanMassError
+
+# Modules that contribute a subcommand, in the order --help lists them.
+SUBCOMMAND_MODULES: tuple[str, ...] = ()
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a wrong argument as one ``error: ...`` line, exit 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"error: {self.prog}: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="can-mass",
+        description="Real-time sprung-mass estimation on a CAN bus.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"can-mass {__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="show a traceback instead of a one-line error"
+    )
+    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for module_name in SUBCOMMAND_MODULES:
+        importlib.import_module(module_name).add_subparser(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 0
+    except (CanMassError, OSError) as err:
+        if args.debug:
+            raise
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

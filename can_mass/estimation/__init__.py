@@ -1,0 +1,1 @@
+"""The estimator core: pure numerics, no I/O, no clock, no bus."""

@@ -1,0 +1,1 @@
+"""The processes: simulator, estimator daemon, gateway, replay and the demo."""

@@ -1,0 +1,1 @@
+"""The vehicle simulator: pure numerics, no bus, no clock, no files."""

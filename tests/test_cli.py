@@ -1,0 +1,19 @@
+import pytest
+
+from can_mass import ConfigError, InputError, WireError
+from can_mass.cli import main
+from can_mass.errors import CanMassError
+
+
+def test_every_error_is_a_can_mass_error_and_its_builtin():
+    assert issubclass(ConfigError, CanMassError) and issubclass(ConfigError, ValueError)
+    assert issubclass(InputError, ValueError)
+    assert issubclass(WireError, CanMassError)
+
+
+def test_unknown_subcommand_is_one_error_line(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["no-such-command"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1
