@@ -7,13 +7,17 @@ explicitly so tests call it in-process.
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import sys
-from collections.abc import Sequence
+from can_mass._blas import limit_blas_threads
 
-from can_mass import __version__
-from can_mass.errors import CanMassError
+limit_blas_threads()  # before anything imports numpy
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import sys  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+
+from can_mass import __version__  # noqa: E402
+from can_mass.errors import CanMassError  # noqa: E402
 
 # Modules that contribute a subcommand, in the order --help lists them.
 SUBCOMMAND_MODULES: tuple[str, ...] = ()

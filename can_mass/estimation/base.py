@@ -56,7 +56,7 @@ def as_sample(values: ArrayLike, count: int, name: str) -> FloatArray:
     if arr.shape != (count,):
         raise InputError(f"{name} has shape {arr.shape}, expected ({count},)")
     if not np.all(np.isfinite(arr)):
-        bad = arr[~np.isfinite(arr)][0]
+        bad = float(arr[~np.isfinite(arr)][0])
         raise InputError(f"{name} sample {bad!r} is not finite")
     return arr
 
@@ -74,7 +74,7 @@ def as_series(values: ArrayLike, count: int, name: str) -> FloatArray:
     if not np.all(np.isfinite(arr)):
         where = np.argwhere(~np.isfinite(arr))[0]
         raise InputError(
-            f"{name}[{where[0]}, {where[1]}] = {arr[tuple(where)]!r} is not finite"
+            f"{name}[{where[0]}, {where[1]}] = {float(arr[tuple(where)])!r} is not finite"
         )
     return arr
 

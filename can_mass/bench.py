@@ -1,0 +1,96 @@
+"""Benchmark of the PCE estimator: ``python -m can_mass.bench``.
+
+Prints, for S = 2, 3, 4, 5, 7, the cost of one estimator step single-stream (microseconds
+and CPU seconds per simulated second at Ts = 5 ms, beside the paper's Matlab/Simulink
+figures) and the cost per estimator-step of a batch of 256. Figures are CPU time of this
+process (``time.process_time``), the best of several repeats, so a busy machine inflates
+them less than wall-clock time would.
+"""
+
+from __future__ import annotations
+
+from can_mass._blas import limit_blas_threads
+
+limit_blas_threads()
+
+import argparse  # noqa: E402
+import os  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from can_mass.estimation import PceConfig, PceEstimator  # noqa: E402
+
+# Paper, Section IV: CPU seconds per simulated second in Matlab/Simulink.
+PAPER_CPU_PER_SIM_S = {2: 0.044, 3: 0.055, 4: 0.068, 5: 0.084, 7: 0.123}
+
+
+def _cpu_per_step(est: PceEstimator, zu: np.ndarray, zs: np.ndarray, repeats: int) -> float:
+    best = float("inf")
+    single = est.count == 1
+    rows_u = zu[:, 0].tolist() if single else list(zu)
+    rows_s = zs[:, 0].tolist() if single else list(zs)
+    for _ in range(repeats):
+        est.reset()
+        t0 = time.process_time()
+        for u, z in zip(rows_u, rows_s, strict=True):
+            est.step(u, z)
+        best = min(best, time.process_time() - t0)
+    return best / len(rows_u)
+
+
+def machine_description() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    py = platform.python_version()
+    return f"{cpu}, {os.cpu_count()} cores, Python {py}, numpy {np.__version__}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m can_mass.bench", description=__doc__)
+    parser.add_argument("--steps", type=int, default=4000, help="samples per single-stream timing")
+    parser.add_argument("--batch", type=int, default=256, help="estimators in the batched timing")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(0)
+    print(f"machine: {machine_description()}")
+    print(f"BLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
+    print()
+    header = (
+        f"{'S':>2} {'states':>6} {'us/step':>8} {'CPU s/sim s':>11} {'paper':>6} "
+        f"{'x faster':>8} {'batch us/est-step':>17}"
+    )
+    print(header)
+    for order in (2, 3, 4, 5, 7):
+        cfg = PceConfig(order=order)
+        zu = rng.normal(0.0, 9.3, (args.steps, 1))
+        zs = 0.4 * zu + rng.normal(0.0, 0.5, zu.shape)
+        single = _cpu_per_step(PceEstimator(cfg), zu, zs, args.repeats)
+        n_batch = max(1, args.steps // 10)
+        zu_b = rng.normal(0.0, 9.3, (n_batch, args.batch))
+        zs_b = 0.4 * zu_b
+        batch = _cpu_per_step(PceEstimator(cfg, count=args.batch), zu_b, zs_b, args.repeats)
+        cpu_per_sim_s = single / cfg.sample_time
+        paper = PAPER_CPU_PER_SIM_S[order]
+        states = PceEstimator(cfg).filter_state.shape[1]
+        print(
+            f"{order:>2} {states:>6} {single * 1e6:>8.1f} {cpu_per_sim_s:>11.4f} {paper:>6.3f} "
+            f"{paper / cpu_per_sim_s:>8.0f} {batch / args.batch * 1e6:>17.3f}"
+        )
+    print()
+    print("us/step: one estimator, step() with Python floats; CPU s/sim s = us/step x 200 Hz.")
+    print("paper: Matlab/Simulink CPU s per simulated s (Section IV), the authors' 2009 machine.")
+    print(f"batch: {args.batch} estimators stepped together, CPU us per estimator-step.")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

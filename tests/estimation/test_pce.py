@@ -1,0 +1,276 @@
+import itertools
+
+import numpy as np
+import pytest
+
+from can_mass.errors import ConfigError, InputError, StateFileError
+from can_mass.estimation import PceConfig, PceEstimator
+from tests.estimation.linear_source import base_excitation_data
+
+TRUE_MASS, TRUE_DAMPING = 803.0, 7000.0
+
+
+@pytest.fixture(scope="module")
+def linear_record():
+    """300 s of noise-free data from the true linear model (paper Figs. 5-6 setting)."""
+    return base_excitation_data(mass=TRUE_MASS, damping=TRUE_DAMPING, duration=300.0, seed=11)
+
+
+def test_default_config_is_the_papers_estimator():
+    cfg = PceConfig()
+    assert cfg.order == 7 and cfg.sample_time == 0.005 and cfg.gains == (0.1, 0.1)
+    assert cfg.spring_stiffness == 63528.0 and cfg.hold == "foh"
+    assert cfg.mu0 == pytest.approx(1 / 1008, rel=1e-14)
+    assert cfg.mu1 == pytest.approx(11 / 25200, rel=1e-14)
+    assert (cfg.b0, cfg.b1) == (7000.0, 4500.0)
+    est = PceEstimator(cfg)
+    assert est.mass[0] == pytest.approx(1008.0) and est.damping[0] == 7000.0
+
+
+@pytest.mark.parametrize("order", [1, 3, 5, 7])
+def test_output_at_fixed_xi_reproduces_the_deterministic_model(order):
+    # With the gains at zero xi never moves; the PCE output at xi* must then be the true
+    # 2-DOF base-excitation model with mu(xi*), b(xi*), to within the truncation error.
+    xi_star = np.array([[0.6, -0.5]])
+    cfg = PceConfig(order=order, gains=(0.0, 0.0))
+    mu = cfg.mu0 + cfg.mu1 * xi_star[0, 0]
+    b = cfg.b0 + cfg.b1 * xi_star[0, 1]
+    zu, zs = base_excitation_data(mass=1 / mu, damping=b, duration=12.0, seed=2)
+    est = PceEstimator(cfg)
+    predicted = np.empty(zu.size)
+    for k in range(zu.size):
+        est.step(zu[k], zs[k])
+        predicted[k] = est.predicted_output(xi_star)[0]
+    settled = slice(400, None)  # after the initial transient of X(0) = 0
+    rel_rms = np.sqrt(np.mean((predicted[settled] - zs[settled]) ** 2)) / zs.std()
+    # Measured: 0.141, 0.038, 0.015, 0.006 for S = 1, 3, 5, 7.
+    bound = {1: 0.2, 3: 0.06, 5: 0.025, 7: 0.01}[order]
+    assert rel_rms < bound
+
+
+def test_truncation_error_falls_with_order():
+    xi_star = np.array([[-0.7, 0.8]])
+    errors = []
+    for order in (1, 2, 4, 7):
+        cfg = PceConfig(order=order, gains=(0.0, 0.0))
+        mu = cfg.mu0 + cfg.mu1 * xi_star[0, 0]
+        b = cfg.b0 + cfg.b1 * xi_star[0, 1]
+        zu, zs = base_excitation_data(mass=1 / mu, damping=b, duration=8.0, seed=5)
+        est = PceEstimator(cfg)
+        out = []
+        for k in range(zu.size):
+            est.step(zu[k], zs[k])
+            out.append(est.predicted_output(xi_star)[0])
+        errors.append(np.sqrt(np.mean((np.array(out)[400:] - zs[400:]) ** 2)))
+    assert all(later < earlier for earlier, later in itertools.pairwise(errors))
+
+
+def test_fast_update_agrees_with_recurrence_output(linear_record):
+    # The MIT-rule error uses the fast power-basis path; predicted_output uses the
+    # three-term recurrence. e_k = zs''_k - y(xi_k) must agree between the two.
+    zu, zs = linear_record
+    for count in (1, 3):
+        est = PceEstimator(PceConfig(), count=count)
+        for k in range(1500):
+            xi_k = est.xi
+            est.step(np.full(count, zu[k]), np.full(count, zs[k]))
+            if k % 97 == 0:
+                expected = zs[k] - est.predicted_output(xi_k)
+                np.testing.assert_allclose(est.residual, expected, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("order", [3, 5, 7])
+def test_noise_free_convergence_matches_paper_figs_5_6(linear_record, order):
+    zu, zs = linear_record
+    res = PceEstimator(PceConfig(order=order)).run(zu, zs)
+    mass_err = abs(res.mass[-1, 0] / TRUE_MASS - 1)
+    damp_err = abs(res.damping[-1, 0] / TRUE_DAMPING - 1)
+    # Paper: < 1.5 % mass and < 3 % damping for S >= 3.
+    assert mass_err < 0.015 and damp_err < 0.03
+    if order == 7:
+        # Our aim: 0.5 % and 1 % (measured 0.05 % and 0.07 %).
+        assert mass_err < 0.005 and damp_err < 0.01
+
+
+def test_first_order_hold_removes_the_zero_order_hold_bias(linear_record):
+    zu, zs = linear_record
+    foh = PceEstimator(PceConfig(hold="foh")).run(zu, zs)
+    zoh = PceEstimator(PceConfig(hold="zoh")).run(zu, zs)
+    # Average over the last 100 s so the MIT rule's wander does not decide the test.
+    tail = slice(-20000, None)
+    foh_damp = abs(foh.damping[tail, 0].mean() / TRUE_DAMPING - 1)
+    zoh_damp = abs(zoh.damping[tail, 0].mean() / TRUE_DAMPING - 1)
+    assert foh_damp < 0.002
+    assert zoh_damp > 0.015 and zoh_damp > 5 * foh_damp
+
+
+def test_step_and_run_agree(linear_record):
+    zu, zs = (a[:3000] for a in linear_record)
+    res = PceEstimator(PceConfig(order=5)).run(zu, zs)
+    est = PceEstimator(PceConfig(order=5))
+    for k in range(zu.size):
+        est.step(zu[k], zs[k])
+        assert est.mass[0] == pytest.approx(res.mass[k, 0], rel=1e-12, abs=0)
+        assert est.damping[0] == pytest.approx(res.damping[k, 0], rel=1e-12, abs=0)
+    assert est.mass_std[0] == pytest.approx(res.mass_std[-1, 0], rel=1e-12)
+
+
+def test_batch_of_four_equals_four_single_runs():
+    records = [base_excitation_data(mass=m, damping=d, duration=30.0, seed=s)
+               for s, (m, d) in enumerate([(750, 6000), (900, 8000), (1200, 4000), (1500, 9000)])]
+    zu = np.stack([r[0] for r in records], axis=1)
+    zs = np.stack([r[1] for r in records], axis=1)
+    batch = PceEstimator(PceConfig(), count=4).run(zu, zs)
+    for c in range(4):
+        single = PceEstimator(PceConfig()).run(zu[:, c], zs[:, c])
+        np.testing.assert_allclose(batch.mass[:, c], single.mass[:, 0], rtol=1e-12)
+        np.testing.assert_allclose(batch.damping[:, c], single.damping[:, 0], rtol=1e-12)
+        np.testing.assert_allclose(batch.mass_std[:, c], single.mass_std[:, 0], rtol=1e-12)
+    # The streaming batched step gives the same numbers too.
+    est = PceEstimator(PceConfig(), count=4)
+    for k in range(zu.shape[0]):
+        est.step(zu[k], zs[k])
+    np.testing.assert_allclose(est.mass, batch.mass[-1], rtol=1e-12)
+
+
+def test_estimates_stay_inside_the_prior_range():
+    rng = np.random.default_rng(8)
+    zu = rng.normal(0, 30, 4000)
+    zs = rng.normal(0, 30, 4000)  # no relation to zu: the gradient pushes xi to the bounds
+    est = PceEstimator(PceConfig(gains=(5.0, 5.0)), count=1)
+    res = est.run(zu, zs)
+    assert np.all((res.mass >= 700 - 1e-9) & (res.mass <= 1800 + 1e-9))
+    assert np.all((res.damping >= 2500 - 1e-9) & (res.damping <= 11500 + 1e-9))
+    assert np.isfinite(res.mass_std).all()
+
+
+def test_adapt_mask_holds_xi_but_propagates_the_filter(linear_record):
+    zu, zs = (a[:400] for a in linear_record)
+    est = PceEstimator(PceConfig(), count=2)
+    for k in range(200):
+        est.step([zu[k]] * 2, [zs[k]] * 2)
+    xi_before = est.xi
+    state_before = est.filter_state
+    for k in range(200, 400):
+        est.step([zu[k]] * 2, [zs[k], 0.0], adapt=np.array([True, False]))
+    assert np.all(est.xi[1] == xi_before[1])
+    assert np.any(est.xi[0] != xi_before[0])
+    assert np.any(est.filter_state[1] != state_before[1])
+
+
+def test_confidence_shrinks_as_the_estimate_converges(linear_record):
+    zu, zs = linear_record
+    res = PceEstimator(PceConfig()).run(zu, zs)
+    std = res.mass_std[:, 0]
+    err = np.abs(res.mass[:, 0] - TRUE_MASS)
+    assert std[0] == pytest.approx((1800 - 700) / np.sqrt(12))
+    assert std[-1] < 0.05 * TRUE_MASS and std[-1] < std[2000] < std[0]
+    # After the transient the error lies within 2 sigma.
+    assert np.all(err[-20000:] < 2 * std[-20000:])
+    est = PceEstimator(PceConfig())
+    est.run(zu, zs)
+    assert est.converged[0]
+
+
+def test_reset_with_a_mask_restarts_only_those(linear_record):
+    zu, zs = (a[:2000] for a in linear_record)
+    est = PceEstimator(PceConfig(), count=3)
+    est.run(zu, zs)
+    moved = est.mass.copy()
+    est.reset(np.array([False, True, False]))
+    assert est.mass[1] == pytest.approx(1008.0)
+    assert est.mass[0] == moved[0] and est.mass[2] == moved[2]
+    assert not est.filter_state[1].any() and est.samples[1] == 0
+
+
+def test_state_round_trip_resumes_exactly(linear_record):
+    zu, zs = (a[:3000] for a in linear_record)
+    a = PceEstimator(PceConfig(), count=2)
+    a.run(zu[:1537], zs[:1537])
+    b = PceEstimator(PceConfig(), count=2)
+    b.load_state_dict(a.state_dict())
+    ra = a.run(zu[1537:], zs[1537:])
+    rb = b.run(zu[1537:], zs[1537:])
+    np.testing.assert_array_equal(ra.mass, rb.mass)
+    np.testing.assert_array_equal(ra.mass_std, rb.mass_std)
+
+
+def test_state_of_another_configuration_or_corrupt_is_refused():
+    state = PceEstimator(PceConfig(), count=2).state_dict()
+    with pytest.raises(StateFileError, match=r"saved with configuration .* this estimator has"):
+        PceEstimator(PceConfig(order=5), count=2).load_state_dict(state)
+    with pytest.raises(StateFileError, match=r"state has 2 estimators, expected 3"):
+        PceEstimator(PceConfig(), count=3).load_state_dict(state)
+    with pytest.raises(StateFileError, match=r"state field 'xi' has shape \(1, 2\)"):
+        PceEstimator(PceConfig(), count=2).load_state_dict({**state, "xi": [[0.0, 0.0]]})
+    bad = {**state, "w": [[float("nan")] * 74] * 2}
+    with pytest.raises(StateFileError, match=r"'w' holds a non-finite value"):
+        PceEstimator(PceConfig(), count=2).load_state_dict(bad)
+    with pytest.raises(StateFileError, match=r"malformed: 'samples'"):
+        PceEstimator(PceConfig(), count=2).load_state_dict(
+            {k: v for k, v in state.items() if k != "samples"}
+        )
+    with pytest.raises(StateFileError, match=r"outside \[-1, 1\]"):
+        PceEstimator(PceConfig(), count=2).load_state_dict({**state, "xi": [[2.0, 0.0]] * 2})
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"order": 0}, r"polynomial order S = 0 must be an integer >= 1"),
+        ({"order": 2.5}, r"polynomial order S = 2.5 must be an integer >= 1"),
+        ({"spring_stiffness": 0.0}, r"spring stiffness 0.0 must be a finite number > 0"),
+        ({"spring_stiffness": -5.0}, r"spring stiffness -5.0 must be a finite number > 0"),
+        ({"mass_range": (1800.0, 700.0)}, r"mass range lower bound 1800.0 must be below upper"),
+        ({"mass_range": (700.0, 700.0)}, r"mass range lower bound 700.0 must be below upper"),
+        ({"mass_range": (0.0, 700.0)}, r"mass range lower bound 0.0 must be > 0"),
+        ({"mass_range": (1.0,)}, r"mass range \(1.0,\) must be a pair"),
+        ({"damping_range": (9000.0, 2000.0)}, r"damping range lower bound 9000.0 must be below"),
+        ({"damping_range": (-10.0, 2000.0)}, r"damping range lower bound -10.0 must be >= 0"),
+        ({"gains": (-0.1, 0.1)}, r"gain gamma1 = -0.1 must be finite and >= 0"),
+        ({"gains": (0.1, float("nan"))}, r"gain gamma2 = nan must be finite and >= 0"),
+        ({"gains": (0.1,)}, r"gains \(0.1,\) must be a pair"),
+        ({"sample_time": 0.0}, r"sample time 0.0 must be a finite number > 0"),
+        ({"hold": "linear"}, r"hold 'linear' must be one of \('foh', 'zoh'\)"),
+        ({"confidence_window": -1.0}, r"confidence window -1.0 must be a finite number > 0"),
+        ({"model_floor": -0.1}, r"model floor -0.1 must be finite and >= 0"),
+    ],
+)
+def test_config_refuses_invalid_values(kwargs, message):
+    with pytest.raises(ConfigError, match=message):
+        PceConfig(**kwargs)
+
+
+def test_invalid_samples_are_refused_and_leave_the_estimator_untouched():
+    est = PceEstimator(PceConfig(), count=2)
+    est.step([0.5, 0.5], [0.1, 0.1])
+    before = est.state_dict()
+    with pytest.raises(InputError, match=r"zu_dd sample nan is not finite"):
+        est.step([float("nan"), 0.0], [0.0, 0.0])
+    with pytest.raises(InputError, match=r"zs_dd sample inf is not finite"):
+        est.step([0.0, 0.0], [0.0, float("inf")])
+    with pytest.raises(InputError, match=r"zu_dd has shape \(3,\), expected \(2,\)"):
+        est.step([0.0, 0.0, 0.0], [0.0, 0.0])
+    with pytest.raises(InputError, match=r"mask has dtype int64 shape \(2,\), expected bool"):
+        est.step([0.0, 0.0], [0.0, 0.0], adapt=np.array([1, 0]))
+    assert est.state_dict() == before
+    single = PceEstimator(PceConfig())
+    with pytest.raises(InputError, match=r"zs_dd sample nan is not finite"):
+        single.step(0.0, float("nan"))
+    with pytest.raises(InputError, match=r"zu_dd\[2, 0\] = nan is not finite"):
+        single.run([0.0, 1.0, float("nan")], [0.0, 0.0, 0.0])
+    with pytest.raises(InputError, match=r"zu_dd has 3 samples but zs_dd has 2"):
+        single.run([0.0, 1.0, 2.0], [0.0, 0.0])
+    with pytest.raises(InputError, match=r"zu_dd has shape \(3, 2\), expected \(T,\) or \(T, 1\)"):
+        single.run(np.zeros((3, 2)), np.zeros((3, 2)))
+    with pytest.raises(ConfigError, match=r"count 0 must be an integer >= 1"):
+        PceEstimator(PceConfig(), count=0)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+def test_absurd_input_is_refused_not_turned_into_nan():
+    est = PceEstimator(PceConfig(), count=2)
+    est.step([1.0, 1.0], [1.0, 1.0])
+    with pytest.raises(InputError, match=r"update is not finite"):
+        est.step([1e308, 1.0], [1e308, 1.0])
+    assert np.isfinite(est.mass).all()
