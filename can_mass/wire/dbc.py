@@ -1,0 +1,185 @@
+"""The ICD v1 database: ``dbc/can_mass.dbc`` loaded once, strictly, and its constants.
+
+The DBC is the contract (docs/icd.md describes it); this module only names what
+the rest of the package needs from it. The enums below mirror the DBC's value
+tables, and a test holds them equal.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from can_mass.errors import WireError
+
+if TYPE_CHECKING:
+    from cantools.database.can import Database, Message
+
+#: The DBC inside the package (a symlink to the repository's ``dbc/can_mass.dbc``
+#: in a checkout, a copy of it when installed).
+DBC_PATH: Path = Path(__file__).with_name("can_mass.dbc")
+
+#: Corner order of every per-corner array and message: FL = 0, FR = 1, RL = 2, RR = 3.
+CORNERS: tuple[str, str, str, str] = ("FL", "FR", "RL", "RR")
+
+SUSP_ACCEL_IDS: tuple[int, int, int, int] = (0x110, 0x111, 0x112, 0x113)
+MASS_EST_IDS: tuple[int, int, int, int] = (0x300, 0x301, 0x302, 0x303)
+VEHICLE_MASS_ID = 0x310
+ESTIMATOR_DIAG_ID = 0x320
+ESTIMATOR_CMD_ID = 0x0F0
+
+SUSP_ACCEL_NAMES: tuple[str, ...] = tuple(f"SuspAccel_{c}" for c in CORNERS)
+MASS_EST_NAMES: tuple[str, ...] = tuple(f"MassEst_{c}" for c in CORNERS)
+VEHICLE_MASS_NAME = "VehicleMass"
+ESTIMATOR_DIAG_NAME = "EstimatorDiag"
+ESTIMATOR_CMD_NAME = "EstimatorCmd"
+
+#: Every message of ICD v1 by name, in frame-ID order.
+MESSAGE_IDS: dict[str, int] = {
+    ESTIMATOR_CMD_NAME: ESTIMATOR_CMD_ID,
+    **dict(zip(SUSP_ACCEL_NAMES, SUSP_ACCEL_IDS, strict=True)),
+    **dict(zip(MASS_EST_NAMES, MASS_EST_IDS, strict=True)),
+    VEHICLE_MASS_NAME: VEHICLE_MASS_ID,
+    ESTIMATOR_DIAG_NAME: ESTIMATOR_DIAG_ID,
+}
+
+#: Every frame is 8 bytes (classic CAN).
+FRAME_LENGTH = 8
+#: Names of the two E2E signals present in every message.
+E2E_SIGNALS: tuple[str, str] = ("CRC", "Counter")
+#: Raw value of a 16-bit value signal meaning "not available".
+NOT_AVAILABLE_RAW = 0xFFFF
+#: Choice name the DBC gives that raw value.
+NOT_AVAILABLE_NAME = "NOT_AVAILABLE"
+
+#: Sample period of the SuspAccel frames [s]; estimator time is SampleIndex * SAMPLE_PERIOD_S.
+SAMPLE_PERIOD_S = 0.005
+#: SampleIndex is a uint16 and wraps at this value.
+SAMPLE_INDEX_MODULUS = 1 << 16
+
+#: EstimatorDiag pages (its multiplexer DiagPage) and the two counters each carries.
+DIAG_PAGES: tuple[tuple[str, str], ...] = (
+    ("RxFrames", "LostFrames"),
+    ("CrcErrors", "Timeouts"),
+    ("RejectedCmds", "Overruns"),
+    ("RepeatedFrames", "WrongDlc"),
+    ("OutOfRange", "StatusNotOk"),
+)
+#: EstimatorDiag counters are cumulative and wrap modulo this value (24 bits).
+DIAG_COUNTER_MODULUS = 1 << 24
+
+
+class SensorStatus(enum.IntEnum):
+    """``SensorStatus`` of SuspAccel_* (DBC value table ``SensorStatus``)."""
+
+    OK = 0
+    SATURATED = 1
+    FAULT = 2
+    NOT_AVAILABLE = 15
+
+
+class EstStatus(enum.IntEnum):
+    """``EstStatus`` of MassEst_* and VehicleMass (DBC value table ``EstStatus``)."""
+
+    INIT = 0
+    CONVERGING = 1
+    CONVERGED = 2
+    HOLD = 3
+    DEGRADED = 4
+    FAULT = 5
+
+
+class Command(enum.IntEnum):
+    """``Command`` of EstimatorCmd (DBC value table ``Command``); 0 is not a command."""
+
+    RESET = 1
+    HOLD = 2
+    RESUME = 3
+
+
+def corner_mask(corners: str | tuple[str, ...] | list[str]) -> int:
+    """Bit mask of corners (bit 0 FL ... bit 3 RR) as carried by CornerMask signals.
+
+    Raises
+    ------
+    WireError
+        On a name that is not one of :data:`CORNERS`.
+    """
+    names = [corners] if isinstance(corners, str) else list(corners)
+    mask = 0
+    for name in names:
+        if name not in CORNERS:
+            raise WireError(f'corner "{name}" is not one of {", ".join(CORNERS)}')
+        mask |= 1 << CORNERS.index(name)
+    return mask
+
+
+def corners_of_mask(mask: int) -> tuple[str, ...]:
+    """The corner names whose bits are set in ``mask`` (bits above 3 are ignored)."""
+    return tuple(c for i, c in enumerate(CORNERS) if mask >> i & 1)
+
+
+@functools.cache
+def load_database(path: str | None = None) -> Database:
+    """Load the ICD v1 DBC once, strictly (overlapping or oversized signals are errors).
+
+    Parameters
+    ----------
+    path
+        Another DBC file to load instead of the packaged one (for tests of the loader).
+
+    Returns
+    -------
+    cantools.database.can.Database
+        Cached: every call with the same ``path`` returns the same object.
+
+    Raises
+    ------
+    WireError
+        If the file is missing or does not parse strictly; the message names the path.
+    """
+    import cantools  # noqa: PLC0415  (imported here: the CLI's --help must not pay for it)
+
+    file = Path(path) if path is not None else DBC_PATH
+    try:
+        db = cantools.database.load_file(str(file), strict=True)
+    except FileNotFoundError as err:
+        raise WireError(f"DBC file {file} not found") from err
+    except Exception as err:  # cantools raises many kinds (ParseError, UnsupportedDatabaseFormat)
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise WireError(f"DBC file {file} does not load strictly: {first}") from err
+    return db
+
+
+def message(name: str) -> Message:
+    """The cantools message ``name`` of ICD v1.
+
+    Raises
+    ------
+    WireError
+        If the DBC has no message of that name.
+    """
+    try:
+        return load_database().get_message_by_name(name)
+    except KeyError:
+        raise WireError(
+            f'message "{name}" is not in ICD v1 (known: {", ".join(MESSAGE_IDS)})'
+        ) from None
+
+
+def signal_range(name: str, signal: str) -> tuple[float, float]:
+    """Physical ``[minimum, maximum]`` of a signal as the DBC states it (encoder bounds).
+
+    Raises
+    ------
+    WireError
+        If the message or the signal does not exist.
+    """
+    msg = message(name)
+    try:
+        sig = msg.get_signal_by_name(signal)
+    except KeyError:
+        raise WireError(f'signal "{signal}" is not in message "{name}"') from None
+    return float(sig.minimum), float(sig.maximum)
