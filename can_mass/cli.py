@@ -16,7 +16,7 @@ from can_mass import __version__
 from can_mass.errors import CanMassError
 
 # Modules that contribute a subcommand, in the order --help lists them.
-SUBCOMMAND_MODULES: tuple[str, ...] = ()
+SUBCOMMAND_MODULES: tuple[str, ...] = ("can_mass.services.bus",)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -217,9 +217,10 @@ def _compile_signal(sig: Signal) -> _Sig:
     not_available = choices.get(NOT_AVAILABLE_RAW) == NOT_AVAILABLE_NAME and sig.length == 16
     is_enum = bool(choices) and not not_available
     # Raw bounds of [minimum, maximum]; the tolerance is cantools' own (1e-6 of a step).
-    lo = math.ceil((float(sig.minimum) - offset) / scale - 1e-6)
-    hi = math.floor((float(sig.maximum) - offset) / scale + 1e-6)
     mask = (1 << sig.length) - 1
+    repr_lo, repr_hi = (-(mask + 1) // 2, mask // 2) if sig.is_signed else (0, mask)
+    lo = repr_lo if sig.minimum is None else math.ceil((sig.minimum - offset) / scale - 1e-6)
+    hi = repr_hi if sig.maximum is None else math.floor((sig.maximum - offset) / scale + 1e-6)
     return _Sig(
         name=sig.name,
         shift=sig.start,
@@ -379,7 +380,8 @@ class _MessageSpec:
             result: dict[str, Value] | None = self._decoders[None](data)
             return result
         decoder = self._decoders.get(int.from_bytes(data, "little") >> mux.shift & mux.mask)
-        return None if decoder is None else decoder(data)  # type: ignore[no-any-return]
+        paged: dict[str, Value] | None = None if decoder is None else decoder(data)
+        return paged
 
 
 @dataclass
@@ -642,7 +644,8 @@ class Encoder:
                 f'signal "{sig_name}" value {value!r} is not a number in message "{msg.name}"'
             )
         tol = abs(float(sig.scale)) * 1e-6
-        lo, hi = float(sig.minimum), float(sig.maximum)
+        lo = -math.inf if sig.minimum is None else float(sig.minimum)
+        hi = math.inf if sig.maximum is None else float(sig.maximum)
         if not lo - tol <= value <= hi + tol:  # also rejects NaN
             raise WireError(
                 f'signal "{sig_name}" value {value} outside [{lo}, {hi}] in message "{msg.name}"'
@@ -667,15 +670,19 @@ def decode_reference(frame_id: int, data: bytes | bytearray) -> dict[str, Value]
         decoded = msg.decode(bytes(data), decode_choices=False, scaling=True)
     except Exception as err:
         raise WireError(f"cannot decode frame 0x{frame_id:03X}: {err}") from err
+    if not isinstance(decoded, dict):
+        raise WireError(f"frame 0x{frame_id:03X} is a container message, not in ICD v1")
     out: dict[str, Value] = {}
     for key, value in decoded.items():
         if key in E2E_SIGNALS:
             continue
+        if not isinstance(value, (int, float)):
+            raise WireError(f'signal "{key}" decoded to {value!r}, not a number')
         sig = msg.get_signal_by_name(key)
         raw = sig.conversion.numeric_scaled_to_raw(value)
-        choices = sig.choices or {}
+        choices: dict[Any, Any] = dict(sig.choices or {})
         if raw == NOT_AVAILABLE_RAW and str(choices.get(NOT_AVAILABLE_RAW)) == NOT_AVAILABLE_NAME:
             out[key] = None
         else:
-            out[key] = value  # type: ignore[assignment]
+            out[key] = value
     return out

@@ -150,6 +150,8 @@ def load_database(path: str | None = None) -> Database:
     except Exception as err:  # cantools raises many kinds (ParseError, UnsupportedDatabaseFormat)
         first = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise WireError(f"DBC file {file} does not load strictly: {first}") from err
+    if not isinstance(db, cantools.database.can.Database):
+        raise WireError(f"DBC file {file} is not a CAN database")
     return db
 
 
@@ -182,4 +184,6 @@ def signal_range(name: str, signal: str) -> tuple[float, float]:
         sig = msg.get_signal_by_name(signal)
     except KeyError:
         raise WireError(f'signal "{signal}" is not in message "{name}"') from None
+    if sig.minimum is None or sig.maximum is None:
+        raise WireError(f'signal "{signal}" of message "{name}" has no [min, max] in the DBC')
     return float(sig.minimum), float(sig.maximum)

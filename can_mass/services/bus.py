@@ -1,0 +1,86 @@
+"""can-mass bus: the loopback remote CAN bus server, in the foreground.
+
+Runs python-can-remote's server on 127.0.0.1 carrying a virtual bus, so that
+separate processes on a machine without kernel CAN share one bus, as clients
+with --interface remote --channel ws://127.0.0.1:54701/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from types import FrameType
+
+from can_mass.wire.bus import DEFAULT_REMOTE_PORT, DEFAULT_SERVER_CHANNEL, RemoteBusServer
+
+EPILOG = f"""\
+examples:
+  can-mass bus                     serve a virtual bus at ws://127.0.0.1:{DEFAULT_REMOTE_PORT}/
+  can-mass bus --port 0            pick a free port (printed on the first line)
+  can-mass simulate --interface remote --channel ws://127.0.0.1:{DEFAULT_REMOTE_PORT}/
+
+The server listens on 127.0.0.1 only. It ignores CAN_INTERFACE / CAN_CHANNEL and
+python-can config files (those configure its clients). SIGINT or SIGTERM stops it
+(exit 0).
+"""
+
+
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "bus",
+        help="serve the loopback remote CAN bus (python-can-remote on 127.0.0.1)",
+        description=__doc__,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=DEFAULT_REMOTE_PORT,
+        help=f"TCP port on 127.0.0.1 (default {DEFAULT_REMOTE_PORT}; 0 = any free port)",
+    )
+    parser.add_argument(
+        "-i",
+        "--interface",
+        default="virtual",
+        help="python-can interface of the bus carried (default virtual; e.g. socketcan "
+        "to bridge vcan0 to websocket clients)",
+    )
+    parser.add_argument(
+        "-c",
+        "--channel",
+        default=DEFAULT_SERVER_CHANNEL,
+        help=f"channel of the bus carried (default {DEFAULT_SERVER_CHANNEL!r})",
+    )
+    parser.add_argument(
+        "-b", "--bitrate", type=int, default=None, help="bitrate of the bus carried [bit/s]"
+    )
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    kwargs = {} if args.bitrate is None else {"bitrate": args.bitrate}
+    try:
+        with RemoteBusServer(
+            args.port, interface=args.interface, channel=args.channel, **kwargs
+        ) as server:
+            print(
+                f"can-mass bus: serving {args.interface} channel {args.channel!r} at {server.url}"
+                f" (clients: --interface remote --channel {server.url}); Ctrl-C stops",
+                flush=True,
+            )
+            while not stop.wait(0.5):
+                pass
+            print("can-mass bus: stopping", file=sys.stderr, flush=True)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0
