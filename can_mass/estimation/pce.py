@@ -259,6 +259,18 @@ class PceEstimator:
         self.samples[sel] = 0
         self.mass_std[sel] = self._prior_std
 
+    def restart_filter(self, mask: ArrayLike | None = None) -> None:
+        """Restart the filter state ``X`` (to 0, from the next sample) but keep the estimate.
+
+        For a stream that resumes after a gap too long to bridge: ``X`` no longer matches
+        the suspension, while ``xi`` (the mass and damping learnt so far) is still right.
+        Hold adaptation for a few body periods afterwards (``adapt=False``) so the start-up
+        transient of ``X`` does not pull ``xi``.
+        """
+        sel = self._mask(mask)
+        self._w[sel] = 0.0
+        self._fresh[sel] = True
+
     def _mask(self, mask: ArrayLike | None) -> np.ndarray:
         if mask is None:
             return np.ones(self.count, dtype=bool)

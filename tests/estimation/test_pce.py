@@ -183,6 +183,24 @@ def test_reset_with_a_mask_restarts_only_those(linear_record):
     assert not est.filter_state[1].any() and est.samples[1] == 0
 
 
+def test_restart_filter_keeps_the_estimate_and_reconverges(linear_record):
+    zu, zs = linear_record
+    est = PceEstimator(PceConfig(), count=2)
+    est.run(zu[:30000], zs[:30000])
+    learnt = est.mass.copy()
+    est.restart_filter(np.array([True, False]))
+    assert not est.filter_state[0].any() and est.filter_state[1].any()
+    np.testing.assert_array_equal(est.mass, learnt)
+    # Skip 10 s of the record (a long gap), hold adaptation for 2 s, then carry on.
+    resume = 32000
+    for k in range(resume, resume + 400):
+        est.step([zu[k]] * 2, [zs[k]] * 2, adapt=np.array([False, True]))
+    assert est.mass[0] == learnt[0]
+    for k in range(resume + 400, resume + 6000):
+        est.step([zu[k]] * 2, [zs[k]] * 2)
+    assert abs(est.mass[0] / TRUE_MASS - 1) < 0.01
+
+
 def test_state_round_trip_resumes_exactly(linear_record):
     zu, zs = (a[:3000] for a in linear_record)
     a = PceEstimator(PceConfig(), count=2)
