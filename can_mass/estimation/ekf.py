@@ -1,0 +1,352 @@
+"""Joint extended Kalman filter on the base-excitation model: the estimator most engineers
+would reach for instead of polynomial chaos.
+
+The state is the paper's Eq. (2) augmented with its two unknown parameters as random walks,
+``[x1, x2, mu, b_s]`` with ``x1 = zs - zu``, ``x2 = x1'``, ``mu = 1 / m_s``:
+
+    x1' = x2
+    x2' = -k_s mu x1 - b_s mu x2 - zu''          (input: measured unsprung acceleration)
+    mu' = w_mu ,  b_s' = w_b                     (random walks)
+    zs''_meas = -k_s mu x1 - b_s mu x2 + v       (output: measured sprung acceleration)
+
+The model is bilinear in state and parameters, hence the *extended* filter.
+
+Discretization. Prediction from sample k-1 to k integrates the state equation with one
+classical Runge-Kutta 4 step of length Ts, the input ``zu''`` interpolated linearly between
+the two samples (a first-order hold, like the PCE's default): for this linear-in-x system
+RK4 is the 4th-order Taylor polynomial of the exact transition, with a relative error of
+about ``(Ts |lambda|)^5 / 120 < 1e-8`` at the body mode. The Jacobians are analytic: with
+the tangent of the RK4 map itself (each stage's Jacobian applied to the previous stage's
+tangent), which is the exact Jacobian of the discrete prediction that is used; its
+state block is the RK4 polynomial ``I + M + M^2/2 + M^3/6 + M^4/24`` of ``M = Ts A``.
+
+Scaling. Internally the parameters are ``p = mu * m0`` and ``q = b_s / b0`` with
+``m0, b0`` the initial mass and damping, so all four states are of order 0.01-1 and the
+4x4 covariance is well conditioned (``mu`` itself is ~1e-3 while ``b_s`` is ~1e4).
+
+Noise. The measured ``zu''`` carries white noise of 1-sigma ``input_noise_std``; through
+the first-order hold a noise sample on each end of the interval enters the state, which
+gives, to leading order in Ts, ``Q_x = sigma_u^2 [[5 Ts^4/36, Ts^3/4], [Ts^3/4, Ts^2/2]]``
+(the correlation this creates between consecutive steps is neglected). The parameters walk
+with ``mass_walk_std`` [kg/sqrt(s)] and ``damping_walk_std`` [N*s/m/sqrt(s)]; the mass walk is
+mapped to ``mu`` through d mu = -d m / m^2 at the current estimate. The covariance update is
+in Joseph form and symmetrized, so it stays symmetric positive definite.
+
+Projection. After each update ``mu`` and ``b_s`` are projected onto the configured physical
+ranges (the PCE's prior support by default): an EKF whose ``mu`` or ``b_s`` went negative
+would predict with an unstable model and diverge. The reported ``mass = 1 / mu`` is therefore
+inside ``mass_range`` and never NaN. ``mass_std = std(mu) / mu^2`` (delta method).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from can_mass.errors import ConfigError, InputError
+from can_mass.estimation.base import (
+    EstimateRun,
+    FloatArray,
+    as_sample,
+    as_series,
+    check_count,
+    check_positive,
+    check_range,
+)
+
+__all__ = ["EkfConfig", "EkfEstimator"]
+
+
+def _check_nonnegative(name: str, value: float) -> None:
+    if not (isinstance(value, int | float | np.floating) and np.isfinite(value) and value >= 0):
+        raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """Configuration of the joint EKF.
+
+    Attributes
+    ----------
+    spring_stiffness : float
+        Known suspension spring stiffness k_s [N/m] (paper Table I: 63 528).
+    sample_time : float
+        Sample period Ts [s] (paper Table I: 0.005).
+    initial_mass, initial_damping : float
+        Initial estimates [kg], [N*s/m]. Default: the PCE prior means (1 / mu0 = 1008 kg,
+        b0 = 7000 N*s/m, paper Section III.C).
+    initial_mass_std, initial_damping_std : float
+        Their initial 1-sigma [kg], [N*s/m] (the mass one mapped to ``mu`` by the delta method).
+    initial_displacement_std, initial_velocity_std : float
+        Initial 1-sigma of the suspension displacement x1 [m] and velocity x2 [m/s]
+        (the initial state itself is 0).
+    input_noise_std : float
+        1-sigma of the white noise on the measured unsprung acceleration zu'' [m/s^2]
+        (paper Section IV: 0.54); it is the state process noise. >= 0.
+    measurement_noise_std : float
+        1-sigma of the white noise on the measured sprung acceleration zs'' [m/s^2]
+        (paper Section IV: 0.54). > 0.
+    mass_walk_std : float
+        Random-walk intensity of the sprung mass [kg/sqrt(s)]: the filter's memory. >= 0.
+    damping_walk_std : float
+        Random-walk intensity of the damping [N*s/m/sqrt(s)]. >= 0.
+    mass_range, damping_range : tuple of float
+        Physical ranges (lower, upper) [kg], [N*s/m] onto which the parameters are projected
+        (the PCE's prior support: 700-1800 kg, 2500-11500 N*s/m).
+    """
+
+    spring_stiffness: float = 63528.0
+    sample_time: float = 0.005
+    initial_mass: float = 1008.0
+    initial_damping: float = 7000.0
+    initial_mass_std: float = 300.0
+    initial_damping_std: float = 3000.0
+    initial_displacement_std: float = 0.05
+    initial_velocity_std: float = 0.5
+    input_noise_std: float = 0.54
+    measurement_noise_std: float = 0.54
+    mass_walk_std: float = 0.5
+    damping_walk_std: float = 5.0
+    mass_range: tuple[float, float] = (700.0, 1800.0)
+    damping_range: tuple[float, float] = (2500.0, 11500.0)
+
+    def __post_init__(self) -> None:
+        check_positive("spring_stiffness", self.spring_stiffness)
+        check_positive("sample_time", self.sample_time)
+        check_range("mass_range", self.mass_range)
+        check_range("damping_range", self.damping_range)
+        check_positive("initial_mass", self.initial_mass)
+        check_positive("initial_damping", self.initial_damping)
+        check_positive("initial_mass_std", self.initial_mass_std)
+        check_positive("initial_damping_std", self.initial_damping_std)
+        check_positive("initial_displacement_std", self.initial_displacement_std)
+        check_positive("initial_velocity_std", self.initial_velocity_std)
+        check_positive("measurement_noise_std", self.measurement_noise_std)
+        _check_nonnegative("input_noise_std", self.input_noise_std)
+        _check_nonnegative("mass_walk_std", self.mass_walk_std)
+        _check_nonnegative("damping_walk_std", self.damping_walk_std)
+
+
+def _as_mask(mask: ArrayLike | None, count: int) -> np.ndarray:
+    if mask is None:
+        return np.ones(count, dtype=bool)
+    arr = np.asarray(mask)
+    if arr.dtype != np.bool_ or arr.shape != (count,):
+        raise InputError(
+            f"reset mask has dtype {arr.dtype} and shape {arr.shape}, expected bool ({count},)"
+        )
+    return arr
+
+
+class EkfEstimator:
+    """``count`` independent joint EKFs, vectorized with batched 4x4 covariances.
+
+    Parameters
+    ----------
+    config : EkfConfig
+        Shared configuration.
+    count : int
+        Number of independent estimators (corners, vehicles, Monte Carlo runs).
+
+    Attributes
+    ----------
+    mass, damping, mass_std : ndarray, shape (count,)
+        Current estimates [kg], [N*s/m] and the 1-sigma of ``mass`` [kg].
+    """
+
+    def __init__(self, config: EkfConfig | None = None, count: int = 1) -> None:
+        self.config = cfg = config if config is not None else EkfConfig()
+        self.count = n = check_count(count)
+        h = cfg.sample_time
+        m0, b0 = cfg.initial_mass, cfg.initial_damping
+        self._m0, self._b0, self._h = m0, b0, h
+        self._c1 = cfg.spring_stiffness / m0  # k mu = c1 p
+        self._c2 = b0 / m0  # b mu = c2 p q
+        self._p_bounds = (m0 / cfg.mass_range[1], m0 / cfg.mass_range[0])
+        self._q_bounds = (cfg.damping_range[0] / b0, cfg.damping_range[1] / b0)
+        su2 = cfg.input_noise_std**2
+        q = np.zeros((4, 4))
+        q[0, 0] = su2 * 5.0 * h**4 / 36.0
+        q[0, 1] = q[1, 0] = su2 * h**3 / 4.0
+        q[1, 1] = su2 * h**2 / 2.0
+        q[3, 3] = (cfg.damping_walk_std / b0) ** 2 * h
+        self._q = q
+        # p = m0 / m, so dp = -m0 dm / m^2 = -dm p^2 / m0.
+        self._qp_scale = (cfg.mass_walk_std / m0) ** 2 * h
+        self._r = cfg.measurement_noise_std**2
+        self._p0 = np.diag(
+            [
+                cfg.initial_displacement_std**2,
+                cfg.initial_velocity_std**2,
+                (cfg.initial_mass_std / m0) ** 2,
+                (cfg.initial_damping_std / b0) ** 2,
+            ]
+        )
+        self._eye = np.eye(4)
+        # Work arrays reused by every step: the stage Jacobian (only row 1 changes) and H.
+        self._jac = np.zeros((n, 4, 4))
+        self._jac[:, 0, 1] = 1.0
+        self._hx = np.empty((n, 4))
+        self._x = np.empty((n, 4))
+        self._cov = np.empty((n, 4, 4))
+        self._u_prev = np.empty(n)
+        self._seen = np.empty(n, dtype=np.int64)
+        self.reset()
+
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Re-initialize all estimators, or those where the boolean ``mask`` (count,) is set."""
+        m = _as_mask(mask, self.count)
+        self._x[m] = (0.0, 0.0, 1.0, 1.0)
+        self._cov[m] = self._p0
+        self._u_prev[m] = 0.0
+        self._seen[m] = 0
+
+    @property
+    def mass(self) -> FloatArray:
+        return self._m0 / self._x[:, 2]
+
+    @property
+    def damping(self) -> FloatArray:
+        return self._b0 * self._x[:, 3]
+
+    @property
+    def mass_std(self) -> FloatArray:
+        p = self._x[:, 2]
+        return np.sqrt(self._cov[:, 2, 2]) * self._m0 / (p * p)
+
+    def step(self, zu_dd: ArrayLike, zs_dd: ArrayLike) -> None:
+        """Take one sample for each estimator: predict to it, then update with it.
+
+        Parameters
+        ----------
+        zu_dd, zs_dd : array_like, shape (count,) or scalar when count == 1
+            Measured unsprung and sprung accelerations [m/s^2].
+        """
+        zu = as_sample(zu_dd, self.count, "zu_dd")
+        zs = as_sample(zs_dd, self.count, "zs_dd")
+        self._step(zu, zs)
+
+    def run(self, zu_dd: ArrayLike, zs_dd: ArrayLike) -> EstimateRun:
+        """Run over a series, continuing from the current state.
+
+        Parameters
+        ----------
+        zu_dd, zs_dd : array_like, shape (T,) or (T, count)
+            Measured unsprung and sprung accelerations [m/s^2].
+
+        Returns
+        -------
+        EstimateRun
+            Estimates after each sample, arrays (T, count); identical to stepping.
+        """
+        zu = as_series(zu_dd, self.count, "zu_dd")
+        zs = as_series(zs_dd, self.count, "zs_dd")
+        if zu.shape != zs.shape:
+            raise InputError(f"zu_dd has shape {zu.shape} but zs_dd has shape {zs.shape}")
+        t = zu.shape[0]
+        params = np.empty((t, self.count, 2))
+        var_p = np.empty((t, self.count))
+        for k in range(t):
+            self._step(zu[k], zs[k])
+            params[k] = self._x[:, 2:]
+            var_p[k] = self._cov[:, 2, 2]
+        p = params[..., 0]
+        return EstimateRun(
+            mass=self._m0 / p,
+            damping=self._b0 * params[..., 1],
+            mass_std=np.sqrt(var_p) * self._m0 / (p * p),
+        )
+
+    def _predict(
+        self, x: FloatArray, u0: FloatArray, u1: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """One RK4 step of length Ts from state ``x`` (count, 4), input ramping u0 -> u1.
+
+        Returns the predicted displacement and velocity (count,) and the Jacobian
+        F = d z_k / d z_{k-1} (count, 4, 4) of the whole augmented state.
+        """
+        h, c1, c2 = self._h, self._c1, self._c2
+        um = 0.5 * (u0 + u1)
+        x1, x2, p, q = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
+        a21 = -c1 * p
+        c2p = c2 * p
+        c2q = c2 * q
+        a22 = -c2p * q
+        hh = 0.5 * h
+
+        # RK4 step of the augmented system z' = f(z) (first-order hold on zu'') together
+        # with its tangent: dk_i = J(y_i) dy_i with dy_1 = I, which is the exact Jacobian
+        # F = dz_k / dz_{k-1} of this RK4 map. Only row 1 of J(y) is non-zero besides
+        # J[0, 1] = 1: [a21, a22, d(x2')/dp, d(x2')/dq] with d/dp = -c1 y1 - c2 q y2 and
+        # d/dq = -c2 p y2.
+        jac = self._jac
+        jac[:, 1, 0] = a21
+        jac[:, 1, 1] = a22
+
+        k1a, k1b = x2, a21 * x1 + a22 * x2 - u0
+        jac[:, 1, 2] = -c1 * x1 - c2q * x2
+        jac[:, 1, 3] = -c2p * x2
+        dk1 = jac.copy()
+        ya, yb = x1 + hh * k1a, x2 + hh * k1b
+        k2a, k2b = yb, a21 * ya + a22 * yb - um
+        jac[:, 1, 2] = -c1 * ya - c2q * yb
+        jac[:, 1, 3] = -c2p * yb
+        dk2 = jac @ (self._eye + hh * dk1)
+        za, zb = x1 + hh * k2a, x2 + hh * k2b
+        k3a, k3b = zb, a21 * za + a22 * zb - um
+        jac[:, 1, 2] = -c1 * za - c2q * zb
+        jac[:, 1, 3] = -c2p * zb
+        dk3 = jac @ (self._eye + hh * dk2)
+        wa, wb = x1 + h * k3a, x2 + h * k3b
+        k4a, k4b = wb, a21 * wa + a22 * wb - u1
+        jac[:, 1, 2] = -c1 * wa - c2q * wb
+        jac[:, 1, 3] = -c2p * wb
+        dk4 = jac @ (self._eye + h * dk3)
+        s6 = h / 6.0
+        big_f = self._eye + s6 * (dk1 + 2.0 * (dk2 + dk3) + dk4)
+        x1n = x1 + s6 * (k1a + 2.0 * (k2a + k3a) + k4a)
+        x2n = x2 + s6 * (k1b + 2.0 * (k2b + k3b) + k4b)
+        return x1n, x2n, big_f
+
+    def _step(self, zu: FloatArray, zs: FloatArray) -> None:
+        # The first sample has no predecessor: hold it over the (notional) step before it.
+        u0 = np.where(self._seen == 0, zu, self._u_prev)
+        x = self._x
+        x1n, x2n, big_f = self._predict(x, u0, zu)
+        c1 = self._c1
+        p, q = x[:, 2], x[:, 3]
+        a21 = -c1 * p
+        c2p = self._c2 * p
+        c2q = self._c2 * q
+        a22 = -c2p * q
+
+        cov = big_f @ self._cov @ big_f.mT + self._q
+        cov[:, 2, 2] += self._qp_scale * (p * p) ** 2
+
+        # Update with zs''_meas = -k mu x1 - b mu x2; H = [a21, a22, d/dp, d/dq] at x_k|k-1.
+        hx = self._hx
+        hx[:, 0] = a21
+        hx[:, 1] = a22
+        hx[:, 2] = -c1 * x1n - c2q * x2n
+        hx[:, 3] = -c2p * x2n
+        innov = zs - (a21 * x1n + a22 * x2n)
+        ph = (cov @ hx[:, :, None])[:, :, 0]
+        s = (hx[:, None, :] @ ph[:, :, None])[:, 0, 0] + self._r
+        gain = ph / s[:, None]
+        state = np.empty_like(x)
+        state[:, 0] = x1n
+        state[:, 1] = x2n
+        state[:, 2:] = x[:, 2:]
+        state += gain * innov[:, None]
+        # Joseph form: (I - K H) P (I - K H)^T + K R K^T, then symmetrized.
+        ikh = self._eye - gain[:, :, None] * hx[:, None, :]
+        cov = ikh @ cov @ ikh.mT + self._r * (gain[:, :, None] * gain[:, None, :])
+        cov = 0.5 * (cov + cov.mT)
+        state[:, 2] = np.minimum(np.maximum(state[:, 2], self._p_bounds[0]), self._p_bounds[1])
+        state[:, 3] = np.minimum(np.maximum(state[:, 3], self._q_bounds[0]), self._q_bounds[1])
+        self._x = state
+        self._cov = cov
+        self._u_prev = zu
+        self._seen += 1

@@ -1,0 +1,326 @@
+"""Base-excitation recursive-least-squares baseline (the paper's Fig. 10, its ref. [1]).
+
+Pence, Fathy and Stein (ACC 2009) estimate the sprung mass from the force balance of the
+sprung mass, the paper's Eq. (1) written with the measured sprung acceleration,
+
+    m_s zs'' + b_s x' = -k_s x ,        x = zs - zu ,
+
+which is *linear* in the unknowns ``theta = [m_s, b_s]`` once the suspension velocity ``x'``
+and displacement ``x`` are known. They are not measured, so they are made from the
+measured accelerations:
+
+1. **Pseudo-integration.** The relative acceleration ``a = zs'' - zu''`` is integrated twice
+   with the trapezoidal rule, ``v_k = v_{k-1} + Ts/2 (a_k + a_{k-1})`` and
+   ``x_k = x_{k-1} + Ts/2 (v_k + v_{k-1})``. The trapezoidal rule is the bilinear map
+   ``s -> (2/Ts)(z-1)/(z+1)``: its gain error at frequency ``f`` is
+   ``tan(pi f Ts)/(pi f Ts) - 1``, 0.02 % at the 1.4 Hz body mode and 1.2 % at 12 Hz.
+2. **Drift removal.** Any offset in ``a`` (sensor bias, noise, the unknown initial velocity)
+   makes ``v`` a ramp and ``x`` a parabola. Every signal of the regression (``zs''``, ``v``
+   and ``x``) goes through the *same* Butterworth high-pass filter, so the filtered signals
+   still satisfy the force balance exactly (a linear time-invariant filter commutes with the
+   linear relation). The filter must be at least 2nd order: its double zero at s = 0 turns
+   the ramp in ``v`` and the integrated ramp in ``x`` into transients that decay. Then
+   ``x_f = a / (s^2 + 2 zeta w_c s + w_c^2)`` for order 2: a band-pass pseudo-integrator.
+   It is designed with :func:`scipy.signal.butter` (bilinear transform, pre-warped) and run
+   sample by sample as second-order sections in transposed direct form II.
+3. **RLS with exponential forgetting** on ``phi = [zs''_f, x'_f]``, ``y = -k_s x_f``.
+   The covariance update is the standard ``P <- (P - K phi^T P) / lambda``; it is written
+   for the three distinct entries of the symmetric 2x2 ``P``, so ``P`` stays exactly
+   symmetric. With forgetting and little excitation ``P`` grows like ``lambda^-k``
+   ("wind-up"); it is bounded by scaling it back whenever a diagonal entry exceeds its
+   initial value, which keeps it positive definite.
+
+The paper notes the method's main weakness: its sensitivity to the high-pass parameters
+(and, we add, its bias under sensor noise: noise in ``zs''`` is noise in the regressor,
+which biases least squares towards a smaller mass). Both are config fields here.
+
+Outputs. The estimate handed out is ``theta`` clipped to the configured physical ranges;
+the internal ``theta`` is not clipped, so the least-squares recursion is not disturbed.
+``mass_std`` is ``sqrt(sigma_e^2 * P_00 * s2/s1)``: ``sigma_e^2`` is the exponentially
+weighted mean of the squared a-posteriori residual [N^2], and ``s2/s1`` (weights
+``lambda^j`` vs ``lambda^2j``) corrects ``P`` for the forgetting. It is a *statistical*
+1-sigma under a white-residual assumption; it does not contain the bias from noise in the
+regressor or from the filters, and the residual here is coloured, so it is optimistic.
+During the warm-up (the filters' start-up transient) the estimator does not update, and
+reports its initial values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy import signal
+
+from can_mass.errors import ConfigError, InputError
+from can_mass.estimation.base import (
+    EstimateRun,
+    FloatArray,
+    as_sample,
+    as_series,
+    check_count,
+    check_positive,
+    check_range,
+)
+
+__all__ = ["RlsConfig", "RlsEstimator"]
+
+
+@dataclass(frozen=True)
+class RlsConfig:
+    """Configuration of the base-excitation RLS baseline.
+
+    Attributes
+    ----------
+    spring_stiffness : float
+        Known suspension spring stiffness k_s [N/m] (paper Table I: 63 528).
+    sample_time : float
+        Sample period Ts [s] (paper Table I: 0.005).
+    forgetting : float
+        Exponential forgetting factor lambda in (0, 1]. The memory is about
+        ``Ts / (1 - lambda)`` seconds (0.9998 -> 25 s).
+    highpass_hz : float
+        Cut-off of the Butterworth high-pass filter applied alike to ``zs''``, ``x'`` and
+        ``x`` [Hz]. Must lie below the Nyquist frequency.
+    highpass_order : int
+        Order of that filter, 2..8 (2 is the least that removes integration drift).
+    warmup : float
+        Time after (re)start during which the filters settle and RLS does not update [s].
+    initial_mass, initial_damping : float
+        Initial estimate ``theta_0`` [kg], [N*s/m]. Default: the PCE prior means
+        (1 / mu0 = 1008 kg, b0 = 7000 N*s/m, paper Section III.C).
+    initial_mass_std, initial_damping_std : float
+        1-sigma of ``theta_0`` [kg], [N*s/m]; sets the initial covariance ``P_0``.
+    residual_std : float
+        Prior guess of the residual 1-sigma of the force balance [N]. ``P_0`` is the prior
+        covariance divided by its square (RLS works with the normalized covariance), and it
+        seeds the running residual variance as one pseudo-sample.
+    mass_range, damping_range : tuple of float
+        Physical ranges (lower, upper) [kg], [N*s/m] to which reported estimates are
+        clipped (the PCE's prior support: 700-1800 kg, 2500-11500 N*s/m).
+    """
+
+    spring_stiffness: float = 63528.0
+    sample_time: float = 0.005
+    forgetting: float = 0.9998
+    highpass_hz: float = 0.3
+    highpass_order: int = 2
+    warmup: float = 10.0
+    initial_mass: float = 1008.0
+    initial_damping: float = 7000.0
+    initial_mass_std: float = 500.0
+    initial_damping_std: float = 5000.0
+    residual_std: float = 100.0
+    mass_range: tuple[float, float] = (700.0, 1800.0)
+    damping_range: tuple[float, float] = (2500.0, 11500.0)
+
+    def __post_init__(self) -> None:
+        check_positive("spring_stiffness", self.spring_stiffness)
+        check_positive("sample_time", self.sample_time)
+        lam = self.forgetting
+        if not (isinstance(lam, int | float) and np.isfinite(lam) and 0.0 < lam <= 1.0):
+            raise ConfigError(f"forgetting {lam!r} must lie in (0, 1]")
+        check_positive("highpass_hz", self.highpass_hz)
+        nyquist = 0.5 / self.sample_time
+        if self.highpass_hz >= nyquist:
+            raise ConfigError(
+                f"highpass_hz {self.highpass_hz!r} must be below the Nyquist frequency "
+                f"{nyquist} Hz"
+            )
+        order = self.highpass_order
+        if isinstance(order, bool) or not isinstance(order, int) or not 2 <= order <= 8:
+            raise ConfigError(f"highpass_order {order!r} must be an integer in [2, 8]")
+        if not (isinstance(self.warmup, int | float) and np.isfinite(self.warmup)
+                and self.warmup >= 0.0):
+            raise ConfigError(f"warmup {self.warmup!r} must be a finite number >= 0")
+        check_range("mass_range", self.mass_range)
+        check_range("damping_range", self.damping_range)
+        check_positive("initial_mass", self.initial_mass)
+        check_positive("initial_damping", self.initial_damping)
+        check_positive("initial_mass_std", self.initial_mass_std)
+        check_positive("initial_damping_std", self.initial_damping_std)
+        check_positive("residual_std", self.residual_std)
+
+
+def _as_mask(mask: ArrayLike | None, count: int) -> np.ndarray:
+    if mask is None:
+        return np.ones(count, dtype=bool)
+    arr = np.asarray(mask)
+    if arr.dtype != np.bool_ or arr.shape != (count,):
+        raise InputError(
+            f"reset mask has dtype {arr.dtype} and shape {arr.shape}, expected bool ({count},)"
+        )
+    return arr
+
+
+class RlsEstimator:
+    """``count`` independent base-excitation RLS estimators, vectorized.
+
+    Parameters
+    ----------
+    config : RlsConfig
+        Shared configuration.
+    count : int
+        Number of independent estimators (corners, vehicles, Monte Carlo runs).
+
+    Attributes
+    ----------
+    mass, damping, mass_std : ndarray, shape (count,)
+        Current estimates [kg], [N*s/m] (clipped to the configured ranges) and the
+        1-sigma of ``mass`` [kg].
+    """
+
+    def __init__(self, config: RlsConfig | None = None, count: int = 1) -> None:
+        self.config = cfg = config if config is not None else RlsConfig()
+        self.count = n = check_count(count)
+        sos = signal.butter(
+            cfg.highpass_order, cfg.highpass_hz, btype="highpass", fs=1.0 / cfg.sample_time,
+            output="sos",
+        )
+        # Per section: numerator b0, b1, b2 and denominator a1, a2 (a0 == 1 from butter).
+        self._sos = [tuple(float(c) for c in (s[0], s[1], s[2], s[4], s[5])) for s in sos]
+        self._warm = round(cfg.warmup / cfg.sample_time)
+        self._half_h = 0.5 * cfg.sample_time
+        self._lam = float(cfg.forgetting)
+        self._lam2 = self._lam * self._lam
+        s0 = cfg.residual_std**2
+        self._p0 = (cfg.initial_mass_std**2 / s0, cfg.initial_damping_std**2 / s0)
+        self._theta = np.empty((2, n))
+        self._p = np.empty((3, n))  # P00, P01, P11 of the normalized covariance
+        self._acc = np.empty((3, n))  # sums: weighted residual^2, s1, s2
+        self._a_prev = np.empty(n)
+        self._v = np.empty(n)
+        self._x = np.empty(n)
+        self._z = np.empty((len(self._sos), 2, 3, n))  # filter states per section
+        self._seen = np.empty(n, dtype=np.int64)
+        self.reset()
+
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Re-initialize all estimators, or those where the boolean ``mask`` (count,) is set."""
+        m = _as_mask(mask, self.count)
+        cfg = self.config
+        self._theta[0, m] = cfg.initial_mass
+        self._theta[1, m] = cfg.initial_damping
+        self._p[0, m] = self._p0[0]
+        self._p[1, m] = 0.0
+        self._p[2, m] = self._p0[1]
+        self._acc[0, m] = cfg.residual_std**2
+        self._acc[1:, m] = 1.0
+        self._a_prev[m] = 0.0
+        self._v[m] = 0.0
+        self._x[m] = 0.0
+        self._z[..., m] = 0.0
+        self._seen[m] = 0
+
+    @property
+    def mass(self) -> FloatArray:
+        lo, hi = self.config.mass_range
+        out: FloatArray = np.clip(self._theta[0], lo, hi)
+        return out
+
+    @property
+    def damping(self) -> FloatArray:
+        lo, hi = self.config.damping_range
+        out: FloatArray = np.clip(self._theta[1], lo, hi)
+        return out
+
+    @property
+    def mass_std(self) -> FloatArray:
+        return np.sqrt(self._variance())
+
+    def _variance(self) -> FloatArray:
+        q, s1, s2 = self._acc
+        out: FloatArray = q * s2 / (s1 * s1) * self._p[0]
+        return out
+
+    def step(self, zu_dd: ArrayLike, zs_dd: ArrayLike) -> None:
+        """Take one sample for each estimator.
+
+        Parameters
+        ----------
+        zu_dd, zs_dd : array_like, shape (count,) or scalar when count == 1
+            Measured unsprung and sprung accelerations [m/s^2].
+        """
+        zu = as_sample(zu_dd, self.count, "zu_dd")
+        zs = as_sample(zs_dd, self.count, "zs_dd")
+        self._step(zu, zs)
+
+    def run(self, zu_dd: ArrayLike, zs_dd: ArrayLike) -> EstimateRun:
+        """Run over a series, continuing from the current state.
+
+        Parameters
+        ----------
+        zu_dd, zs_dd : array_like, shape (T,) or (T, count)
+            Measured unsprung and sprung accelerations [m/s^2].
+
+        Returns
+        -------
+        EstimateRun
+            Estimates after each sample, arrays (T, count); identical to stepping.
+        """
+        zu = as_series(zu_dd, self.count, "zu_dd")
+        zs = as_series(zs_dd, self.count, "zs_dd")
+        if zu.shape != zs.shape:
+            raise InputError(f"zu_dd has shape {zu.shape} but zs_dd has shape {zs.shape}")
+        t = zu.shape[0]
+        mass = np.empty((t, self.count))
+        damping = np.empty((t, self.count))
+        std = np.empty((t, self.count))
+        lo_m, hi_m = self.config.mass_range
+        lo_b, hi_b = self.config.damping_range
+        for k in range(t):
+            self._step(zu[k], zs[k])
+            mass[k] = self._theta[0]
+            damping[k] = self._theta[1]
+            std[k] = self._variance()
+        return EstimateRun(
+            mass=np.clip(mass, lo_m, hi_m, out=mass),
+            damping=np.clip(damping, lo_b, hi_b, out=damping),
+            mass_std=np.sqrt(std, out=std),
+        )
+
+    def _step(self, zu: FloatArray, zs: FloatArray) -> None:
+        a = zs - zu
+        first = self._seen == 0
+        a_prev = np.where(first, a, self._a_prev)
+        v_prev = self._v
+        v = v_prev + self._half_h * (a_prev + a)
+        x = self._x + self._half_h * (v_prev + v)
+        self._a_prev, self._v, self._x = a, v, x
+        # The same high-pass on all three signals at once: rows zs'', x', x.
+        f = np.stack((zs, v, x))
+        z = self._z
+        for i, (b0, b1, b2, a1, a2) in enumerate(self._sos):
+            y = b0 * f + z[i, 0]
+            z[i, 0] = b1 * f - a1 * y + z[i, 1]
+            z[i, 1] = b2 * f - a2 * y
+            f = y
+        self._seen += 1
+        active = self._seen > self._warm
+        if not active.any():
+            return
+        phi0, phi1 = f[0], f[1]
+        target = -self.config.spring_stiffness * f[2]
+        p00, p01, p11 = self._p
+        g0 = p00 * phi0 + p01 * phi1  # P phi
+        g1 = p01 * phi0 + p11 * phi1
+        den = self._lam + phi0 * g0 + phi1 * g1
+        err = target - (self._theta[0] * phi0 + self._theta[1] * phi1)
+        gain = err / den
+        theta = self._theta + np.stack((g0, g1)) * gain
+        inv_lam = 1.0 / self._lam
+        p = np.stack(
+            (p00 - g0 * g0 / den, p01 - g0 * g1 / den, p11 - g1 * g1 / den)
+        ) * inv_lam
+        # Anti-windup: scale P back when a diagonal entry exceeds its initial value.
+        over = np.maximum(p[0] / self._p0[0], p[2] / self._p0[1])
+        p /= np.maximum(over, 1.0)
+        # A-posteriori residual y - phi^T theta_new = err * lambda / den.
+        resid = err * self._lam / den
+        acc = self._acc * np.array([[self._lam], [self._lam], [self._lam2]])
+        acc[0] += resid * resid
+        acc[1:] += 1.0
+        self._theta = np.where(active, theta, self._theta)
+        self._p = np.where(active, p, self._p)
+        self._acc = np.where(active, acc, self._acc)
