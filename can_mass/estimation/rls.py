@@ -18,10 +18,12 @@ measured accelerations:
    makes ``v`` a ramp and ``x`` a parabola. Every signal of the regression (``zs''``, ``v``
    and ``x``) goes through the *same* Butterworth high-pass filter, so the filtered signals
    still satisfy the force balance exactly (a linear time-invariant filter commutes with the
-   linear relation). The filter must be at least 2nd order: its double zero at s = 0 turns
-   the ramp in ``v`` and the integrated ramp in ``x`` into transients that decay. Then
-   ``x_f = a / (s^2 + 2 zeta w_c s + w_c^2)`` for order 2: a band-pass pseudo-integrator.
-   It is designed with :func:`scipy.signal.butter` (bilinear transform, pre-warped) and run
+   linear relation). The filter's n-fold zero at s = 0 removes polynomial drift of degree
+   < n: order 2 removes an unknown initial velocity (a ramp in ``x``) but leaves a constant
+   ``bias / w_c^2`` in ``x_f`` for a constant accelerometer bias (a parabola in ``x``);
+   order 3, the default, removes that too (measured: a 0.1 m/s^2 offset on ``zs''`` costs
+   order 2 up to 3 % of mass error, order 3 nothing), at no cost on unbiased data. The filter
+   is designed with :func:`scipy.signal.butter` (bilinear transform, pre-warped) and run
    sample by sample as second-order sections in transposed direct form II.
 3. **RLS with exponential forgetting** on ``phi = [zs''_f, x'_f]``, ``y = -k_s x_f``.
    The covariance update is the standard ``P <- (P - K phi^T P) / lambda``; it is written
@@ -84,7 +86,9 @@ class RlsConfig:
         Cut-off of the Butterworth high-pass filter applied alike to ``zs''``, ``x'`` and
         ``x`` [Hz]. Must lie below the Nyquist frequency.
     highpass_order : int
-        Order of that filter, 2..8 (2 is the least that removes integration drift).
+        Order of that filter, 2..8. Order n removes drift that is a polynomial of degree < n
+        in time: 2 is the least that removes the unknown initial velocity, 3 also removes a
+        constant accelerometer bias.
     warmup : float
         Time after (re)start during which the filters settle and RLS does not update [s].
     initial_mass, initial_damping : float
@@ -105,7 +109,7 @@ class RlsConfig:
     sample_time: float = 0.005
     forgetting: float = 0.9998
     highpass_hz: float = 0.3
-    highpass_order: int = 2
+    highpass_order: int = 3
     warmup: float = 10.0
     initial_mass: float = 1008.0
     initial_damping: float = 7000.0
