@@ -188,11 +188,14 @@ class EkfEstimator:
         # Work arrays reused by every step: the stage Jacobian (only row 1 changes) and H.
         self._jac = np.zeros((n, 4, 4))
         self._jac[:, 0, 1] = 1.0
+        self._stage0 = np.zeros((n, 4, 5))
+        self._stage0[:, :, :4] = self._eye
         self._hx = np.empty((n, 4))
         self._x = np.empty((n, 4))
         self._cov = np.empty((n, 4, 4))
         self._u_prev = np.empty(n)
         self._seen = np.empty(n, dtype=np.int64)
+        self._fresh = True
         self.reset()
 
     def reset(self, mask: ArrayLike | None = None) -> None:
@@ -202,6 +205,7 @@ class EkfEstimator:
         self._cov[m] = self._p0
         self._u_prev[m] = 0.0
         self._seen[m] = 0
+        self._fresh = self._fresh or bool(m.any())
 
     @property
     def mass(self) -> FloatArray:
@@ -267,52 +271,48 @@ class EkfEstimator:
         Returns the predicted displacement and velocity (count,) and the Jacobian
         F = d z_k / d z_{k-1} (count, 4, 4) of the whole augmented state.
         """
-        h, c1, c2 = self._h, self._c1, self._c2
-        um = 0.5 * (u0 + u1)
-        x1, x2, p, q = x[:, 0], x[:, 1], x[:, 2], x[:, 3]
-        a21 = -c1 * p
-        c2p = c2 * p
-        c2q = c2 * q
-        a22 = -c2p * q
-        hh = 0.5 * h
-
-        # RK4 step of the augmented system z' = f(z) (first-order hold on zu'') together
-        # with its tangent: dk_i = J(y_i) dy_i with dy_1 = I, which is the exact Jacobian
-        # F = dz_k / dz_{k-1} of this RK4 map. Only row 1 of J(y) is non-zero besides
-        # J[0, 1] = 1: [a21, a22, d(x2')/dp, d(x2')/dq] with d/dp = -c1 y1 - c2 q y2 and
-        # d/dq = -c2 p y2.
+        h, c1 = self._h, self._c1
+        p, q = x[:, 2], x[:, 3]
+        c2p = self._c2 * p
+        c2q = self._c2 * q
+        # RK4 on the augmented state z = [x1, x2, p, q] together with its tangent
+        # (dk_i = J(y_i) dy_i, dy_1 = I), which is the exact Jacobian of this RK4 map.
+        # Both ride in one (count, 4, 5) array per stage: columns 0-3 the tangent, column 4
+        # the stage state [y1, y2, 0, 0]. Since J(y) = [A | dA y] with A acting on the
+        # (x1, x2) block, J(y) @ [y1, y2, 0, 0] = A y, so one batched matmul gives both
+        # the tangent and the stage derivative, less the input term. Only row 1 of J
+        # varies: [-c1 p, -c2 p q, -c1 y1 - c2 q y2, -c2 p y2] (J[0, 1] = 1).
         jac = self._jac
-        jac[:, 1, 0] = a21
-        jac[:, 1, 1] = a22
-
-        k1a, k1b = x2, a21 * x1 + a22 * x2 - u0
-        jac[:, 1, 2] = -c1 * x1 - c2q * x2
-        jac[:, 1, 3] = -c2p * x2
-        dk1 = jac.copy()
-        ya, yb = x1 + hh * k1a, x2 + hh * k1b
-        k2a, k2b = yb, a21 * ya + a22 * yb - um
-        jac[:, 1, 2] = -c1 * ya - c2q * yb
-        jac[:, 1, 3] = -c2p * yb
-        dk2 = jac @ (self._eye + hh * dk1)
-        za, zb = x1 + hh * k2a, x2 + hh * k2b
-        k3a, k3b = zb, a21 * za + a22 * zb - um
-        jac[:, 1, 2] = -c1 * za - c2q * zb
-        jac[:, 1, 3] = -c2p * zb
-        dk3 = jac @ (self._eye + hh * dk2)
-        wa, wb = x1 + h * k3a, x2 + h * k3b
-        k4a, k4b = wb, a21 * wa + a22 * wb - u1
-        jac[:, 1, 2] = -c1 * wa - c2q * wb
-        jac[:, 1, 3] = -c2p * wb
-        dk4 = jac @ (self._eye + h * dk3)
-        s6 = h / 6.0
-        big_f = self._eye + s6 * (dk1 + 2.0 * (dk2 + dk3) + dk4)
-        x1n = x1 + s6 * (k1a + 2.0 * (k2a + k3a) + k4a)
-        x2n = x2 + s6 * (k1b + 2.0 * (k2b + k3b) + k4b)
-        return x1n, x2n, big_f
+        jac[:, 1, 0] = -c1 * p
+        jac[:, 1, 1] = -c2p * q
+        base = self._stage0
+        base[:, 0, 4] = x[:, 0]
+        base[:, 1, 4] = x[:, 1]
+        hh = 0.5 * h
+        um = 0.5 * (u0 + u1)
+        jac[:, 1, 2] = -c1 * x[:, 0] - c2q * x[:, 1]
+        jac[:, 1, 3] = -c2p * x[:, 1]
+        k = jac @ base
+        k[:, 1, 4] -= u0
+        total = k.copy()
+        for frac, u, weight in ((hh, um, 2.0), (hh, um, 2.0), (h, u1, 1.0)):
+            stage = base + frac * k
+            y1, y2 = stage[:, 0, 4], stage[:, 1, 4]
+            jac[:, 1, 2] = -c1 * y1 - c2q * y2
+            jac[:, 1, 3] = -c2p * y2
+            k = jac @ stage
+            k[:, 1, 4] -= u
+            total += weight * k
+        out = base + (h / 6.0) * total
+        return out[:, 0, 4], out[:, 1, 4], out[:, :, :4]
 
     def _step(self, zu: FloatArray, zs: FloatArray) -> None:
         # The first sample has no predecessor: hold it over the (notional) step before it.
-        u0 = np.where(self._seen == 0, zu, self._u_prev)
+        if self._fresh:
+            u0 = np.where(self._seen == 0, zu, self._u_prev)
+            self._fresh = False
+        else:
+            u0 = self._u_prev
         x = self._x
         x1n, x2n, big_f = self._predict(x, u0, zu)
         c1 = self._c1

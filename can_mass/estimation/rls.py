@@ -198,6 +198,12 @@ class RlsEstimator:
         self._x = np.empty(n)
         self._z = np.empty((len(self._sos), 2, 3, n))  # filter states per section
         self._seen = np.empty(n, dtype=np.int64)
+        self._f = np.empty((3, n))
+        self._decay = np.array([[self._lam], [self._lam], [self._lam2]])
+        self._inv_lam = 1.0 / self._lam
+        self._inv_lam_p0 = (self._inv_lam / self._p0[0], self._inv_lam / self._p0[1])
+        self._fresh = True
+        self._settled = False
         self.reset()
 
     def reset(self, mask: ArrayLike | None = None) -> None:
@@ -216,6 +222,9 @@ class RlsEstimator:
         self._x[m] = 0.0
         self._z[..., m] = 0.0
         self._seen[m] = 0
+        if m.any():
+            self._fresh = True
+            self._settled = False
 
     @property
     def mass(self) -> FloatArray:
@@ -286,14 +295,21 @@ class RlsEstimator:
 
     def _step(self, zu: FloatArray, zs: FloatArray) -> None:
         a = zs - zu
-        first = self._seen == 0
-        a_prev = np.where(first, a, self._a_prev)
+        # Python-level flags skip the masked paths once no estimator is fresh or warming up.
+        if self._fresh:
+            a_prev = np.where(self._seen == 0, a, self._a_prev)
+            self._fresh = False
+        else:
+            a_prev = self._a_prev
         v_prev = self._v
         v = v_prev + self._half_h * (a_prev + a)
         x = self._x + self._half_h * (v_prev + v)
         self._a_prev, self._v, self._x = a, v, x
         # The same high-pass on all three signals at once: rows zs'', x', x.
-        f = np.stack((zs, v, x))
+        f = self._f
+        f[0] = zs
+        f[1] = v
+        f[2] = x
         z = self._z
         for i, (b0, b1, b2, a1, a2) in enumerate(self._sos):
             y = b0 * f + z[i, 0]
@@ -301,9 +317,14 @@ class RlsEstimator:
             z[i, 1] = b2 * f - a2 * y
             f = y
         self._seen += 1
-        active = self._seen > self._warm
-        if not active.any():
-            return
+        active: np.ndarray | None = None
+        if not self._settled:
+            active = self._seen > self._warm
+            if active.all():
+                self._settled = True
+                active = None
+            elif not active.any():
+                return
         phi0, phi1 = f[0], f[1]
         target = -self.config.spring_stiffness * f[2]
         p00, p01, p11 = self._p
@@ -312,19 +333,26 @@ class RlsEstimator:
         den = self._lam + phi0 * g0 + phi1 * g1
         err = target - (self._theta[0] * phi0 + self._theta[1] * phi1)
         gain = err / den
-        theta = self._theta + np.stack((g0, g1)) * gain
-        inv_lam = 1.0 / self._lam
-        p = np.stack(
-            (p00 - g0 * g0 / den, p01 - g0 * g1 / den, p11 - g1 * g1 / den)
-        ) * inv_lam
-        # Anti-windup: scale P back when a diagonal entry exceeds its initial value.
-        over = np.maximum(p[0] / self._p0[0], p[2] / self._p0[1])
-        p /= np.maximum(over, 1.0)
+        theta = np.empty_like(self._theta)
+        theta[0] = self._theta[0] + g0 * gain
+        theta[1] = self._theta[1] + g1 * gain
+        inv_den = 1.0 / den
+        p = np.empty_like(self._p)
+        p[0] = p00 - g0 * g0 * inv_den
+        p[1] = p01 - g0 * g1 * inv_den
+        p[2] = p11 - g1 * g1 * inv_den
+        # Anti-windup: scale P back when a diagonal entry exceeds its initial value; the
+        # 1 / lambda of the update is folded into the same factor.
+        over = np.maximum(p[0] * self._inv_lam_p0[0], p[2] * self._inv_lam_p0[1])
+        p *= self._inv_lam / np.maximum(over, 1.0)
         # A-posteriori residual y - phi^T theta_new = err * lambda / den.
-        resid = err * self._lam / den
-        acc = self._acc * np.array([[self._lam], [self._lam], [self._lam2]])
+        resid = err * self._lam * inv_den
+        acc = self._acc * self._decay
         acc[0] += resid * resid
         acc[1:] += 1.0
-        self._theta = np.where(active, theta, self._theta)
-        self._p = np.where(active, p, self._p)
-        self._acc = np.where(active, acc, self._acc)
+        if active is None:
+            self._theta, self._p, self._acc = theta, p, acc
+        else:
+            self._theta = np.where(active, theta, self._theta)
+            self._p = np.where(active, p, self._p)
+            self._acc = np.where(active, acc, self._acc)
