@@ -22,7 +22,8 @@ measured accelerations:
    < n: order 2 removes an unknown initial velocity (a ramp in ``x``) but leaves a constant
    ``bias / w_c^2`` in ``x_f`` for a constant accelerometer bias (a parabola in ``x``);
    order 3, the default, removes that too (measured: a 0.1 m/s^2 offset on ``zs''`` costs
-   order 2 up to 3 % of mass error, order 3 nothing), at no cost on unbiased data. The filter
+   order 2 between 0.3 % and 4 % of mass error, depending on the cut-off and the time,
+   order 3 under 0.05 %), at no measurable cost on unbiased data. The filter
    is designed with :func:`scipy.signal.butter` (bilinear transform, pre-warped) and run
    sample by sample as second-order sections in transposed direct form II.
 3. **RLS with exponential forgetting** on ``phi = [zs''_f, x'_f]``, ``y = -k_s x_f``.

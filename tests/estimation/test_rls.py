@@ -92,8 +92,8 @@ def test_third_order_highpass_removes_accelerometer_offset() -> None:
     for order in (2, 3):
         res = RlsEstimator(RlsConfig(highpass_order=order)).run(zu, zs_biased)
         errs[order] = np.abs(res.mass[window, 0] / MASS - 1.0).max()
-    # Order 2 leaves bias / w_c^2 in the filtered displacement (measured: ~2-3 % mass error),
-    # order 3 removes it (measured: 0.04 %).
+    # Order 2 leaves bias / w_c^2 in the filtered displacement (measured: 2.0 % worst mass
+    # error over 30-80 s), order 3 removes it (measured: 0.04 %).
     assert errs[3] < 0.002
     assert errs[2] > 0.01
 
