@@ -183,7 +183,7 @@ class QuarterCarBank:
             self.c_ext, self.c_cmp = params.c_ext, params.c_cmp
         m = np.asarray(masses, dtype=np.float64).reshape(-1)
         if not np.all(np.isfinite(m) & (m > 0)):
-            bad = m[~(np.isfinite(m) & (m > 0))][0]
+            bad = float(m[~(np.isfinite(m) & (m > 0))][0])
             raise ConfigError(f"sprung mass {bad!r} kg must be > 0")
         self.n = len(m)
         self.m0 = m.copy()
