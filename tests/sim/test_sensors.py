@@ -1,6 +1,7 @@
 """Accelerometer ADC: saturation and quantization to the ICD v1 wire format."""
 
 import numpy as np
+from scipy.signal import freqz
 
 from can_mass.sim.sensors import (
     RESOLUTION,
@@ -38,8 +39,6 @@ def test_saturation_at_the_wire_limits_and_at_a_lower_range():
 
 
 def test_antialias_filter_is_unit_gain_at_dc_and_minus_3db_at_cutoff():
-    from scipy.signal import freqz
-
     b, a = butter2_lowpass(30.0, 800.0)
     assert abs(np.sum(b) / np.sum(a) - 1.0) < 1e-12
     _, h = freqz(b, a, worN=[30.0], fs=800.0)

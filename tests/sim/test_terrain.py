@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.signal import welch
+from scipy.signal import lfilter, welch
 
 from can_mass.errors import ConfigError
 from can_mass.sim.terrain import (
@@ -67,8 +67,6 @@ def test_class_scales_the_amplitude_by_sqrt_of_gd0():
 
 
 def test_yule_walker_recovers_a_known_ar2():
-    from scipy.signal import lfilter
-
     rng = np.random.default_rng(11)
     x = lfilter([1.0], [1.0, -1.5, 0.7], rng.standard_normal(200_000) * 0.3)
     phi, sigma = yule_walker(x, 2)
