@@ -28,15 +28,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=300.0, help="scenario length [s]")
     parser.add_argument("--runs", type=int, default=10, help="seeds for simulate_many")
-    parser.add_argument("--stream-samples", type=int, default=2000,
-                        help="samples timed on the streaming path")
+    parser.add_argument(
+        "--stream-samples", type=int, default=2000, help="samples timed on the streaming path"
+    )
     args = parser.parse_args(argv)
 
     t0 = time.perf_counter()
     res = simulate(Scenario(duration=args.duration))
     single = time.perf_counter() - t0
-    print(f"simulate: {args.duration:g} s x 4 corners in {single:.2f} s wall "
-          f"({args.duration / single:.0f}x real time)")
+    print(
+        f"simulate: {args.duration:g} s x 4 corners in {single:.2f} s wall "
+        f"({args.duration / single:.0f}x real time)"
+    )
     s_s = res.zs_dd_true.std(axis=0)
     s_u = res.zu_dd_true.std(axis=0)
     print(f"  seed 0 noise-free std zs_dd per corner {np.round(s_s, 3)} (target 3.6 m/s^2)")
@@ -46,14 +49,20 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     many = simulate_many(scen)
     multi = time.perf_counter() - t0
-    print(f"simulate_many: {args.runs} runs x 4 corners x {args.duration:g} s in {multi:.2f} s "
-          f"wall ({multi / args.runs:.2f} s per run)")
+    print(
+        f"simulate_many: {args.runs} runs x 4 corners x {args.duration:g} s in {multi:.2f} s "
+        f"wall ({multi / args.runs:.2f} s per run)"
+    )
     zs = np.array([r.zs_dd_true.std(axis=0) for r in many])
     zu = np.array([r.zu_dd_true.std(axis=0) for r in many])
-    print(f"  std zs_dd over runs x corners: mean {zs.mean():.3f}, range "
-          f"[{zs.min():.3f}, {zs.max():.3f}] m/s^2")
-    print(f"  std zu_dd over runs x corners: mean {zu.mean():.3f}, range "
-          f"[{zu.min():.3f}, {zu.max():.3f}] m/s^2")
+    print(
+        f"  std zs_dd over runs x corners: mean {zs.mean():.3f}, range "
+        f"[{zs.min():.3f}, {zs.max():.3f}] m/s^2"
+    )
+    print(
+        f"  std zu_dd over runs x corners: mean {zu.mean():.3f}, range "
+        f"[{zu.min():.3f}, {zu.max():.3f}] m/s^2"
+    )
 
     t0 = time.perf_counter()
     stream = VehicleStream(Scenario(duration=args.duration))
@@ -63,8 +72,10 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(n):
         stream.step()
     per = (time.perf_counter() - t0) / n
-    print(f"VehicleStream: setup {setup:.2f} s, {per * 1e6:.0f} us per 5 ms sample "
-          f"({0.005 / per:.0f}x real time)")
+    print(
+        f"VehicleStream: setup {setup:.2f} s, {per * 1e6:.0f} us per 5 ms sample "
+        f"({0.005 / per:.0f}x real time)"
+    )
     return 0
 
 

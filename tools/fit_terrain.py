@@ -37,12 +37,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--order", type=int, default=8, help="AR order (default 8)")
     parser.add_argument("--ds", type=float, default=0.02, help="profile spacing [m]")
-    parser.add_argument("--cutoff", type=float, default=DEFAULT_CUTOFF,
-                        help="enveloping cut-off n_c [cycles/m]")
-    parser.add_argument("--envelope-order", type=int, default=2,
-                        help="Butterworth order of the enveloping low-pass")
-    parser.add_argument("--log2-samples", type=int, default=22,
-                        help="log2 of the synthesized profile length")
+    parser.add_argument(
+        "--cutoff", type=float, default=DEFAULT_CUTOFF, help="enveloping cut-off n_c [cycles/m]"
+    )
+    parser.add_argument(
+        "--envelope-order", type=int, default=2, help="Butterworth order of the enveloping low-pass"
+    )
+    parser.add_argument(
+        "--log2-samples", type=int, default=22, help="log2 of the synthesized profile length"
+    )
     parser.add_argument("--seed", type=int, default=2009, help="seed of the synthesized profile")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output JSON path")
     args = parser.parse_args(argv)

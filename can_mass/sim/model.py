@@ -91,8 +91,7 @@ class QuarterCarParams:
         return float(np.sqrt(self.ks / m) / (2.0 * np.pi))
 
 
-def damper_force(v: FloatArray, c_ext: FloatArray | float, c_cmp: FloatArray | float
-                 ) -> FloatArray:
+def damper_force(v: FloatArray, c_ext: FloatArray | float, c_cmp: FloatArray | float) -> FloatArray:
     """Damper force [N], positive resisting extension: ``c_ext v`` if ``v > 0`` else ``c_cmp v``.
 
     Parameters
@@ -118,9 +117,7 @@ def _branch_matrix(p: QuarterCarParams, ms: float, m0: float, c: float, h: float
             [p.ks / p.mu, -(p.ks + p.ku) / p.mu, c / p.mu, -(c + p.bu) / p.mu],
         ]
     )
-    b = np.array(
-        [[0.0, 0.0], [0.0, 0.0], [0.0, -(ms - m0) * G / ms], [p.ku / p.mu, 0.0]]
-    )
+    b = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, -(ms - m0) * G / ms], [p.ku / p.mu, 0.0]])
     bd = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [p.bu / p.mu, 0.0]])
     big = np.zeros((8, 8))
     big[:4, :4] = a

@@ -191,13 +191,17 @@ class Scenario:
             raise ConfigError(
                 f"Scenario.accel_range {self.accel_range!r} must be in (0, {WIRE_MAX}] m/s^2"
             )
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) or (
-            self.seed < 0
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, int | np.integer)
+            or (self.seed < 0)
         ):
             raise ConfigError(f"Scenario.seed {self.seed!r} must be an integer >= 0")
         _positive("wheelbase", self.wheelbase)
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or not (
-            1 <= self.substeps <= 64
+        if (
+            isinstance(self.substeps, bool)
+            or not isinstance(self.substeps, int)
+            or not (1 <= self.substeps <= 64)
         ):
             raise ConfigError(f"Scenario.substeps {self.substeps!r} must be an integer in [1, 64]")
         for ev in self.load_changes:
@@ -230,9 +234,7 @@ class Scenario:
         if not isinstance(ev, LoadChange):
             raise ConfigError(f"Scenario.load_changes item {ev!r} is not a LoadChange")
         if not (np.isfinite(ev.time_s) and 0 <= ev.time_s < self.duration):
-            raise ConfigError(
-                f"load change time {ev.time_s!r} s must be in [0, {self.duration}) s"
-            )
+            raise ConfigError(f"load change time {ev.time_s!r} s must be in [0, {self.duration}) s")
         if ev.corner is not None and ev.corner not in range(4):
             raise ConfigError(f"load change corner {ev.corner!r} must be 0..3 or None")
         if not (np.isfinite(ev.mass) and ev.mass > 0):

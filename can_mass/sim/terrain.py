@@ -38,9 +38,7 @@ FloatArray = NDArray[np.float64]
 N0 = 0.1
 
 #: ISO 8608 classes: geometric mean of Gd(n0) [m^3].
-ISO_CLASSES: dict[str, float] = {
-    c: 16e-6 * 4.0**i for i, c in enumerate("ABCDEFGH")
-}
+ISO_CLASSES: dict[str, float] = {c: 16e-6 * 4.0**i for i, c in enumerate("ABCDEFGH")}
 
 
 def class_gd0(terrain_class: str) -> float:
@@ -97,9 +95,7 @@ def ar_increment_psd(n: ArrayLike, phi: FloatArray, sigma_e: float, ds: float) -
 def ar_profile_psd(n: ArrayLike, phi: FloatArray, sigma_e: float, ds: float) -> FloatArray:
     """One-sided displacement PSD [m^3] of the integrated AR(p) profile (ARIMA(p,1,0))."""
     n = np.asarray(n, dtype=np.float64)
-    return np.asarray(
-        ar_increment_psd(n, phi, sigma_e, ds) / (4.0 * np.sin(np.pi * n * ds) ** 2)
-    )
+    return np.asarray(ar_increment_psd(n, phi, sigma_e, ds) / (4.0 * np.sin(np.pi * n * ds) ** 2))
 
 
 def yule_walker(x: FloatArray, order: int) -> tuple[FloatArray, float]:
@@ -180,9 +176,7 @@ class ArTerrainModel:
     def profile_psd(self, n: ArrayLike, gd0: float) -> FloatArray:
         """Model displacement PSD [m^3] at level ``gd0`` (an ISO class's Gd(n0))."""
         scale = gd0 / self.gd0_ref
-        return np.asarray(
-            scale * ar_profile_psd(n, np.asarray(self.phi), self.sigma_e, self.ds)
-        )
+        return np.asarray(scale * ar_profile_psd(n, np.asarray(self.phi), self.sigma_e, self.ds))
 
     def generate(
         self, rng: np.random.Generator, n_samples: int, gd0: float, burn_in: int = 4000
@@ -276,8 +270,9 @@ def fit_ar_model(
     target_u = np.zeros_like(n)
     n_pos = n[1:]
     target_u[1:] = (
-        4.0 * np.sin(np.pi * n_pos * ds) ** 2 * target_psd(n_pos, gd0_ref, envelope_cutoff,
-                                                          envelope_order)
+        4.0
+        * np.sin(np.pi * n_pos * ds) ** 2
+        * target_psd(n_pos, gd0_ref, envelope_cutoff, envelope_order)
     )
     # irfft: var(u) = (2 / N^2) sum_k E|X_k|^2 must equal sum_k S(n_k) df, and
     # E|X_k|^2 = 2 amp^2 for independent real and imaginary parts.

@@ -115,8 +115,9 @@ def _group_key(sc: Scenario) -> tuple[object, ...]:
 class _Engine:
     """Advance ``R`` scenarios that share the integration settings (see ``_group_key``)."""
 
-    def __init__(self, scenarios: Sequence[Scenario], terrain: ArTerrainModel | None = None
-                 ) -> None:
+    def __init__(
+        self, scenarios: Sequence[Scenario], terrain: ArTerrainModel | None = None
+    ) -> None:
         if not scenarios:
             raise ConfigError("no scenarios to simulate (need >= 1)")
         keys = {_group_key(sc) for sc in scenarios}
@@ -193,8 +194,7 @@ class _Engine:
                     )
                 )
         self.held: dict[int, FloatArray] = {}
-        self.bank = QuarterCarBank(first.params, masses, self.h, first.damper,
-                                   first.linear_damping)
+        self.bank = QuarterCarBank(first.params, masses, self.h, first.damper, first.linear_damping)
         self.bank.set_initial(self.zg[0])
         self.bu = first.params.bu
         self.aa: tuple[FloatArray, FloatArray] | None = None
@@ -223,8 +223,9 @@ class _Engine:
 
     def _raw_acc(self, k: int) -> FloatArray:
         bank = self.bank
-        zs, zu, _ = bank.accelerations(bank.w[:, :4], self.zg[k], self._zg_dot(k), bank.mass,
-                                       bank.m0)
+        zs, zu, _ = bank.accelerations(
+            bank.w[:, :4], self.zg[k], self._zg_dot(k), bank.mass, bank.m0
+        )
         return np.stack([zs, zu], axis=-1)
 
     def advance(self, count: int) -> dict[str, NDArray[Any]]:
@@ -257,8 +258,9 @@ class _Engine:
         self.index = i0 + count
         ks = np.arange(i0, i0 + count) * sub
         road = zg[ks]
-        zs_t, zu_t, force = bank.accelerations(states, road, self._zg_dot(ks), mass,
-                                               bank.m0[None, :])
+        zs_t, zu_t, force = bank.accelerations(
+            states, road, self._zg_dot(ks), mass, bank.m0[None, :]
+        )
         out = {
             "zs_dd_true": zs_t,
             "zu_dd_true": zu_t,

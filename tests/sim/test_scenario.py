@@ -123,8 +123,9 @@ def test_speed_and_distance_of_a_piecewise_linear_profile():
     np.testing.assert_allclose(sc.distance_at(t), [0.0, 12.5, 50.0, 100.0, 150.0, 250.0])
     # A profile starting later holds its first speed before it.
     late = Scenario(duration=10.0, speed_profile=((2.0, 4.0), (4.0, 0.0)))
-    np.testing.assert_allclose(late.distance_at(np.array([1.0, 2.0, 4.0, 9.0])),
-                               [4.0, 8.0, 12.0, 12.0])
+    np.testing.assert_allclose(
+        late.distance_at(np.array([1.0, 2.0, 4.0, 9.0])), [4.0, 8.0, 12.0, 12.0]
+    )
 
 
 def test_constant_speed_distance():

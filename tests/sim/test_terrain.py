@@ -88,14 +88,17 @@ def test_json_round_trip():
 
 def test_unstable_or_bad_models_are_refused():
     with pytest.raises(ConfigError, match=r"root of modulus 1.1"):
-        ArTerrainModel(phi=(1.1,), sigma_e=1.0, ds=0.02, gd0_ref=1e-6,
-                       envelope_cutoff=2.0, envelope_order=2)
+        ArTerrainModel(
+            phi=(1.1,), sigma_e=1.0, ds=0.02, gd0_ref=1e-6, envelope_cutoff=2.0, envelope_order=2
+        )
     with pytest.raises(ConfigError, match=r"terrain ds -0.02 m must be > 0"):
-        ArTerrainModel(phi=(0.5,), sigma_e=1.0, ds=-0.02, gd0_ref=1e-6,
-                       envelope_cutoff=2.0, envelope_order=2)
+        ArTerrainModel(
+            phi=(0.5,), sigma_e=1.0, ds=-0.02, gd0_ref=1e-6, envelope_cutoff=2.0, envelope_order=2
+        )
     with pytest.raises(ConfigError, match=r"terrain sigma_e 0.0 m must be > 0"):
-        ArTerrainModel(phi=(0.5,), sigma_e=0.0, ds=0.02, gd0_ref=1e-6,
-                       envelope_cutoff=2.0, envelope_order=2)
+        ArTerrainModel(
+            phi=(0.5,), sigma_e=0.0, ds=0.02, gd0_ref=1e-6, envelope_cutoff=2.0, envelope_order=2
+        )
 
 
 def test_fit_tool_regenerates_the_packaged_coefficients(tmp_path, capsys):

@@ -33,8 +33,16 @@ def test_result_shapes_and_sample_times(default_run):
     res = default_run
     t = 60_000
     np.testing.assert_array_equal(res.time, np.arange(t) * 0.005)
-    for name in ("zs_dd", "zu_dd", "zs_dd_true", "zu_dd_true", "mass", "damping_force",
-                 "rel_velocity", "road"):
+    for name in (
+        "zs_dd",
+        "zu_dd",
+        "zs_dd_true",
+        "zu_dd_true",
+        "mass",
+        "damping_force",
+        "rel_velocity",
+        "road",
+    ):
         arr = getattr(res, name)
         assert arr.shape == (t, len(CORNERS)) and arr.dtype == np.float64, name
     assert res.sensor_status.dtype == np.uint8 and res.sensor_status.shape == (t, 4)
@@ -69,8 +77,9 @@ def test_measured_signals_carry_the_stated_noise_on_the_wire_grid(default_run):
 
 def test_damping_force_is_the_table_one_damper(default_run):
     v = default_run.rel_velocity
-    np.testing.assert_allclose(default_run.damping_force, np.where(v > 0, 3428.0, 10571.0) * v,
-                               rtol=1e-14)
+    np.testing.assert_allclose(
+        default_run.damping_force, np.where(v > 0, 3428.0, 10571.0) * v, rtol=1e-14
+    )
     assert (v > 0).mean() > 0.3 and (v < 0).mean() > 0.3  # both branches are exercised
 
 
@@ -91,8 +100,7 @@ def test_rear_wheels_see_the_front_profile_delayed_by_wheelbase_over_speed():
     assert np.max(np.abs(res.road[200:, 2] - res.road[200:, 0])) > 1e-3
     # Once both axles are on the same road and at steady state, the rear responds
     # as the front did one second earlier.
-    np.testing.assert_allclose(res.zs_dd_true[2200:, 2], res.zs_dd_true[2000:-200, 0],
-                               atol=1e-6)
+    np.testing.assert_allclose(res.zs_dd_true[2200:, 2], res.zs_dd_true[2000:-200, 0], atol=1e-6)
 
 
 def test_rear_follows_the_front_track_in_distance_at_variable_speed():
@@ -149,10 +157,17 @@ def test_streaming_equals_batch_exactly(antialias_hz):
     samples = list(stream)
     assert stream.done and len(samples) == res.time.size
     assert [s.sample_index for s in samples[:3]] == [0, 1, 2]
-    for field, attr in (("zs_dd", "zs_dd"), ("zu_dd", "zu_dd"), ("zs_dd_true", "zs_dd_true"),
-                        ("zu_dd_true", "zu_dd_true"), ("mass", "mass"),
-                        ("damping_force", "damping_force"), ("road", "road"),
-                        ("status", "sensor_status"), ("present", "present")):
+    for field, attr in (
+        ("zs_dd", "zs_dd"),
+        ("zu_dd", "zu_dd"),
+        ("zs_dd_true", "zs_dd_true"),
+        ("zu_dd_true", "zu_dd_true"),
+        ("mass", "mass"),
+        ("damping_force", "damping_force"),
+        ("road", "road"),
+        ("status", "sensor_status"),
+        ("present", "present"),
+    ):
         got = np.array([getattr(s, field) for s in samples])
         np.testing.assert_array_equal(got, getattr(res, attr), err_msg=field)
     with pytest.raises(InputError, match=r"cannot advance 1 samples from sample 6000"):
@@ -185,8 +200,9 @@ def test_load_change_during_a_stop_changes_the_mass():
     np.testing.assert_array_equal(res.mass[after15][:, 2], 700.0)
     # The new load is a step of gravity force on the sprung mass.
     k = int(np.argmax(after12))
-    np.testing.assert_allclose(res.zs_dd_true[k] - res.zs_dd_true[k - 1],
-                               -297.0 * 9.80665 / 1100.0, atol=0.02)
+    np.testing.assert_allclose(
+        res.zs_dd_true[k] - res.zs_dd_true[k - 1], -297.0 * 9.80665 / 1100.0, atol=0.02
+    )
     # Settled by the end of the stop: the body rests again.
     stopped_late = (t > 19.0) & (t < 20.0)
     assert np.max(np.abs(res.zs_dd_true[stopped_late])) < 0.05
