@@ -164,3 +164,13 @@ def test_bank_validation():
     bank = QuarterCarBank(p, np.array([803.0]), H)
     with pytest.raises(ConfigError, match=r"sprung mass 0.0 kg must be > 0"):
         bank.set_mass(0, 0.0)
+
+
+def test_energy_balance_with_tire_damping():
+    p = QuarterCarParams(bu=300.0)
+    t, y = free_response(p, [[0.0, 0.03, 0.0, 0.0]], 3.0, H)
+    bank = QuarterCarBank(p, np.array([p.ms]), H)
+    e = bank.energy(y[:, 0, :], 0.0)
+    v = y[:, 0, 2] - y[:, 0, 3]
+    power = damper_force(v, p.c_ext, p.c_cmp) * v + p.bu * y[:, 0, 3] ** 2
+    assert e[0] - e[-1] == pytest.approx(simpson(power, x=t), abs=2e-5 * e[0])

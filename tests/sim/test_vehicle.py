@@ -13,6 +13,7 @@ from can_mass.sim import (
     WIRE_MAX,
     WIRE_MIN,
     LoadChange,
+    QuarterCarParams,
     Scenario,
     SensorFault,
     VehicleStream,
@@ -282,3 +283,13 @@ def test_integration_converges_with_substeps():
     for a, b in ((coarse.zs_dd_true, fine.zs_dd_true), (coarse.zu_dd_true, fine.zu_dd_true)):
         rms = np.sqrt(np.mean((a - b) ** 2, axis=0))
         assert np.all(rms < 0.01 * b.std(axis=0))
+
+
+def test_tire_damping_option_changes_only_the_vehicle_response():
+    base = simulate(Scenario(duration=20.0, seed=2, noise_std=0.0))
+    damped = simulate(
+        Scenario(duration=20.0, seed=2, noise_std=0.0, params=QuarterCarParams(bu=500.0))
+    )
+    assert np.isfinite(damped.zu_dd_true).all()
+    assert damped.zu_dd_true.std() != base.zu_dd_true.std()
+    np.testing.assert_array_equal(damped.road, base.road)
