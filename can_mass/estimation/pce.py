@@ -76,7 +76,10 @@ class PceConfig:
         Time constant [s] of the running statistics behind ``mass_std``.
     model_floor : float
         Relative 1-sigma floor of ``mass_std`` for what the linear model cannot see
-        (damper nonlinearity, sensor scale errors), as a fraction of the mass.
+        (damper nonlinearity, sensor scale errors), as a fraction of the mass. The
+        default 2 % was set on the default off-road scenario with the Table-I damper
+        (seeds 10-14, 20 corners, 20-300 s): the error then lies within 1 sigma 74 % of
+        the time and within 2 sigma 99 % (tests/estimation/test_pce_on_vehicle.py).
     converged_rel_std : float
         ``mass_std / mass`` at or below which an estimate counts as converged.
     """
@@ -89,7 +92,7 @@ class PceConfig:
     sample_time: float = 0.005
     hold: str = "foh"
     confidence_window: float = 10.0
-    model_floor: float = 0.01
+    model_floor: float = 0.02
     converged_rel_std: float = 0.05
     # Derived and cached; not part of the identity of a configuration.
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
