@@ -11,7 +11,7 @@ TS = 0.005
 
 @pytest.fixture(scope="module")
 def five_seeds():
-    """Default off-road scenario (Table-I piecewise damper, 0.54 m/s^2 noise), 5 seeds x 4 corners."""
+    """Default off-road scenario (Table-I damper, 0.54 m/s^2 noise), 5 seeds x 4 corners."""
     runs = simulate_many([Scenario(seed=s) for s in range(5)])
     zu = np.concatenate([r.zu_dd for r in runs], axis=1)
     zs = np.concatenate([r.zs_dd for r in runs], axis=1)
