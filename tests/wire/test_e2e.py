@@ -1,0 +1,87 @@
+"""CRC-8/SAE-J1850 table implementation against crccheck, and the counter arithmetic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from crccheck.crc import Crc8SaeJ1850
+
+from can_mass.wire.e2e import (
+    COUNTER_MAX,
+    COUNTER_MODULUS,
+    counter_gap,
+    crc8_sae_j1850,
+    crc_ok,
+    e2e_crc,
+    next_counter,
+)
+
+
+def test_known_answer_vectors():
+    assert crc8_sae_j1850(b"123456789") == 0x4B  # the catalogue check value
+    assert Crc8SaeJ1850.calc(b"123456789") == 0x4B
+    assert crc8_sae_j1850(b"") == 0x00  # init 0xFF xor out 0xFF
+    assert crc8_sae_j1850(b"\x00") == 0x3B
+    assert crc8_sae_j1850(b"\xff") == 0xFF  # table[0x00] = 0, then xorout
+
+
+@pytest.mark.parametrize("byte", range(256))
+def test_table_equals_crccheck_on_every_single_byte(byte):
+    assert crc8_sae_j1850(bytes([byte])) == Crc8SaeJ1850.calc(bytes([byte]))
+
+
+def test_table_equals_crccheck_on_random_vectors():
+    rng = np.random.default_rng(20091013)
+    for _ in range(2000):
+        data = rng.integers(0, 256, size=int(rng.integers(1, 20)), dtype=np.uint8).tobytes()
+        assert crc8_sae_j1850(data) == Crc8SaeJ1850.calc(data)
+
+
+def test_e2e_crc_covers_id_bytes_then_payload_1_to_7():
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        frame_id = int(rng.integers(0, 0x800))
+        payload = rng.integers(0, 256, size=8, dtype=np.uint8).tobytes()
+        expected = Crc8SaeJ1850.calc(bytes([frame_id & 0xFF, frame_id >> 8]) + payload[1:])
+        assert e2e_crc(frame_id, payload) == expected
+        # Byte 0 (the CRC itself) does not enter.
+        assert e2e_crc(frame_id, b"\x00" + payload[1:]) == expected
+
+
+def test_e2e_crc_of_short_payloads_matches_crccheck():
+    for length in range(1, 8):
+        payload = bytes(range(10, 10 + length))
+        expected = Crc8SaeJ1850.calc(bytes([0x10, 0x01]) + payload[1:])
+        assert e2e_crc(0x110, payload) == expected
+
+
+def test_the_id_enters_the_crc():
+    payload = bytes(8)
+    assert len({e2e_crc(fid, payload) for fid in (0x110, 0x111, 0x112, 0x113)}) == 4
+
+
+def test_crc_ok():
+    payload = bytearray(b"\x00\x03\x10\x00\x01\x02\x03\x04")
+    payload[0] = e2e_crc(0x300, payload)
+    assert crc_ok(0x300, payload)
+    assert not crc_ok(0x301, payload)
+    payload[5] ^= 0x01
+    assert not crc_ok(0x300, payload)
+    assert not crc_ok(0x300, b"")
+
+
+def test_counter_counts_0_to_14_and_wraps():
+    assert COUNTER_MODULUS == 15 and COUNTER_MAX == 14
+    seq = [0]
+    for _ in range(40):
+        seq.append(next_counter(seq[-1]))
+    assert max(seq) == 14 and 15 not in seq
+    assert next_counter(14) == 0
+
+
+@pytest.mark.parametrize(
+    ("previous", "current", "gap"),
+    [(3, 4, 0), (14, 0, 0), (3, 7, 3), (13, 1, 2), (5, 4, 13), (0, 14, 13)],
+)
+def test_counter_gap(previous, current, gap):
+    assert counter_gap(previous, current) == gap
