@@ -52,16 +52,19 @@ def read_log(path: str | Path) -> Iterator[can.Message]:
     return _frames(file)
 
 
+# What python-can's readers raise on a damaged or foreign file.
+_READ_FAULTS = (OSError, ValueError, EOFError, BLFParseError, StructError, ZlibError)
+
+
 def _frames(file: Path) -> Iterator[can.Message]:
     try:
         reader = can.LogReader(file)
-    except (OSError, ValueError) as err:
-        raise LogFileError(f"log file {file} cannot be opened: {err}") from err
+    except _READ_FAULTS as err:
+        raise LogFileError(f"log file {file} cannot be read: {err}") from err
     try:
         with reader:
             yield from reader
-    # What python-can's readers raise on a damaged or foreign file.
-    except (OSError, ValueError, EOFError, BLFParseError, StructError, ZlibError) as err:
+    except _READ_FAULTS as err:
         raise LogFileError(f"log file {file} cannot be read: {err}") from err
 
 
