@@ -85,3 +85,10 @@ def test_counter_counts_0_to_14_and_wraps():
 )
 def test_counter_gap(previous, current, gap):
     assert counter_gap(previous, current) == gap
+
+
+def test_the_icd_example_frame():
+    """docs/icd.md: 110#E0000500F60044FD carries CRC 0xE0 over 10 01 00 05 00 F6 00 44 FD."""
+    payload = bytes.fromhex("E0000500F60044FD")
+    assert e2e_crc(0x110, payload) == 0xE0
+    assert Crc8SaeJ1850.calc(bytes.fromhex("1001000500F60044FD")) == 0xE0
