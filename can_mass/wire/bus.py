@@ -330,6 +330,7 @@ class RemoteBusServer:
         if not 0 <= port <= 65535:
             raise BusError(f"remote bus port {port} outside [0, 65535]")
         self._requested_port = port
+        self._bound_port: int | None = None  # kept after stop() for messages
         if channel is None and interface == "virtual":
             channel = f"{DEFAULT_SERVER_CHANNEL}-{uuid.uuid4().hex[:8]}"
         self.interface = interface
@@ -352,7 +353,7 @@ class RemoteBusServer:
         if self._server is not None:
             port: int = self._server.server_port
             return port
-        return self._requested_port
+        return self._bound_port if self._bound_port is not None else self._requested_port
 
     @property
     def url(self) -> str:
@@ -395,6 +396,7 @@ class RemoteBusServer:
             )
             thread.start()
             self._server, self._thread = server, thread
+            self._bound_port = server.server_port
         log.info(
             "remote bus serving %s at %s", describe_bus(self.interface, self.channel), self.url
         )
