@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from can_mass.cli import main
-from can_mass.wire.bus import RemoteBusServer, close_bus, open_bus
+from can_mass.wire.bus import BUS_FAULTS, RemoteBusServer, close_bus, open_bus
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass
 
 REPO = Path(__file__).resolve().parents[2]
@@ -74,6 +74,21 @@ def test_stops_cleanly_with_a_client_still_connected():
     try:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=15) == 0
+    finally:
+        close_bus(bus)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_a_killed_server_is_a_bus_fault_for_its_clients():
+    proc, url = _start_server()
+    bus = open_bus("remote", url)
+    try:
+        proc.kill()  # SIGKILL: no close handshake at all
+        proc.wait(timeout=15)
+        with pytest.raises(BUS_FAULTS):
+            bus.recv(5.0)
     finally:
         close_bus(bus)
         if proc.poll() is None:

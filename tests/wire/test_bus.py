@@ -191,20 +191,21 @@ def test_a_port_in_use_is_a_bus_error():
 
 
 def test_a_dead_server_is_a_bus_fault_not_a_hang():
+    """The first recv after the server went away raises (WebsocketClosed or OSError,
+    neither a CanError); translate_bus_faults makes it a BusError; close never raises."""
     server = RemoteBusServer(port=0).start()
-    bus = open_bus("remote", server.url)
+    first = open_bus("remote", server.url)
+    second = open_bus("remote", server.url)
     try:
         server.stop()  # clients are disconnected
         with pytest.raises(BUS_FAULTS):
-            for _ in range(3):  # the first recv may still drain the close handshake
-                bus.recv(1.0)
-                bus.send(can.Message(arbitration_id=1, data=b"", is_extended_id=False))
-        with pytest.raises(BusError, match=r"CAN bus .* failed"), translate_bus_faults(bus):
-            for _ in range(3):
-                bus.send(can.Message(arbitration_id=1, data=b"", is_extended_id=False))
-                bus.recv(0.5)
+            first.recv(2.0)
+        failed = r"CAN bus .* on ws://127\.0\.0\.1:\d+/ failed: "
+        with pytest.raises(BusError, match=failed), translate_bus_faults(second):
+            second.recv(2.0)
     finally:
-        close_bus(bus)  # never raises, even now
+        close_bus(first)  # never raises, even now
+        close_bus(second)
 
 
 def test_two_processes_exchange_over_the_loopback_remote_bus(tmp_path):
