@@ -60,7 +60,11 @@ import can
 
 from can_mass.errors import WireError
 from can_mass.wire.dbc import (
+    DIAG_COUNTER_MODULUS,
+    DIAG_COUNTERS,
+    DIAG_PAGES,
     E2E_SIGNALS,
+    ESTIMATOR_DIAG_NAME,
     FRAME_LENGTH,
     MESSAGE_IDS,
     NOT_AVAILABLE_NAME,
@@ -68,7 +72,13 @@ from can_mass.wire.dbc import (
     SUSP_ACCEL_IDS,
     load_database,
 )
-from can_mass.wire.e2e import COUNTER_INVALID, COUNTER_MODULUS, CRC8_TABLE, e2e_crc, id_register
+from can_mass.wire.e2e import (
+    COUNTER_INVALID,
+    COUNTER_MODULUS,
+    crc_from_register,
+    e2e_crc,
+    id_register,
+)
 
 if TYPE_CHECKING:
     from cantools.database.can import Message, Signal
@@ -97,19 +107,6 @@ class FrameClass(enum.IntEnum):
 
     def __str__(self) -> str:
         return self.label
-
-
-def _crc_after_id(
-    register: int, data: bytes | bytearray, table: tuple[int, ...] = CRC8_TABLE
-) -> int:
-    """E2E CRC of an 8-byte payload given the register after the ID bytes (hot path)."""
-    c = table[register ^ data[1]]
-    c = table[c ^ data[2]]
-    c = table[c ^ data[3]]
-    c = table[c ^ data[4]]
-    c = table[c ^ data[5]]
-    c = table[c ^ data[6]]
-    return table[c ^ data[7]] ^ 0xFF
 
 
 # Module globals: a global lookup is cheaper than an enum attribute on the hot path.
@@ -477,7 +474,7 @@ class FrameChecker:
         counts = st.stats.counts
         if len(data) != FRAME_LENGTH:
             cls = _WRONG_DLC
-        elif data[0] != _crc_after_id(spec.crc_register, data):
+        elif data[0] != crc_from_register(spec.crc_register, data):
             cls = _CRC_ERROR
         elif data[1] & 0x0F == COUNTER_INVALID:
             cls = _OUT_OF_RANGE
@@ -607,6 +604,42 @@ class Encoder:
             data=payload,
         )
 
+    def encode_diag(self, counters: Mapping[str, int], timestamp: float = 0.0) -> list[can.Message]:
+        """The five EstimatorDiag frames (pages 0..4) of one 1000 ms cycle.
+
+        Parameters
+        ----------
+        counters
+            Every name of :data:`~can_mass.wire.dbc.DIAG_COUNTERS`, cumulative
+            since start (e.g. from :func:`diag_counters`); sent modulo 2^24.
+
+        Raises
+        ------
+        WireError
+            On a missing, unknown or negative counter.
+        """
+        missing = [n for n in DIAG_COUNTERS if n not in counters]
+        unknown = [n for n in counters if n not in DIAG_COUNTERS]
+        if missing or unknown:
+            raise WireError(
+                f'message "{ESTIMATOR_DIAG_NAME}": missing counters {missing}, unknown {unknown}'
+            )
+        for name in DIAG_COUNTERS:
+            if counters[name] < 0:
+                raise WireError(f'counter "{name}" value {counters[name]} is negative')
+        return [
+            self.encode(
+                ESTIMATOR_DIAG_NAME,
+                {
+                    "DiagPage": page,
+                    first: counters[first] % DIAG_COUNTER_MODULUS,
+                    second: counters[second] % DIAG_COUNTER_MODULUS,
+                },
+                timestamp,
+            )
+            for page, (first, second) in enumerate(DIAG_PAGES)
+        ]
+
     @staticmethod
     def _checked(msg: Message, sig_name: str, value: Any) -> Any:
         try:
@@ -651,6 +684,28 @@ class Encoder:
                 f'signal "{sig_name}" value {value} outside [{lo}, {hi}] in message "{msg.name}"'
             )
         return value
+
+
+def diag_counters(
+    stats: FrameStats, *, timeouts: int, rejected_cmds: int, overruns: int
+) -> dict[str, int]:
+    """EstimatorDiag counters from a checker's total :class:`FrameStats`.
+
+    ``timeouts``, ``rejected_cmds`` and ``overruns`` are the daemon's own counts
+    (the checker has no clock and does not know which frames are commands).
+    """
+    return {
+        "RxFrames": stats.received,
+        "LostFrames": stats.lost,
+        "CrcErrors": stats[FrameClass.CRC_ERROR],
+        "Timeouts": timeouts,
+        "RejectedCmds": rejected_cmds,
+        "Overruns": overruns,
+        "RepeatedFrames": stats[FrameClass.REPEATED],
+        "WrongDlc": stats[FrameClass.WRONG_DLC],
+        "OutOfRange": stats[FrameClass.OUT_OF_RANGE],
+        "StatusNotOk": stats[FrameClass.STATUS_NOT_OK],
+    }
 
 
 def decode_reference(frame_id: int, data: bytes | bytearray) -> dict[str, Value]:

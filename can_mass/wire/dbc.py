@@ -45,6 +45,12 @@ MESSAGE_IDS: dict[str, int] = {
     ESTIMATOR_DIAG_NAME: ESTIMATOR_DIAG_ID,
 }
 
+#: Corner index (FL 0 .. RR 3) of every SuspAccel_* and MassEst_* frame ID.
+CORNER_OF_ID: dict[int, int] = {
+    **{fid: i for i, fid in enumerate(SUSP_ACCEL_IDS)},
+    **{fid: i for i, fid in enumerate(MASS_EST_IDS)},
+}
+
 #: Every frame is 8 bytes (classic CAN).
 FRAME_LENGTH = 8
 #: Names of the two E2E signals present in every message.
@@ -67,6 +73,8 @@ DIAG_PAGES: tuple[tuple[str, str], ...] = (
     ("RepeatedFrames", "WrongDlc"),
     ("OutOfRange", "StatusNotOk"),
 )
+#: Every EstimatorDiag counter, page by page.
+DIAG_COUNTERS: tuple[str, ...] = tuple(name for page in DIAG_PAGES for name in page)
 #: EstimatorDiag counters are cumulative and wrap modulo this value (24 bits).
 DIAG_COUNTER_MODULUS = 1 << 24
 

@@ -97,6 +97,23 @@ def e2e_crc(frame_id: int, data: bytes | bytearray) -> int:
     return crc ^ _XOROUT
 
 
+def crc_from_register(
+    register: int, data: bytes | bytearray, table: tuple[int, ...] = CRC8_TABLE
+) -> int:
+    """E2E CRC of an 8-byte payload from the register :func:`id_register` gave for its ID.
+
+    The receive hot path: equal to ``e2e_crc(frame_id, data)`` for 8-byte payloads,
+    without the per-call ID lookup.
+    """
+    c = table[register ^ data[1]]
+    c = table[c ^ data[2]]
+    c = table[c ^ data[3]]
+    c = table[c ^ data[4]]
+    c = table[c ^ data[5]]
+    c = table[c ^ data[6]]
+    return table[c ^ data[7]] ^ _XOROUT
+
+
 def crc_ok(frame_id: int, data: bytes | bytearray) -> bool:
     """True when byte 0 of ``data`` is the E2E CRC of the frame (False for an empty frame)."""
     return len(data) > 0 and data[0] == e2e_crc(frame_id, data)

@@ -18,9 +18,12 @@ from can_mass.wire.codec import (
     FrameChecker,
     FrameClass,
     decode_reference,
+    diag_counters,
 )
 from can_mass.wire.dbc import (
+    CORNER_OF_ID,
     CORNERS,
+    DIAG_COUNTERS,
     MESSAGE_IDS,
     Command,
     EstStatus,
@@ -506,3 +509,45 @@ def test_frame_class_labels():
         "status_not_ok",
     ]
     assert str(FrameClass.CRC_ERROR) == "crc_error"
+
+
+# ---------------------------------------------------------------- diagnostics
+
+
+def test_diag_frames_carry_every_counter_modulo_2_24():
+    checker = FrameChecker()
+    enc = Encoder()
+    checker.check(_susp(enc))
+    bad = _susp(enc)
+    bad.data[3] ^= 1
+    checker.check(bad)
+    for _ in range(2):
+        _susp(enc)
+    checker.check(_susp(enc))
+    counters = diag_counters(checker.stats(), timeouts=3, rejected_cmds=2, overruns=(1 << 24) + 5)
+    assert counters["RxFrames"] == 3 and counters["CrcErrors"] == 1 and counters["LostFrames"] == 2
+    frames = Encoder().encode_diag(counters, timestamp=4.0)
+    assert [f.data[1] >> 4 for f in frames] == [0, 1, 2, 3, 4]
+    merged = {}
+    gateway = FrameChecker(ids=["EstimatorDiag"])
+    for frame in frames:
+        result = gateway.check(frame)
+        assert result.frame_class == FrameClass.OK
+        merged.update(result.values)
+    del merged["DiagPage"]
+    assert merged == {**counters, "Overruns": 5}
+
+
+def test_diag_counter_errors():
+    full = dict.fromkeys(DIAG_COUNTERS, 0)
+    with pytest.raises(WireError, match=r"missing counters \['Timeouts'\], unknown \[\]"):
+        Encoder().encode_diag({k: v for k, v in full.items() if k != "Timeouts"})
+    with pytest.raises(WireError, match=r"unknown \['Bogus'\]"):
+        Encoder().encode_diag({**full, "Bogus": 1})
+    with pytest.raises(WireError, match=r'counter "Overruns" value -1 is negative'):
+        Encoder().encode_diag({**full, "Overruns": -1})
+
+
+def test_corner_of_id():
+    assert [CORNER_OF_ID[0x110 + i] for i in range(4)] == [0, 1, 2, 3]
+    assert [CORNER_OF_ID[0x300 + i] for i in range(4)] == [0, 1, 2, 3]

@@ -11,8 +11,10 @@ from can_mass.wire.e2e import (
     COUNTER_MODULUS,
     counter_gap,
     crc8_sae_j1850,
+    crc_from_register,
     crc_ok,
     e2e_crc,
+    id_register,
     next_counter,
 )
 
@@ -92,3 +94,11 @@ def test_the_icd_example_frame():
     payload = bytes.fromhex("E0000500F60044FD")
     assert e2e_crc(0x110, payload) == 0xE0
     assert Crc8SaeJ1850.calc(bytes.fromhex("1001000500F60044FD")) == 0xE0
+
+
+def test_the_receive_path_crc_equals_e2e_crc():
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        frame_id = int(rng.integers(0, 0x800))
+        payload = rng.integers(0, 256, size=8, dtype=np.uint8).tobytes()
+        assert crc_from_register(id_register(frame_id), payload) == e2e_crc(frame_id, payload)
