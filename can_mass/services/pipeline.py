@@ -219,7 +219,7 @@ class EstimatorPipeline:
         out, self._pending = self._pending, []
         return out
 
-    def sensor_status(self, corner: int, sample_index: int, status: int) -> None:
+    def sensor_status(self, corner: int, sample_index: int | None, status: int) -> None:
         """A frame whose SensorStatus is not OK: no sample, but the corner's health.
 
         SATURATED makes the corner DEGRADED until it has re-settled; FAULT makes it FAULT
@@ -228,7 +228,7 @@ class EstimatorPipeline:
         if status in (SensorStatus.FAULT, SensorStatus.NOT_AVAILABLE):
             self._sensor_fault[corner] = True
         elif self._next is not None:
-            k = self._place(sample_index, store=False)
+            k = None if sample_index is None else self._place(sample_index, store=False)
             now = self._next if k is None else k
             self._degraded_until[corner] = max(self._degraded_until[corner], now + self._resettle)
 

@@ -1,0 +1,219 @@
+"""``can-mass estimate``: the estimator daemon.
+
+It receives the SuspAccel frames of the four corners, checks each one (E2E CRC and
+counter, length, range, sensor status), aligns them by SampleIndex, runs one batched
+PCE step per sample, and broadcasts MassEst_FL/FR/RL/RR and VehicleMass every 100 ms of
+sample time and EstimatorDiag every second. It obeys EstimatorCmd (RESET / HOLD /
+RESUME for a mask of corners).
+
+Its state (estimates, xi, the filter states, the counters) is saved atomically every
+few seconds and on SIGINT/SIGTERM, and restored at start when it matches the
+configuration, so a restart, even after ``kill -9``, keeps a converged mass. A state
+file that is corrupt or of another configuration is reported and moved aside.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+
+from can_mass.errors import BusError, ConfigError, StateFileError
+from can_mass.estimation import PceConfig
+from can_mass.wire.bus import BUS_FAULTS, add_bus_arguments, close_bus, open_bus_from_args
+from can_mass.wire.dbc import SAMPLE_PERIOD_S, signal_range
+
+from ._signals import graceful_stop
+from .node import EstimatorNode
+from .pipeline import PipelineConfig
+from .state import StateStore
+
+EXAMPLES = """\
+examples:
+  can-mass estimate --interface remote --channel ws://127.0.0.1:54701/
+  can-mass estimate -i socketcan -c vcan0 --state /var/lib/can-mass/state.json
+  can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --order 5
+  CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ can-mass estimate --no-state
+"""
+
+
+def default_state_path() -> Path:
+    base = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"), ".local", "state")
+    return Path(base) / "can-mass" / "estimator-state.json"
+
+
+def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
+    """Estimator options, shared by ``estimate`` and ``replay`` (same numbers from both)."""
+    cfg = PceConfig()
+    g = parser.add_argument_group("estimator (defaults: the paper's Section III.C)")
+    g.add_argument("--order", type=int, default=cfg.order, metavar="S",
+                   help=f"polynomial chaos order S (default {cfg.order})")
+    g.add_argument("--gains", type=float, nargs=2, default=list(cfg.gains),
+                   metavar=("GAMMA1", "GAMMA2"), help="MIT-rule gains (default 0.1 0.1)")
+    g.add_argument("--mass-range", type=float, nargs=2, default=list(cfg.mass_range),
+                   metavar=("LO", "HI"), help="prior sprung-mass range per corner [kg]")
+    g.add_argument("--damping-range", type=float, nargs=2, default=list(cfg.damping_range),
+                   metavar=("LO", "HI"), help="prior damping range [N*s/m]")
+    g.add_argument("--spring-stiffness", type=float, default=cfg.spring_stiffness,
+                   metavar="N_PER_M", help=f"suspension spring rate (default {cfg.spring_stiffness:g})")
+    g.add_argument("--hold", choices=("foh", "zoh"), default=cfg.hold,
+                   help="inter-sample hold of the discretization (default foh)")
+
+
+def pipeline_config_from_args(args: argparse.Namespace) -> PipelineConfig:
+    estimator = PceConfig(
+        order=args.order,
+        spring_stiffness=args.spring_stiffness,
+        mass_range=tuple(args.mass_range),
+        damping_range=tuple(args.damping_range),
+        gains=tuple(args.gains),
+        hold=args.hold,
+    )
+    # Every estimate must fit the wire: refuse a prior that could not be sent.
+    for signal_name, bound, what in (
+        ("SprungMass", estimator.mass_range[1], "mass range upper bound"),
+        ("Damping", estimator.damping_range[1], "damping range upper bound"),
+    ):
+        hi = signal_range("MassEst_FL", signal_name)[1]
+        if bound > hi:
+            raise ConfigError(f"{what} {bound:g} exceeds the wire's {signal_name} maximum {hi:g}")
+    return PipelineConfig(estimator=estimator)
+
+
+@dataclass
+class DaemonReport:
+    frames: int = 0
+    sent: int = 0
+    latencies_s: list[float] = field(default_factory=list)
+    resumed: bool = False
+
+
+class EstimatorDaemon:
+    """The live loop around an :class:`EstimatorNode`: bus, clock, persistence."""
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        node: EstimatorNode,
+        store: StateStore | None = None,
+        save_every_s: float = 5.0,
+    ) -> None:
+        self.bus = bus
+        self.node = node
+        self.store = store
+        self.save_every_s = save_every_s
+        self.report = DaemonReport()
+
+    def resume(self) -> str:
+        """Restore the saved state if there is a usable one; returns what happened."""
+        if self.store is None:
+            return "no state file"
+        try:
+            state = self.store.load()
+            if state is None:
+                return f"no saved state at {self.store.path}; starting fresh"
+            self.node.load_state_dict(state)
+        except StateFileError as err:
+            moved = self.store.set_aside()
+            return f"warning: {err}; moved it to {moved}; starting fresh"
+        self.report.resumed = True
+        k = self.node.pipeline.counters.samples
+        return f"resumed from {self.store.path} ({k} samples processed before)"
+
+    def save(self) -> None:
+        if self.store is not None:
+            self.store.save(self.node.state_dict())
+
+    def run(self, stop: object, duration_s: float | None = None) -> DaemonReport:
+        """Serve until ``stop`` is set (or ``duration_s`` passes); saves state at the end."""
+        is_set = getattr(stop, "is_set", lambda: False)
+        node, bus, report = self.node, self.bus, self.report
+        start = last_save = time.monotonic()
+        try:
+            while not is_set():
+                msg = bus.recv(timeout=0.01)
+                now = time.monotonic()
+                out: list[can.Message] = []
+                if msg is not None:
+                    report.frames += 1
+                    out = node.receive(msg, now)
+                out.extend(node.tick(now))
+                for frame in out:
+                    bus.send(frame)
+                report.sent += len(out)
+                done = time.monotonic()
+                if msg is not None:
+                    if out:
+                        # From the frame that completed the sample to the estimate sent.
+                        report.latencies_s.append(done - now)
+                    if done - now > SAMPLE_PERIOD_S:
+                        node.overruns += 1
+                if done - last_save >= self.save_every_s:
+                    self.save()
+                    last_save = done
+                if duration_s is not None and done - start >= duration_s:
+                    break
+        except BUS_FAULTS as err:
+            raise BusError(f"bus fault: {err}") from err
+        finally:
+            self.save()
+        return report
+
+
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = subparsers.add_parser(
+        "estimate",
+        help="run the estimator daemon (SuspAccel in, MassEst/VehicleMass/EstimatorDiag out)",
+        description=__doc__,
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_estimator_arguments(p)
+    g = p.add_argument_group("state")
+    g.add_argument("--state", metavar="FILE", default=None,
+                   help=f"state file (default {default_state_path()})")
+    g.add_argument("--no-state", action="store_true", help="neither load nor save a state")
+    g.add_argument("--save-every", type=float, default=5.0, metavar="S",
+                   help="seconds between state saves (default 5)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after S seconds of wall time (default: run until signalled)")
+    add_bus_arguments(p)
+    p.set_defaults(func=run)
+
+
+def _latency_line(latencies: list[float]) -> str:
+    if not latencies:
+        return "no estimate frames sent"
+    ms = sorted(x * 1e3 for x in latencies)
+    p99 = ms[min(len(ms) - 1, int(0.99 * len(ms)))]
+    return (f"latency from last sensor frame to estimate frames: median "
+            f"{statistics.median(ms):.2f} ms, p99 {p99:.2f} ms, max {ms[-1]:.2f} ms")
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.save_every > 0:
+        raise ConfigError(f"save interval {args.save_every} s must be > 0")
+    config = pipeline_config_from_args(args)
+    node = EstimatorNode(config)
+    store = None if args.no_state else StateStore(args.state or default_state_path())
+    bus = open_bus_from_args(args)
+    daemon = EstimatorDaemon(bus, node, store, args.save_every)
+    print(f"can-mass estimate: {daemon.resume()}", file=sys.stderr)
+    try:
+        with graceful_stop() as stop:
+            report = daemon.run(stop, args.duration)
+    finally:
+        close_bus(bus)
+    counts = node.diag_counters()
+    print(f"can-mass estimate: {report.frames} frames received, {report.sent} sent; "
+          + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr)
+    print(f"can-mass estimate: {_latency_line(report.latencies_s)}", file=sys.stderr)
+    if store is not None:
+        print(f"can-mass estimate: state saved to {store.path}", file=sys.stderr)
+    return 0

@@ -1,0 +1,234 @@
+"""The estimator node: CAN frames in, CAN frames out, for the daemon and for replay alike.
+
+    can.Message -> FrameChecker (E2E, counter, DLC, range, status)
+                -> EstimatorPipeline (align, bridge, PCE step, status)
+                -> Encoder -> MassEst_* + VehicleMass (every 100 ms of sample time)
+                              EstimatorDiag (every 1 s of sample time)
+
+The node has no bus and no clock of its own: the caller hands it each frame with the
+time it arrived (``now``, seconds on any monotonic clock) and calls :meth:`tick` now
+and then. ``now`` only decides what happens while the sensors are silent; estimates
+depend on the frames alone, so the live daemon and ``can-mass replay`` give identical
+numbers for the same frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import can
+
+from can_mass.errors import StateFileError
+from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, diag_counters
+from can_mass.wire.dbc import (
+    CORNERS,
+    ESTIMATOR_CMD_ID,
+    ESTIMATOR_CMD_NAME,
+    SUSP_ACCEL_IDS,
+    VEHICLE_MASS_NAME,
+)
+
+from .pipeline import EstimateBatch, EstimatorPipeline, PipelineConfig
+
+MASS_EST_NAMES = tuple(f"MassEst_{c}" for c in CORNERS)
+SUSP_ACCEL_NAMES = tuple(f"SuspAccel_{c}" for c in CORNERS)
+#: Sensor silence [s] after which the node re-publishes its estimates as stale.
+IDLE_AFTER_S = 0.1
+#: Estimate batches between EstimatorDiag cycles (10 x 100 ms = 1 s).
+DIAG_EVERY = 10
+
+
+@dataclass(frozen=True)
+class Published:
+    """One estimate batch and the frames that carry it."""
+
+    batch: EstimateBatch
+    frames: tuple[can.Message, ...]
+
+
+class EstimatorNode:
+    """Frames in, frames out. See the module docstring.
+
+    Parameters
+    ----------
+    config : PipelineConfig, optional
+    """
+
+    def __init__(self, config: PipelineConfig | None = None) -> None:
+        self.pipeline = EstimatorPipeline(config)
+        self.checker = FrameChecker(ids=(*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
+        self.encoder = Encoder()
+        self._corner_of = {fid: i for i, fid in enumerate(SUSP_ACCEL_IDS)}
+        self.overruns = 0
+        self.published: list[Published] = []  # drained by the caller
+        self._last_sensor_at: float | None = None
+        self._last_idle_at: float | None = None
+        self._last_idle_diag_at: float | None = None
+        self._batches = 0
+
+    # ------------------------------------------------------------------ input
+    def receive(self, msg: can.Message, now: float) -> list[can.Message]:
+        """Check one received frame and act on it; returns the frames to send."""
+        res = self.checker.check(msg)
+        corner = self._corner_of.get(res.frame_id)
+        if corner is not None:
+            values = res.values
+            if values is not None:
+                self._last_sensor_at = now
+                self._last_idle_at = None
+                batches = self.pipeline.push(
+                    corner,
+                    int(values["SampleIndex"]),  # type: ignore[arg-type]
+                    float(values["UnsprungAccel"]),  # type: ignore[arg-type]
+                    float(values["SprungAccel"]),  # type: ignore[arg-type]
+                )
+                return self._publish(batches, now) if batches else []
+            if res.frame_class == FrameClass.STATUS_NOT_OK and res.status is not None:
+                self._last_sensor_at = now
+                self.pipeline.sensor_status(corner, None, res.status)
+            return []
+        if res.frame_id == ESTIMATOR_CMD_ID and res.values is not None:
+            self.pipeline.command(
+                int(res.values["Command"]),  # type: ignore[arg-type]
+                int(res.values["CornerMask"]),  # type: ignore[arg-type]
+            )
+        return []
+
+    def tick(self, now: float) -> list[can.Message]:
+        """Publish stale-marked estimates while the sensors are silent (every 100 ms)."""
+        last = self._last_sensor_at
+        if last is None or now - last < IDLE_AFTER_S:
+            return []
+        if self._last_idle_at is not None and now - self._last_idle_at < IDLE_AFTER_S:
+            return []
+        self._last_idle_at = now
+        batch = self.pipeline.idle(now - last)
+        if batch is None:
+            return []
+        frames = self._estimate_frames(batch, now)
+        if self._last_idle_diag_at is None or now - self._last_idle_diag_at >= 1.0:
+            self._last_idle_diag_at = now
+            frames.extend(self.diag_frames(now))
+        self.published.append(Published(batch, tuple(frames)))
+        return frames
+
+    # ------------------------------------------------------------------ output
+    def _publish(self, batches: list[EstimateBatch], now: float) -> list[can.Message]:
+        out: list[can.Message] = []
+        for batch in batches:
+            frames = self._estimate_frames(batch, now)
+            self._batches += 1
+            if self._batches % DIAG_EVERY == 0:
+                frames.extend(self.diag_frames(now))
+            self.published.append(Published(batch, tuple(frames)))
+            out.extend(frames)
+        return out
+
+    def _estimate_frames(self, batch: EstimateBatch, now: float) -> list[can.Message]:
+        enc = self.encoder
+        frames = [
+            enc.encode(
+                MASS_EST_NAMES[ce.corner],
+                {
+                    "EstStatus": int(ce.status),
+                    "SprungMass": ce.mass,
+                    "Damping": ce.damping,
+                    "MassStd": ce.mass_std,
+                },
+                timestamp=now,
+            )
+            for ce in batch.corners
+        ]
+        v = batch.vehicle
+        frames.append(
+            enc.encode(
+                VEHICLE_MASS_NAME,
+                {
+                    "EstStatus": int(v.status),
+                    "TotalMass": v.total_mass,
+                    "TotalMassStd": v.total_std,
+                    "CornerMask": v.corner_mask,
+                },
+                timestamp=now,
+            )
+        )
+        return frames
+
+    def diag_counters(self) -> dict[str, int]:
+        """The EstimatorDiag counters, cumulative since the first start."""
+        cmd = self.checker.stats(ESTIMATOR_CMD_ID)
+        return diag_counters(
+            self.checker.total,
+            timeouts=self.pipeline.counters.timeouts,
+            rejected_cmds=cmd.rejected + self.pipeline.counters.rejected_commands,
+            overruns=self.overruns,
+        )
+
+    def diag_frames(self, now: float) -> list[can.Message]:
+        return self.encoder.encode_diag(self.diag_counters(), timestamp=now)
+
+    def take_published(self) -> list[Published]:
+        out, self.published = self.published, []
+        return out
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict[str, Any]:
+        """The pipeline's state and the frame counters (for EstimatorDiag)."""
+        total = self.checker.total
+        cmd = self.checker.stats(ESTIMATOR_CMD_ID)
+        return {
+            "kind": "EstimatorNode",
+            "version": 1,
+            "pipeline": self.pipeline.state_dict(),
+            "frame_counts": list(total.counts),
+            "frames_lost": total.lost,
+            "cmd_counts": list(cmd.counts),
+            "overruns": self.overruns,
+            "batches": self._batches,
+            "counters": {
+                name: self.encoder.next_counter(name)
+                for name in (*MASS_EST_NAMES, VEHICLE_MASS_NAME, "EstimatorDiag")
+            },
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Resume from :meth:`state_dict`; StateFileError if it does not fit."""
+        if not isinstance(state, dict) or state.get("kind") != "EstimatorNode":
+            raise StateFileError("state file does not hold an estimator daemon state")
+        pipeline = EstimatorPipeline(self.pipeline.config)
+        pipeline.load_state_dict(state.get("pipeline"))  # type: ignore[arg-type]
+        try:
+            counts = [int(c) for c in state["frame_counts"]]
+            cmd_counts = [int(c) for c in state["cmd_counts"]]
+            if len(counts) != len(FrameClass) or len(cmd_counts) != len(FrameClass):
+                raise StateFileError(
+                    f"state has {len(counts)} frame classes, expected {len(FrameClass)}"
+                )
+            lost = int(state["frames_lost"])
+            overruns = int(state["overruns"])
+            batches = int(state["batches"])
+            counters = {str(k): int(v) for k, v in state["counters"].items()}
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
+            raise StateFileError(f"state is malformed: {err}") from err
+        known = (*MASS_EST_NAMES, VEHICLE_MASS_NAME, "EstimatorDiag")
+        for name, value in counters.items():
+            if name not in known or not 0 <= value <= 14:
+                raise StateFileError(f"state counter {name!r} = {value} is not valid")
+        for name, value in counters.items():
+            self.encoder.set_counter(name, value)
+        self.pipeline = pipeline
+        self.checker.total.counts[:] = counts
+        self.checker.total.lost = lost
+        self.checker.stats(ESTIMATOR_CMD_ID).counts[:] = cmd_counts
+        self.overruns = overruns
+        self._batches = batches
+
+
+__all__ = [
+    "ESTIMATOR_CMD_NAME",
+    "MASS_EST_NAMES",
+    "SUSP_ACCEL_NAMES",
+    "EstimatorNode",
+    "Published",
+]
