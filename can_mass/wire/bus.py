@@ -126,7 +126,10 @@ def resolve_bus_config(
                 "virtual), set CAN_INTERFACE, or write a python-can config file"
             ) from err
         where = describe_bus(given.get("interface"), given.get("channel"))
-        raise BusError(f"cannot configure CAN bus ({where}): {_one_line(err)}") from err
+        hint = ""
+        if given.get("interface") == "remote":  # the interface comes with python-can-remote
+            hint = " (install python-can-remote: pip install 'can-mass[remote]')"
+        raise BusError(f"cannot configure CAN bus ({where}): {_one_line(err)}{hint}") from err
     if config["interface"] == "remote" and config.get("channel") is None:
         config["channel"] = DEFAULT_REMOTE_URL
     return config

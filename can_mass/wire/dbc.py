@@ -179,6 +179,19 @@ def message(name: str) -> Message:
         ) from None
 
 
+def cycle_time_s(name: str) -> float | None:
+    """The message's GenMsgCycleTime in seconds; None for an event message (EstimatorCmd).
+
+    Raises
+    ------
+    WireError
+        If the DBC has no message of that name.
+    """
+    # cantools maps GenMsgCycleTime 0 to cycle_time None, as wanted for events.
+    ms = message(name).cycle_time
+    return ms / 1000.0 if ms else None
+
+
 def signal_range(name: str, signal: str) -> tuple[float, float]:
     """Physical ``[minimum, maximum]`` of a signal as the DBC states it (encoder bounds).
 

@@ -65,12 +65,8 @@ def message_values(draw, name):
         if sig.name in ("CRC", "Counter"):
             continue
         if sig.is_multiplexer:
-            page = draw(
-                st.sampled_from(
-                    sorted(msg.get_signal_by_name(sig.name).conversion.choices or {})
-                    or list(range(5))
-                )
-            )
+            pages = sorted({p for other in msg.signals for p in other.multiplexer_ids or ()})
+            page = draw(st.sampled_from(pages))
             values[sig.name] = page
     for sig in msg.signals:
         if sig.name in ("CRC", "Counter") or sig.is_multiplexer:

@@ -212,6 +212,13 @@ def test_message_and_signal_lookups():
         dbc.signal_range("MassEst_FL", "Nope")
 
 
+def test_cycle_times_in_seconds():
+    assert dbc.cycle_time_s("SuspAccel_RL") == 0.005
+    assert dbc.cycle_time_s("MassEst_FL") == 0.1
+    assert dbc.cycle_time_s("EstimatorDiag") == 1.0
+    assert dbc.cycle_time_s("EstimatorCmd") is None
+
+
 def test_corner_masks():
     assert corner_mask("FL") == 1
     assert corner_mask(("FR", "RR")) == 0b1010
