@@ -517,10 +517,6 @@ class FrameChecker:
         return CheckResult(cls, frame_id, spec.name, None)
 
 
-def _choice_text(sig: Signal) -> str:
-    return ", ".join(f"{v}={k}" for k, v in sorted((sig.choices or {}).items()))
-
-
 class Encoder:
     """Encode ICD v1 messages by name with E2E protection (the send side).
 
@@ -531,6 +527,7 @@ class Encoder:
     def __init__(self) -> None:
         self._db = load_database()
         self._counters: dict[int, int] = {}
+        self._rules: dict[tuple[int, str], _SignalRule] = {}
 
     def next_counter(self, name: str) -> int:
         """The Counter the next frame of ``name`` will carry."""
@@ -640,48 +637,84 @@ class Encoder:
             for page, (first, second) in enumerate(DIAG_PAGES)
         ]
 
-    @staticmethod
-    def _checked(msg: Message, sig_name: str, value: Any) -> Any:
+    def _checked(self, msg: Message, sig_name: str, value: Any) -> Any:
+        rule = self._rules.get((msg.frame_id, sig_name))
+        if rule is None:
+            rule = self._rules[(msg.frame_id, sig_name)] = _SignalRule.of(msg, sig_name)
+        return rule.check(value)
+
+
+class _SignalRule(NamedTuple):
+    """What the encoder accepts for one signal, compiled once from the DBC."""
+
+    signal: str
+    message: str
+    choices: frozenset[int] | None  # enum signals: the raw values of the value table
+    choice_names: frozenset[str]
+    choice_text: str
+    not_available: bool
+    lo: float
+    hi: float
+    tol: float
+
+    @classmethod
+    def of(cls, msg: Message, sig_name: str) -> _SignalRule:
         try:
             sig = msg.get_signal_by_name(sig_name)
         except KeyError:
             raise WireError(f'signal "{sig_name}" is not in message "{msg.name}"') from None
         choices = {int(k): str(v) for k, v in (sig.choices or {}).items()}
         not_available = choices.get(NOT_AVAILABLE_RAW) == NOT_AVAILABLE_NAME and sig.length == 16
+        is_enum = bool(choices) and not not_available
+        return cls(
+            signal=sig_name,
+            message=msg.name,
+            choices=frozenset(choices) if is_enum else None,
+            choice_names=frozenset(choices.values()) if is_enum else frozenset(),
+            choice_text=", ".join(f"{v}={k}" for k, v in sorted(choices.items())),
+            not_available=not_available,
+            lo=-math.inf if sig.minimum is None else float(sig.minimum),
+            hi=math.inf if sig.maximum is None else float(sig.maximum),
+            # cantools' own tolerance: a millionth of a step
+            tol=abs(float(sig.scale)) * 1e-6,
+        )
+
+    def check(self, value: Any) -> Any:
+        """The value to hand to cantools, or WireError naming signal, value, bounds, message."""
         if value is None:
-            if not_available:
+            if self.not_available:
                 return NOT_AVAILABLE_NAME
             raise WireError(
-                f'signal "{sig_name}" of message "{msg.name}" has no "not available" value'
+                f'signal "{self.signal}" of message "{self.message}" has no "not available" value'
             )
-        if choices and not not_available:
+        if self.choices is not None:
             if isinstance(value, str):
-                if value not in choices.values():
+                if value not in self.choice_names:
                     raise WireError(
-                        f'signal "{sig_name}" value "{value}" is not one of '
-                        f'{_choice_text(sig)} in message "{msg.name}"'
+                        f'signal "{self.signal}" value "{value}" is not one of '
+                        f'{self.choice_text} in message "{self.message}"'
                     )
                 return value
             if (
                 isinstance(value, bool)
+                or not isinstance(value, (int, float))
                 or not float(value).is_integer()
-                or int(value) not in choices
+                or int(value) not in self.choices
             ):
                 raise WireError(
-                    f'signal "{sig_name}" value {value} is not one of '
-                    f'{_choice_text(sig)} in message "{msg.name}"'
+                    f'signal "{self.signal}" value {value} is not one of '
+                    f'{self.choice_text} in message "{self.message}"'
                 )
             return int(value)
         if isinstance(value, str) or not isinstance(value, (int, float)):
             raise WireError(
-                f'signal "{sig_name}" value {value!r} is not a number in message "{msg.name}"'
+                f'signal "{self.signal}" value {value!r} is not a number '
+                f'in message "{self.message}"'
             )
-        tol = abs(float(sig.scale)) * 1e-6
-        lo = -math.inf if sig.minimum is None else float(sig.minimum)
-        hi = math.inf if sig.maximum is None else float(sig.maximum)
-        if not lo - tol <= value <= hi + tol:  # also rejects NaN
+        if not self.lo - self.tol <= value <= self.hi + self.tol:  # also rejects NaN
             raise WireError(
-                f'signal "{sig_name}" value {value} outside [{lo}, {hi}] in message "{msg.name}"'
+                f'signal "{self.signal}" value {value} outside [{self.lo}, {self.hi}] '
+                f'in message "{self.message}"'
             )
         return value
 

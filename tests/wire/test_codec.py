@@ -105,7 +105,9 @@ def _susp(encoder, corner="FL", status=SensorStatus.OK, index=0, *, sprung=0.5, 
 
 
 @pytest.mark.parametrize("name", ALL_NAMES)
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(data=st.data())
 def test_encode_then_decode_round_trips_for_every_message(name, data):
     values = data.draw(message_values(name))
@@ -134,7 +136,7 @@ def test_encode_then_decode_round_trips_for_every_message(name, data):
 
 
 @pytest.mark.parametrize("name", ALL_NAMES)
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=150, deadline=None, derandomize=True)
 @given(payload=st.binary(min_size=8, max_size=8), counter=st.integers(0, 14))
 def test_fast_decoder_equals_cantools_on_any_payload(name, payload, counter):
     """The generated decoders agree with cantools wherever they accept a frame, and
@@ -413,7 +415,7 @@ def any_frame(draw):
     )
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=500, deadline=None, derandomize=True)
 @given(frames=st.lists(any_frame(), min_size=1, max_size=30))
 def test_the_checker_never_raises_and_counts_every_frame(frames):
     checker = FrameChecker()
