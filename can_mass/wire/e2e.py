@@ -6,11 +6,11 @@ nibble of byte 1). The CRC is CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout
 as two bytes little-endian (``ID & 0xFF``, ``ID >> 8``) followed by payload bytes
 1..7.
 
-Why a table and not crccheck: ``crccheck.crc.Crc8SaeJ1850.calc`` costs about
-5 us per frame here (tools/bench_wire.py), which alone would eat 40 % of the
-12.5 us per-frame budget of a 100x replay (80 000 frames/s). The 256-entry
-table below costs a few tenths of a microsecond and is tested against crccheck
-on every single-byte input and on random vectors (tests/wire/test_e2e.py).
+Why a table and not crccheck: ``crccheck.crc.Crc8SaeJ1850.calc`` costs 5.0 us
+per frame here (tools/bench_wire.py), 40 % of the 12.5 us per-frame budget of
+a 100x replay (80 000 frames/s). The 256-entry table below costs 0.26 us and is
+tested against crccheck on every single-byte input and on random vectors
+(tests/wire/test_e2e.py).
 """
 
 from __future__ import annotations
