@@ -153,15 +153,22 @@ class PceConfig:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _scalar(value: ArrayLike, name: str) -> float:
-    """One finite sample for a single estimator, as a Python float."""
-    if type(value) is float:
-        v = value
+#: Up to this many estimators, the per-estimator algebra runs in Python floats.
+SMALL_BATCH = 8
+
+
+def _small_sample(values: ArrayLike, count: int, name: str) -> list[float]:
+    """One finite sample for each of a few estimators, as Python floats (fast path)."""
+    if count == 1 and type(values) is float:
+        out = [values]
+    elif type(values) is list and len(values) == count and all(type(v) is float for v in values):
+        out = values
     else:
-        v = float(as_sample(value, 1, name)[0])
-    if not math.isfinite(v):
-        raise InputError(f"{name} sample {v!r} is not finite")
-    return v
+        out = as_sample(values, count, name).tolist()
+    if not all(map(math.isfinite, out)):
+        bad = next(v for v in out if not math.isfinite(v))
+        raise InputError(f"{name} sample {bad!r} is not finite")
+    return out
 
 
 _NOT_FINITE = "estimator update is not finite: an input is beyond any physical range"
@@ -254,6 +261,7 @@ class PceEstimator:
         self._w[sel] = 0.0
         self._xi[:, sel] = 0.0
         self._fresh[sel] = True
+        self._any_fresh = True
         self._sens[sel] = 0.0
         mass = 1.0 / self._mu[0]
         self._stats[:, sel] = 0.0
@@ -273,6 +281,7 @@ class PceEstimator:
         sel = self._mask(mask)
         self._w[sel] = 0.0
         self._fresh[sel] = True
+        self._any_fresh = bool(self._fresh.any())
 
     def _mask(self, mask: ArrayLike | None) -> np.ndarray:
         if mask is None:
@@ -344,11 +353,13 @@ class PceEstimator:
             Where false, the filter state is propagated with ``zu_dd`` but ``xi`` is held
             (HOLD, or a bridged gap whose ``zs_dd`` is not measured; pass 0.0 there).
         """
-        gate = None if adapt is None else self._mask(adapt).astype(np.float64)
-        if self.count == 1:
-            u1, z1 = _scalar(zu_dd, "zu_dd"), _scalar(zs_dd, "zs_dd")
-            self._advance_single(u1, z1, 1.0 if gate is None else float(gate[0]))
+        if self.count <= SMALL_BATCH:
+            u_list = _small_sample(zu_dd, self.count, "zu_dd")
+            z_list = _small_sample(zs_dd, self.count, "zs_dd")
+            gate_list = None if adapt is None else self._mask(adapt).astype(np.float64).tolist()
+            self._advance_small(u_list, z_list, gate_list)
         else:
+            gate = None if adapt is None else self._mask(adapt).astype(np.float64)
             u = as_sample(zu_dd, self.count, "zu_dd")
             z = as_sample(zs_dd, self.count, "zs_dd")
             self._advance_batch(u, z, gate)
@@ -373,9 +384,9 @@ class PceEstimator:
         t = u.shape[0]
         xi_hist = np.empty((t, self.count, 2))
         std_hist = np.empty((t, self.count))
-        if self.count == 1:
-            for k, (uk, zk) in enumerate(zip(u[:, 0].tolist(), z[:, 0].tolist(), strict=True)):
-                self._advance_single(uk, zk, 1.0)
+        if self.count <= SMALL_BATCH:
+            for k, (uk, zk) in enumerate(zip(u.tolist(), z.tolist(), strict=True)):
+                self._advance_small(uk, zk, None)
                 xi_hist[k] = self._xi.T
                 std_hist[k] = self.mass_std
         else:
@@ -435,45 +446,60 @@ class PceEstimator:
         self._sens += sens if gate is None else gate * sens
         self._tick()
 
-    def _advance_single(self, u: float, z: float, gate: float) -> None:
-        """:meth:`_advance_batch` for ``count == 1`` with Python floats for the scalars.
+    def _advance_small(self, u: list[float], z: list[float], gate: list[float] | None) -> None:
+        """:meth:`_advance_batch` for a few estimators, with Python floats for the scalars.
 
-        The same arithmetic; at one estimator the cost of a numpy call on a 1-element array
-        (~1 us) dominates, so the scalar algebra is done in Python (~50 ns an operation).
+        The same arithmetic. For up to :data:`SMALL_BATCH` estimators the cost of a numpy
+        call (~1 us, whatever the array size) dominates, so only the matrix products stay
+        in numpy and the per-estimator algebra is done in Python (~50 ns an operation).
         """
         k = self._k
-        w = self._w[0]
-        n = k.n
-        if self._fresh[0]:
-            w[n] = u
-            self._fresh[0] = False
-        w[n + 1] = u
-        x = k.step_matrix_t @ w
-        xi1, xi2 = self._xi[:, 0].tolist()
-        leg = (self._xi[:, :1] ** k.powers) @ k.leg
-        basis = leg[0].take(k.take1) * leg[1].take(k.take2)
-        a0, a1, a2, c0, c1, c2 = (x.reshape(2, k.m) @ basis.reshape(3, k.m).T).ravel().tolist()
+        w = self._w
+        n, c = k.n, self.count
+        if self._any_fresh:
+            for i in range(c):
+                if self._fresh[i]:
+                    w[i, n] = u[i]
+                    self._fresh[i] = False
+            self._any_fresh = False
+        w[:, n + 1] = u
+        x = w @ k.step_matrix
+        xi = self._xi
+        leg = (xi.T[:, :, None] ** k.powers) @ k.leg  # (N, 2, 2(S+1))
+        basis = (leg[:, 0].take(k.take1, axis=1) * leg[:, 1].take(k.take2, axis=1)).reshape(
+            c, 3, k.m
+        )
+        r2 = np.matmul(x.reshape(c, 2, k.m), basis.transpose(0, 2, 1)).tolist()
+        xi1s, xi2s = xi.tolist()
         mu0, mu1 = self._mu_f
         b0, b1 = self._b_f
-        mu = mu0 + mu1 * xi1
-        b = b0 + b1 * xi2
+        rate1, rate2 = self._rate_f
         ks = k.ks
-        q0 = ks * a0 + b * c0
-        e = z + mu * q0
-        g1 = -mu1 * q0 - mu * (ks * a1 + b * c1)
-        g2 = -mu * (b1 * c0 + ks * a2 + b * c2)
-        s1 = e * self._rate_f[0] * g1 * gate
-        s2 = e * self._rate_f[1] * g2 * gate
-        if not (math.isfinite(s1) and math.isfinite(s2)):
-            raise InputError(_NOT_FINITE)
-        w[:n] = x
-        w[n] = u
-        self.residual[0] = e
-        xi1 = min(1.0, max(-1.0, xi1 + s1))
-        xi2 = min(1.0, max(-1.0, xi2 + s2))
-        self._xi[0, 0] = xi1
-        self._xi[1, 0] = xi2
-        self._sens[0] += gate * g1 * g1
+        new1, new2, res, sens = [], [], [], []
+        for i in range(c):
+            (a0, a1, a2), (c0, c1, c2) = r2[i]
+            xi1, xi2 = xi1s[i], xi2s[i]
+            g = 1.0 if gate is None else gate[i]
+            mu = mu0 + mu1 * xi1
+            b = b0 + b1 * xi2
+            q0 = ks * a0 + b * c0
+            e = z[i] + mu * q0
+            g1 = -mu1 * q0 - mu * (ks * a1 + b * c1)
+            g2 = -mu * (b1 * c0 + ks * a2 + b * c2)
+            s1 = e * rate1 * g1 * g
+            s2 = e * rate2 * g2 * g
+            if not (math.isfinite(s1) and math.isfinite(s2)):
+                raise InputError(_NOT_FINITE)
+            new1.append(min(1.0, max(-1.0, xi1 + s1)))
+            new2.append(min(1.0, max(-1.0, xi2 + s2)))
+            res.append(e)
+            sens.append(g * g1 * g1)
+        w[:, :n] = x
+        w[:, n] = u
+        self.residual = np.array(res)
+        xi[0] = new1
+        xi[1] = new2
+        self._sens += sens
         self._tick()
 
     def _tick(self) -> None:
@@ -581,6 +607,7 @@ class PceEstimator:
         self._w = loaded["w"]
         self._xi = np.ascontiguousarray(loaded["xi"].T)
         self._fresh = loaded["fresh"]
+        self._any_fresh = bool(self._fresh.any())
         self._sens = loaded["sens"]
         self._stats = loaded["stats"]
         self._last_block_mass = loaded["last_block_mass"]

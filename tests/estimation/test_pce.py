@@ -133,6 +133,24 @@ def test_batch_of_four_equals_four_single_runs():
     np.testing.assert_allclose(est.mass, batch.mass[-1], rtol=1e-12)
 
 
+def test_large_batch_path_equals_the_small_one():
+    # Up to SMALL_BATCH estimators the scalar algebra runs in Python, above it in numpy:
+    # the two paths must give the same numbers.
+    from can_mass.estimation.pce import SMALL_BATCH
+
+    rng = np.random.default_rng(12)
+    count = SMALL_BATCH + 4
+    zu, zs = base_excitation_data(mass=900.0, damping=6000.0, duration=20.0, seed=3)
+    zu_b = zu[:, None] + rng.normal(0, 0.5, (zu.size, count))
+    zs_b = zs[:, None] + rng.normal(0, 0.5, (zu.size, count))
+    big = PceEstimator(PceConfig(), count=count).run(zu_b, zs_b)
+    for lo in range(0, count, 4):
+        small = PceEstimator(PceConfig(), count=4).run(zu_b[:, lo : lo + 4], zs_b[:, lo : lo + 4])
+        np.testing.assert_allclose(big.mass[:, lo : lo + 4], small.mass, rtol=1e-12)
+        np.testing.assert_allclose(big.damping[:, lo : lo + 4], small.damping, rtol=1e-12)
+        np.testing.assert_allclose(big.mass_std[:, lo : lo + 4], small.mass_std, rtol=1e-12)
+
+
 def test_estimates_stay_inside_the_prior_range():
     rng = np.random.default_rng(8)
     zu = rng.normal(0, 30, 4000)
