@@ -5,6 +5,7 @@ import pytest
 
 from can_mass.errors import ConfigError, InputError, StateFileError
 from can_mass.estimation import PceConfig, PceEstimator
+from can_mass.estimation.pce import SMALL_BATCH
 from tests.estimation.linear_source import base_excitation_data
 
 TRUE_MASS, TRUE_DAMPING = 803.0, 7000.0
@@ -136,8 +137,6 @@ def test_batch_of_four_equals_four_single_runs():
 def test_large_batch_path_equals_the_small_one():
     # Up to SMALL_BATCH estimators the scalar algebra runs in Python, above it in numpy:
     # the two paths must give the same numbers.
-    from can_mass.estimation.pce import SMALL_BATCH
-
     rng = np.random.default_rng(12)
     count = SMALL_BATCH + 4
     zu, zs = base_excitation_data(mass=900.0, damping=6000.0, duration=20.0, seed=3)
