@@ -20,7 +20,14 @@ from can_mass import __version__  # noqa: E402
 from can_mass.errors import CanMassError  # noqa: E402
 
 # Modules that contribute a subcommand, in the order --help lists them.
-SUBCOMMAND_MODULES: tuple[str, ...] = ("can_mass.services.bus",)
+SUBCOMMAND_MODULES: tuple[str, ...] = (
+    "can_mass.services.demo",
+    "can_mass.services.simulate",
+    "can_mass.services.estimate",
+    "can_mass.services.gateway",
+    "can_mass.services.replay",
+    "can_mass.services.bus",
+)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -44,7 +44,9 @@ examples:
 
 
 def default_state_path() -> Path:
-    base = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"), ".local", "state")
+    base = os.environ.get("XDG_STATE_HOME") or os.path.join(
+        os.path.expanduser("~"), ".local", "state"
+    )
     return Path(base) / "can-mass" / "estimator-state.json"
 
 
@@ -52,18 +54,50 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
     """Estimator options, shared by ``estimate`` and ``replay`` (same numbers from both)."""
     cfg = PceConfig()
     g = parser.add_argument_group("estimator (defaults: the paper's Section III.C)")
-    g.add_argument("--order", type=int, default=cfg.order, metavar="S",
-                   help=f"polynomial chaos order S (default {cfg.order})")
-    g.add_argument("--gains", type=float, nargs=2, default=list(cfg.gains),
-                   metavar=("GAMMA1", "GAMMA2"), help="MIT-rule gains (default 0.1 0.1)")
-    g.add_argument("--mass-range", type=float, nargs=2, default=list(cfg.mass_range),
-                   metavar=("LO", "HI"), help="prior sprung-mass range per corner [kg]")
-    g.add_argument("--damping-range", type=float, nargs=2, default=list(cfg.damping_range),
-                   metavar=("LO", "HI"), help="prior damping range [N*s/m]")
-    g.add_argument("--spring-stiffness", type=float, default=cfg.spring_stiffness,
-                   metavar="N_PER_M", help=f"suspension spring rate (default {cfg.spring_stiffness:g})")
-    g.add_argument("--hold", choices=("foh", "zoh"), default=cfg.hold,
-                   help="inter-sample hold of the discretization (default foh)")
+    g.add_argument(
+        "--order",
+        type=int,
+        default=cfg.order,
+        metavar="S",
+        help=f"polynomial chaos order S (default {cfg.order})",
+    )
+    g.add_argument(
+        "--gains",
+        type=float,
+        nargs=2,
+        default=list(cfg.gains),
+        metavar=("GAMMA1", "GAMMA2"),
+        help="MIT-rule gains (default 0.1 0.1)",
+    )
+    g.add_argument(
+        "--mass-range",
+        type=float,
+        nargs=2,
+        default=list(cfg.mass_range),
+        metavar=("LO", "HI"),
+        help="prior sprung-mass range per corner [kg]",
+    )
+    g.add_argument(
+        "--damping-range",
+        type=float,
+        nargs=2,
+        default=list(cfg.damping_range),
+        metavar=("LO", "HI"),
+        help="prior damping range [N*s/m]",
+    )
+    g.add_argument(
+        "--spring-stiffness",
+        type=float,
+        default=cfg.spring_stiffness,
+        metavar="N_PER_M",
+        help=f"suspension spring rate (default {cfg.spring_stiffness:g})",
+    )
+    g.add_argument(
+        "--hold",
+        choices=("foh", "zoh"),
+        default=cfg.hold,
+        help="inter-sample hold of the discretization (default foh)",
+    )
 
 
 def pipeline_config_from_args(args: argparse.Namespace) -> PipelineConfig:
@@ -166,7 +200,7 @@ class EstimatorDaemon:
         return report
 
 
-def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "estimate",
         help="run the estimator daemon (SuspAccel in, MassEst/VehicleMass/EstimatorDiag out)",
@@ -176,13 +210,24 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: igno
     )
     add_estimator_arguments(p)
     g = p.add_argument_group("state")
-    g.add_argument("--state", metavar="FILE", default=None,
-                   help=f"state file (default {default_state_path()})")
+    g.add_argument(
+        "--state", metavar="FILE", default=None, help=f"state file (default {default_state_path()})"
+    )
     g.add_argument("--no-state", action="store_true", help="neither load nor save a state")
-    g.add_argument("--save-every", type=float, default=5.0, metavar="S",
-                   help="seconds between state saves (default 5)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="stop after S seconds of wall time (default: run until signalled)")
+    g.add_argument(
+        "--save-every",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="seconds between state saves (default 5)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after S seconds of wall time (default: run until signalled)",
+    )
     add_bus_arguments(p)
     p.set_defaults(func=run)
 
@@ -192,15 +237,17 @@ def _latency_line(latencies: list[float]) -> str:
         return "no estimate frames sent"
     ms = sorted(x * 1e3 for x in latencies)
     p99 = ms[min(len(ms) - 1, int(0.99 * len(ms)))]
-    return (f"latency from last sensor frame to estimate frames: median "
-            f"{statistics.median(ms):.2f} ms, p99 {p99:.2f} ms, max {ms[-1]:.2f} ms")
+    return (
+        f"latency from last sensor frame to estimate frames: median "
+        f"{statistics.median(ms):.2f} ms, p99 {p99:.2f} ms, max {ms[-1]:.2f} ms"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     if not args.save_every > 0:
         raise ConfigError(f"save interval {args.save_every} s must be > 0")
     config = pipeline_config_from_args(args)
-    node = EstimatorNode(config)
+    node = EstimatorNode(config, keep_published=False)
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args)
     daemon = EstimatorDaemon(bus, node, store, args.save_every)
@@ -211,8 +258,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         close_bus(bus)
     counts = node.diag_counters()
-    print(f"can-mass estimate: {report.frames} frames received, {report.sent} sent; "
-          + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr)
+    print(
+        f"can-mass estimate: {report.frames} frames received, {report.sent} sent; "
+        + ", ".join(f"{k} {v}" for k, v in counts.items()),
+        file=sys.stderr,
+    )
     print(f"can-mass estimate: {_latency_line(report.latencies_s)}", file=sys.stderr)
     if store is not None:
         print(f"can-mass estimate: state saved to {store.path}", file=sys.stderr)

@@ -19,7 +19,7 @@ from typing import IO, Any
 
 import can
 
-from can_mass.errors import ConfigError
+from can_mass.errors import BusError, ConfigError
 from can_mass.wire.bus import BUS_FAULTS, add_bus_arguments, close_bus, open_bus_from_args
 from can_mass.wire.codec import FrameChecker
 from can_mass.wire.dbc import (
@@ -109,8 +109,8 @@ class GatewayView:
             t = (trace.frames - 1) * ESTIMATE_PERIOD_S
             self.corners[corner] = values
             trace.times.append(t)
-            trace.mass.append(values.get("SprungMass"))  # type: ignore[arg-type]
-            trace.std.append(values.get("MassStd"))  # type: ignore[arg-type]
+            trace.mass.append(values.get("SprungMass"))
+            trace.std.append(values.get("MassStd"))
             trace.status.append(status_name(values.get("EstStatus")))
         elif res.frame_id == VEHICLE_MASS_ID:
             self.vehicle = values
@@ -148,12 +148,14 @@ class GatewayView:
         if self.diag:
             lines.append("diag: " + ", ".join(f"{k} {v}" for k, v in self.diag.items()))
         stats = self.checker.total
-        lines.append(f"gateway: {stats.accepted} frames accepted, {stats.rejected} rejected, "
-                     f"{stats.lost} lost")
+        lines.append(
+            f"gateway: {stats.accepted} frames accepted, {stats.rejected} rejected, "
+            f"{stats.lost} lost"
+        )
         return "\n".join(lines)
 
 
-def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "gateway",
         help="decode MassEst, VehicleMass and EstimatorDiag frames (table, JSON or CSV)",
@@ -161,13 +163,27 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: igno
         epilog=EXAMPLES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--format", choices=("table", "json", "csv"), default="table",
-                   help="live table (default), JSON lines, or CSV of the corner estimates")
+    p.add_argument(
+        "--format",
+        choices=("table", "json", "csv"),
+        default="table",
+        help="live table (default), JSON lines, or CSV of the corner estimates",
+    )
     p.add_argument("--out", metavar="FILE", default=None, help="write to FILE, not stdout")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="stop after S seconds (default: run until signalled)")
-    p.add_argument("--refresh", type=float, default=0.5, metavar="S",
-                   help="table refresh period [s] (default 0.5)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after S seconds (default: run until signalled)",
+    )
+    p.add_argument(
+        "--refresh",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="table refresh period [s] (default 0.5)",
+    )
     add_bus_arguments(p)
     p.set_defaults(func=run)
 
@@ -198,8 +214,12 @@ def serve(
                     name, values, t = got
                     if fmt == "json":
                         rec = {"time_s": round(now - start, 4), "message": name}
-                        rec.update({k: (v if v is None or isinstance(v, int | float) else str(v))
-                                    for k, v in values.items()})
+                        rec.update(
+                            {
+                                k: (v if v is None or isinstance(v, int | float) else str(v))
+                                for k, v in values.items()
+                            }
+                        )
                         out.write(json.dumps(rec) + "\n")
                     elif writer is not None and t is not None:
                         corner = MASS_EST_IDS.index(msg.arbitration_id)
@@ -215,8 +235,6 @@ def serve(
             if duration_s is not None and now - start >= duration_s:
                 break
     except BUS_FAULTS as err:
-        from can_mass.errors import BusError
-
         raise BusError(f"bus fault: {err}") from err
     if fmt == "table" and not live:
         out.write(view.render() + "\n")

@@ -55,8 +55,10 @@ class EstimatorNode:
     config : PipelineConfig, optional
     """
 
-    def __init__(self, config: PipelineConfig | None = None) -> None:
+    def __init__(self, config: PipelineConfig | None = None, keep_published: bool = True) -> None:
         self.pipeline = EstimatorPipeline(config)
+        # Replay and tests read what was published; the daemon only sends it.
+        self.keep_published = keep_published
         self.checker = FrameChecker(ids=(*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
         self.encoder = Encoder()
         self._corner_of = {fid: i for i, fid in enumerate(SUSP_ACCEL_IDS)}
@@ -110,7 +112,8 @@ class EstimatorNode:
         if self._last_idle_diag_at is None or now - self._last_idle_diag_at >= 1.0:
             self._last_idle_diag_at = now
             frames.extend(self.diag_frames(now))
-        self.published.append(Published(batch, tuple(frames)))
+        if self.keep_published:
+            self.published.append(Published(batch, tuple(frames)))
         return frames
 
     # ------------------------------------------------------------------ output
@@ -121,7 +124,8 @@ class EstimatorNode:
             self._batches += 1
             if self._batches % DIAG_EVERY == 0:
                 frames.extend(self.diag_frames(now))
-            self.published.append(Published(batch, tuple(frames)))
+            if self.keep_published:
+                self.published.append(Published(batch, tuple(frames)))
             out.extend(frames)
         return out
 

@@ -203,14 +203,16 @@ class EstimatorPipeline:
             return self._take_pending()
         entry = self._buffer.get(k)
         if entry is None:
-            entry = [[False] * N_CORNERS, [0.0] * N_CORNERS, [0.0] * N_CORNERS]
+            entry = _new_entry()
             self._buffer[k] = entry
-        if entry[0][corner]:
+        present = entry[0]
+        if present[corner]:
             self.counters.duplicates += 1
             return self._take_pending()
-        entry[0][corner] = True
+        present[corner] = True
         entry[1][corner] = zu_dd
         entry[2][corner] = zs_dd
+        entry[3] += 1
         self._newest = max(self._newest, k)
         self._drain()
         return self._take_pending()
@@ -336,14 +338,13 @@ class EstimatorPipeline:
             if not overdue:
                 if entry is None:
                     break
-                present = entry[0]
-                complete = all(
-                    present[c] or k - self._last_k[c] > silent for c in range(N_CORNERS)
-                )
-                if not complete:
-                    break
+                if entry[3] < N_CORNERS:
+                    present = entry[0]
+                    last_k = self._last_k
+                    if not all(present[c] or k - last_k[c] > silent for c in range(N_CORNERS)):
+                        break
             if entry is None:
-                entry = [[False] * N_CORNERS, [0.0] * N_CORNERS, [0.0] * N_CORNERS]
+                entry = _new_entry()
             else:
                 del self._buffer[k]
             batch = self._process(k, entry)
@@ -352,7 +353,7 @@ class EstimatorPipeline:
 
     # ------------------------------------------------------------------ estimation
     def _process(self, k: int, entry: list[Any]) -> EstimateBatch | None:
-        present, zu, zs = entry
+        present, zu, zs, _ = entry
         u = [0.0] * N_CORNERS
         z = [0.0] * N_CORNERS
         adapt = [False] * N_CORNERS
@@ -391,7 +392,7 @@ class EstimatorPipeline:
             u[c] = self._last_u[c]
         if any(restart):
             self.estimator.restart_filter(np.array(restart))
-        self.estimator.step(np.array(u), np.array(z), adapt=np.array(adapt))
+        self.estimator.step(u, z, adapt=None if all(adapt) else np.array(adapt))
         for c in range(N_CORNERS):
             if adapt[c]:
                 self._adapted[c] += 1
@@ -482,9 +483,15 @@ class EstimatorPipeline:
         try:
             lists: dict[str, list[Any]] = {}
             for key, kind in (
-                ("last_k", int), ("last_u", float), ("mode", int), ("resettle_left", int),
-                ("adapted", int), ("hold", bool), ("sensor_fault", bool),
-                ("degraded_until", int), ("timed_out", bool),
+                ("last_k", int),
+                ("last_u", float),
+                ("mode", int),
+                ("resettle_left", int),
+                ("adapted", int),
+                ("hold", bool),
+                ("sensor_fault", bool),
+                ("degraded_until", int),
+                ("timed_out", bool),
             ):
                 value: list[Any] = [kind(v) for v in state[key]]
                 if len(value) != N_CORNERS:
@@ -518,6 +525,11 @@ class EstimatorPipeline:
         self._degraded_until = lists["degraded_until"]
         self._timed_out = lists["timed_out"]
         self._last_batch = None
+
+
+def _new_entry() -> list[Any]:
+    """A buffered sample: [present per corner, zu per corner, zs per corner, count]."""
+    return [[False] * N_CORNERS, [0.0] * N_CORNERS, [0.0] * N_CORNERS, 0]
 
 
 def _vehicle(corners: list[CornerEstimate]) -> VehicleEstimate:

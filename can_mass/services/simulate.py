@@ -46,28 +46,73 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """The scenario options, shared with ``can-mass demo``."""
     sc = Scenario()
     g = parser.add_argument_group("scenario")
-    g.add_argument("--duration", type=float, default=sc.duration, metavar="S",
-                   help=f"simulated time [s] (default {sc.duration:g})")
-    g.add_argument("--speed", type=float, default=sc.speed, metavar="M_PER_S",
-                   help=f"vehicle speed [m/s] (default {sc.speed:g})")
-    g.add_argument("--terrain-class", default=sc.terrain_class, metavar="A..H",
-                   help=f"ISO 8608 road class (default {sc.terrain_class})")
-    g.add_argument("--masses", type=float, nargs=4, default=list(sc.masses),
-                   metavar=("FL", "FR", "RL", "RR"), help="sprung mass per corner [kg]")
-    g.add_argument("--noise", type=float, default=sc.noise_std, metavar="SIGMA",
-                   help=f"accelerometer noise std [m/s^2]; 0 turns it off (default {sc.noise_std})")
-    g.add_argument("--damper", choices=("piecewise", "linear"), default=sc.damper,
-                   help="Table-I piecewise damper or a linear one (default piecewise)")
+    g.add_argument(
+        "--duration",
+        type=float,
+        default=sc.duration,
+        metavar="S",
+        help=f"simulated time [s] (default {sc.duration:g})",
+    )
+    g.add_argument(
+        "--speed",
+        type=float,
+        default=sc.speed,
+        metavar="M_PER_S",
+        help=f"vehicle speed [m/s] (default {sc.speed:g})",
+    )
+    g.add_argument(
+        "--terrain-class",
+        default=sc.terrain_class,
+        metavar="A..H",
+        help=f"ISO 8608 road class (default {sc.terrain_class})",
+    )
+    g.add_argument(
+        "--masses",
+        type=float,
+        nargs=4,
+        default=list(sc.masses),
+        metavar=("FL", "FR", "RL", "RR"),
+        help="sprung mass per corner [kg]",
+    )
+    g.add_argument(
+        "--noise",
+        type=float,
+        default=sc.noise_std,
+        metavar="SIGMA",
+        help=f"accelerometer noise std [m/s^2]; 0 turns it off (default {sc.noise_std})",
+    )
+    g.add_argument(
+        "--damper",
+        choices=("piecewise", "linear"),
+        default=sc.damper,
+        help="Table-I piecewise damper or a linear one (default piecewise)",
+    )
     g.add_argument("--seed", type=int, default=sc.seed, help="random seed (terrain, noise)")
-    g.add_argument("--stop", type=float, nargs=2, action="append", default=[],
-                   metavar=("AT_S", "FOR_S"),
-                   help="stop at AT_S for FOR_S seconds (repeatable)")
-    g.add_argument("--load-change", nargs=3, action="append", default=[],
-                   metavar=("AT_S", "CORNER", "MASS"),
-                   help="while stopped, set CORNER (FL/FR/RL/RR or all) to MASS kg (repeatable)")
-    g.add_argument("--fault", nargs=4, action="append", default=[],
-                   metavar=("KIND", "CORNER", "FROM_S", "TO_S"),
-                   help="sensor fault: dropout, stuck or saturation (repeatable)")
+    g.add_argument(
+        "--stop",
+        type=float,
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("AT_S", "FOR_S"),
+        help="stop at AT_S for FOR_S seconds (repeatable)",
+    )
+    g.add_argument(
+        "--load-change",
+        nargs=3,
+        action="append",
+        default=[],
+        metavar=("AT_S", "CORNER", "MASS"),
+        help="while stopped, set CORNER (FL/FR/RL/RR or all) to MASS kg (repeatable)",
+    )
+    g.add_argument(
+        "--fault",
+        nargs=4,
+        action="append",
+        default=[],
+        metavar=("KIND", "CORNER", "FROM_S", "TO_S"),
+        help="sensor fault: dropout, stuck or saturation (repeatable)",
+    )
 
 
 def _corner(name: str) -> int | None:
@@ -100,11 +145,14 @@ def speed_profile(
             raise ConfigError(f"stop duration {for_s} s must be > 0")
         if at_s - RAMP_S < points[-1][0]:
             raise ConfigError(
-                f"stop at {at_s} s leaves less than {RAMP_S} s to slow down after "
-                f"{points[-1][0]} s"
+                f"stop at {at_s} s leaves less than {RAMP_S} s to slow down after {points[-1][0]} s"
             )
-        points += [(at_s - RAMP_S, speed), (at_s, 0.0), (at_s + for_s, 0.0),
-                   (at_s + for_s + RAMP_S, speed)]
+        points += [
+            (at_s - RAMP_S, speed),
+            (at_s, 0.0),
+            (at_s + for_s, 0.0),
+            (at_s + for_s + RAMP_S, speed),
+        ]
     if points[-1][0] < duration:
         points.append((duration, speed))
     return tuple(points)
@@ -181,8 +229,13 @@ def log_frames(scenario: Scenario, start_index: int = 0) -> Iterator[can.Message
     encoder = Encoder()
     for k in range(res.time.size):
         yield from sample_frames(
-            encoder, start_index + k, res.zs_dd[k], res.zu_dd[k], res.sensor_status[k],
-            res.present[k], timestamp=k * TS,
+            encoder,
+            start_index + k,
+            res.zs_dd[k],
+            res.zu_dd[k],
+            res.sensor_status[k],
+            res.present[k],
+            timestamp=k * TS,
         )
 
 
@@ -214,8 +267,9 @@ def send_paced(
         elif now - due > period_ns:
             report.overruns += 1
         s = stream.step()
-        for frame in sample_frames(encoder, start_index + k, s.zs_dd, s.zu_dd, s.status,
-                                   s.present, timestamp=time.time()):
+        for frame in sample_frames(
+            encoder, start_index + k, s.zs_dd, s.zu_dd, s.status, s.present, timestamp=time.time()
+        ):
             bus.send(frame)
             report.frames += 1
         report.samples += 1
@@ -223,7 +277,7 @@ def send_paced(
     return report
 
 
-def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "simulate",
         help="run the vehicle simulator and send SuspAccel frames at 200 Hz",
@@ -232,13 +286,26 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:  # type: igno
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     add_scenario_arguments(p)
-    p.add_argument("--speedup", type=float, default=1.0, metavar="K",
-                   help="run K times faster than real time (default 1)")
-    p.add_argument("--log", metavar="FILE", default=None,
-                   help="write the frames to a .log/.asc/.blf file instead of a bus, "
-                        "as fast as possible")
-    p.add_argument("--start-index", type=int, default=0, metavar="N",
-                   help="SampleIndex of the first sample (wraps at 65536)")
+    p.add_argument(
+        "--speedup",
+        type=float,
+        default=1.0,
+        metavar="K",
+        help="run K times faster than real time (default 1)",
+    )
+    p.add_argument(
+        "--log",
+        metavar="FILE",
+        default=None,
+        help="write the frames to a .log/.asc/.blf file instead of a bus, as fast as possible",
+    )
+    p.add_argument(
+        "--start-index",
+        type=int,
+        default=0,
+        metavar="N",
+        help="SampleIndex of the first sample (wraps at 65536)",
+    )
     add_bus_arguments(p)
     p.set_defaults(func=run)
 
@@ -259,12 +326,18 @@ def run(args: argparse.Namespace) -> int:
                 count += 1
         finally:
             writer.stop()
-        print(f"can-mass simulate: wrote {count} frames ({scenario.duration:g} s of driving) "
-              f"to {args.log} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        print(
+            f"can-mass simulate: wrote {count} frames ({scenario.duration:g} s of driving) "
+            f"to {args.log} in {time.perf_counter() - t0:.1f} s",
+            file=sys.stderr,
+        )
         return 0
     bus = open_bus_from_args(args)
-    print(f"can-mass simulate: {scenario.duration:g} s at {args.speedup:g}x real time, "
-          f"masses {' '.join(f'{m:g}' for m in scenario.masses)} kg", file=sys.stderr)
+    print(
+        f"can-mass simulate: {scenario.duration:g} s at {args.speedup:g}x real time, "
+        f"masses {' '.join(f'{m:g}' for m in scenario.masses)} kg",
+        file=sys.stderr,
+    )
     with graceful_stop() as stop:
         try:
             report = send_paced(bus, scenario, args.speedup, args.start_index, stop)
@@ -273,7 +346,9 @@ def run(args: argparse.Namespace) -> int:
         finally:
             close_bus(bus)
     rate = report.samples * TS / report.wall_s if report.wall_s > 0 else float("nan")
-    print(f"can-mass simulate: sent {report.frames} frames, {report.samples} samples in "
-          f"{report.wall_s:.1f} s ({rate:.2f}x real time), {report.overruns} overruns",
-          file=sys.stderr)
+    print(
+        f"can-mass simulate: sent {report.frames} frames, {report.samples} samples in "
+        f"{report.wall_s:.1f} s ({rate:.2f}x real time), {report.overruns} overruns",
+        file=sys.stderr,
+    )
     return 0

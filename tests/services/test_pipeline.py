@@ -13,8 +13,10 @@ MASSES = (760.0, 820.0, 1150.0, 1300.0)
 @pytest.fixture(scope="module")
 def record():
     """Four corners of noise-free linear data, quantized to the wire's 0.005 m/s^2."""
-    cols = [base_excitation_data(mass=m, damping=7000.0, duration=90.0, seed=20 + c)
-            for c, m in enumerate(MASSES)]
+    cols = [
+        base_excitation_data(mass=m, damping=7000.0, duration=90.0, seed=20 + c)
+        for c, m in enumerate(MASSES)
+    ]
     zu = np.round(np.stack([c[0] for c in cols], axis=1) / 0.005) * 0.005
     zs = np.round(np.stack([c[1] for c in cols], axis=1) / 0.005) * 0.005
     return zu, zs

@@ -1,0 +1,46 @@
+"""Helpers for the service tests: real frames from the real simulator, written to real logs."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import can
+
+from can_mass.services.simulate import log_frames
+from can_mass.sim import Scenario
+
+MASSES = (803.0, 880.0, 1100.0, 1250.0)
+
+
+def drive(duration: float = 125.0, seed: int = 7, **kw: object) -> list[can.Message]:
+    """The SuspAccel frames of a default off-road drive with four different loads."""
+    return list(log_frames(Scenario(duration=duration, masses=MASSES, seed=seed, **kw)))
+
+
+def can_mass(*args: str, **kw: object) -> subprocess.Popen[str]:
+    """Start ``can-mass ARGS`` as a real separate process (text pipes)."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(Path(__file__).parents[2]))
+    return subprocess.Popen(  # type: ignore[call-overload]
+        [sys.executable, "-m", "can_mass", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        text=True,
+        env=env,
+        **kw,
+    )
+
+
+def stop(proc: subprocess.Popen[str], timeout: float = 15.0) -> tuple[int, str, str]:
+    """SIGINT, wait, and kill if it does not go; returns (code, stdout, stderr)."""
+    if proc.poll() is None:
+        proc.send_signal(2)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+    return proc.returncode, out, err

@@ -1,0 +1,143 @@
+"""The estimator node and the live daemon in-process, over python-can's virtual bus."""
+
+import threading
+import time
+
+import can
+import numpy as np
+import pytest
+
+from can_mass.services.estimate import EstimatorDaemon
+from can_mass.services.gateway import GatewayView
+from can_mass.services.node import EstimatorNode
+from can_mass.services.state import StateStore
+from can_mass.wire.codec import Encoder
+from can_mass.wire.dbc import ESTIMATOR_CMD_ID, MASS_EST_IDS, Command, EstStatus
+from can_mass.wire.e2e import e2e_crc
+from tests.services.support import MASSES, drive
+
+
+@pytest.fixture(scope="module")
+def frames():
+    return drive(duration=125.0)
+
+
+def test_daemon_on_a_virtual_bus_converges_and_publishes(frames, tmp_path):
+    channel = "test-daemon"
+    sensors = can.Bus(interface="virtual", channel=channel)
+    daemon_bus = can.Bus(interface="virtual", channel=channel)
+    gateway_bus = can.Bus(interface="virtual", channel=channel)
+    store = StateStore(tmp_path / "state.json")
+    daemon = EstimatorDaemon(daemon_bus, EstimatorNode(keep_published=False), store, 1.0)
+    stop = threading.Event()
+    worker = threading.Thread(target=daemon.run, args=(stop,))
+    worker.start()
+    view = GatewayView()
+    try:
+        for i, frame in enumerate(frames):
+            sensors.send(frame)
+            if i % 64 == 0:  # keep the gateway's queue short
+                while (msg := gateway_bus.recv(timeout=0)) is not None:
+                    view.receive(msg)
+        # Until the daemon has worked off its queue: then, with the sensors silent, it
+        # re-publishes the estimates as stale every 100 ms.
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            msg = gateway_bus.recv(timeout=1.0)
+            if msg is None:
+                break
+            view.receive(msg)
+            if view.traces[3].status[-1:] == ["DEGRADED"] and view.traces[3].frames > 1240:
+                break
+    finally:
+        stop.set()
+        worker.join()
+        for bus in (sensors, daemon_bus, gateway_bus):
+            bus.shutdown()
+    for c, truth in enumerate(MASSES):
+        trace = view.traces[c]
+        assert trace.frames >= 1240  # 10 Hz over 124 s, sample time
+        fresh = [i for i, st in enumerate(trace.status) if st in ("CONVERGING", "CONVERGED")]
+        t = np.array(trace.times)[fresh]
+        m = np.array(trace.mass, dtype=float)[fresh]
+        late = t >= 120.0
+        assert late.any() and np.all(np.abs(m[late] / truth - 1) < 0.10)
+    assert view.vehicle is not None and view.vehicle["CornerMask"] == 0xF
+    assert view.diag["RxFrames"] >= 0.9 * len(frames)
+    assert store.load()["kind"] == "EstimatorNode"
+
+
+def _cmd(encoder, command, mask):
+    return encoder.encode("EstimatorCmd", {"Command": int(command), "CornerMask": mask})
+
+
+def test_bad_command_frames_are_ignored_and_counted(frames):
+    node = EstimatorNode()
+    enc = Encoder()
+    for f in frames[:8000]:
+        node.receive(f, 0.0)
+    before = node.pipeline.estimator.mass.copy()
+    good = _cmd(enc, Command.HOLD, 0b0011)
+    bad_crc = can.Message(
+        arbitration_id=ESTIMATOR_CMD_ID,
+        is_extended_id=False,
+        data=bytes([good.data[0] ^ 0x5A, *good.data[1:]]),
+    )
+    short = can.Message(
+        arbitration_id=ESTIMATOR_CMD_ID,
+        is_extended_id=False,
+        data=bytes(_cmd(enc, Command.RESET, 0xF).data[:5]),
+    )
+    # Command 7 is not in the value table: out of range, never applied.
+    unknown = _cmd(enc, Command.RESUME, 0xF)
+    raw = bytearray(unknown.data)
+    raw[1] = (raw[1] & 0x0F) | (7 << 4)
+    raw[0] = e2e_crc(ESTIMATOR_CMD_ID, raw)
+    unknown = can.Message(arbitration_id=ESTIMATOR_CMD_ID, is_extended_id=False, data=bytes(raw))
+    reset_all = _cmd(enc, Command.RESET, 0xF)
+    reset_bad = can.Message(
+        arbitration_id=ESTIMATOR_CMD_ID,
+        is_extended_id=False,
+        data=bytes([reset_all.data[0] ^ 1, *reset_all.data[1:]]),
+    )
+    for msg in (bad_crc, short, unknown, reset_bad):
+        assert node.receive(msg, 0.0) == []
+    np.testing.assert_array_equal(node.pipeline.estimator.mass, before)
+    assert node.diag_counters()["RejectedCmds"] == 4
+    node.take_published()
+    node.receive(good, 0.0)
+    assert node.pipeline.counters.commands == 1
+    for f in frames[8000:12000]:
+        node.receive(f, 0.0)
+    out = node.take_published()
+    assert len(out) == 50
+    statuses = {p.batch.corners[0].status for p in out} | {p.batch.corners[1].status for p in out}
+    assert statuses == {EstStatus.HOLD}
+    assert node.diag_counters()["RejectedCmds"] == 4
+
+
+def test_node_state_round_trip_keeps_counters_and_estimates(frames):
+    node = EstimatorNode()
+    for f in frames[:6000]:
+        node.receive(f, 0.0)
+    state = node.state_dict()
+    again = EstimatorNode()
+    again.load_state_dict(state)
+    assert again.diag_counters() == node.diag_counters()
+    np.testing.assert_array_equal(again.pipeline.estimator.mass, node.pipeline.estimator.mass)
+    # The E2E counters of the estimate frames continue where they were.
+    assert again.encoder.next_counter("MassEst_FL") == node.encoder.next_counter("MassEst_FL")
+
+
+def test_estimate_frames_carry_not_available_for_a_faulted_corner(frames):
+    node = EstimatorNode()
+    rl = 0x112
+    sent = []
+    for f in frames[:8000]:
+        if f.arbitration_id == rl and f.timestamp > 5.0:
+            continue
+        sent.extend(node.receive(f, f.timestamp))
+    est = [m for m in sent if m.arbitration_id == MASS_EST_IDS[2]]
+    # Raw 0xFFFF in SprungMass: not available, once RL has been silent for > 2 s.
+    assert est[-1].data[2:4] == b"\xff\xff"
+    assert est[-1].data[1] >> 4 == EstStatus.FAULT
