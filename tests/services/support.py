@@ -44,3 +44,21 @@ def stop(proc: subprocess.Popen[str], timeout: float = 15.0) -> tuple[int, str, 
         proc.kill()
         out, err = proc.communicate()
     return proc.returncode, out, err
+
+
+class BusProcess:
+    """``can-mass bus --port 0`` as a separate process; its URL from its first line."""
+
+    def __init__(self) -> None:
+        self.proc = can_mass("bus", "--port", "0")
+        line = self.proc.stdout.readline() if self.proc.stdout else ""
+        if " at ws://" not in line:
+            code, out, err = stop(self.proc)
+            raise RuntimeError(f"can-mass bus did not start: {line!r} {err!r}")
+        self.url = line.split(" at ", 1)[1].split()[0]
+
+    def __enter__(self) -> "BusProcess":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        stop(self.proc)

@@ -1,0 +1,178 @@
+"""Real separate processes over the loopback remote bus (python-can-remote on 127.0.0.1)."""
+
+import csv
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from can_mass.services.gateway import GatewayView
+from can_mass.wire.bus import close_bus, free_port, open_bus
+from tests.services.support import MASSES, BusProcess, can_mass, stop
+
+SPEEDUP = "5"
+
+
+def _remote(url):
+    return ["--interface", "remote", "--channel", url]
+
+
+def _wait_for(proc, text, timeout=30.0):
+    """Read the process's stderr until a line holds ``text``; returns that line."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if text in line:
+            return line
+        if not line and proc.poll() is not None:
+            break
+    raise AssertionError(f"{text!r} not seen from {proc.args}")
+
+
+def test_simulate_estimate_gateway_as_three_processes(tmp_path):
+    out_csv = tmp_path / "gateway.csv"
+    with BusProcess() as bus:
+        est = can_mass("estimate", *_remote(bus.url), "--no-state")
+        gw = can_mass("gateway", *_remote(bus.url), "--format", "csv", "--out", str(out_csv))
+        sim = None
+        try:
+            _wait_for(est, "can-mass estimate:")
+            time.sleep(1.0)  # the gateway's bus is open by now
+            sim = can_mass(
+                "simulate",
+                *_remote(bus.url),
+                "--duration",
+                "125",
+                "--speedup",
+                SPEEDUP,
+                "--masses",
+                *map(str, MASSES),
+                "--seed",
+                "7",
+            )
+            sim_code, _, sim_err = (
+                stop(sim, timeout=120)
+                if sim.wait(120) is None
+                else (sim.returncode, *sim.communicate())
+            )
+            time.sleep(1.0)
+        finally:
+            est_code, _, est_err = stop(est)
+            gw_code, _, gw_err = stop(gw)
+            if sim is not None:
+                stop(sim)
+    assert sim_code == 0, sim_err
+    assert est_code == 0 and gw_code == 0, (est_err, gw_err)
+    assert "sent 100000 frames" in sim_err
+    with open(out_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
+    for c, name in enumerate(("FL", "FR", "RL", "RR")):
+        mine = [r for r in rows if r["corner"] == name]
+        assert len(mine) >= 1200
+        late = [
+            float(r["mass_kg"])
+            for r in mine
+            if float(r["time_s"]) >= 120.0 and r["status"] in ("CONVERGING", "CONVERGED")
+        ]
+        assert late and all(abs(m / MASSES[c] - 1) < 0.10 for m in late), name
+
+
+def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
+    state = tmp_path / "state.json"
+    with BusProcess() as bus:
+        gw_bus = open_bus("remote", bus.url)
+        view = GatewayView()
+        est = can_mass("estimate", *_remote(bus.url), "--state", str(state), "--save-every", "0.5")
+        est2 = sim = None
+        try:
+            _wait_for(est, "starting fresh")
+            sim = can_mass(
+                "simulate",
+                *_remote(bus.url),
+                "--duration",
+                "150",
+                "--speedup",
+                SPEEDUP,
+                "--masses",
+                *map(str, MASSES),
+                "--seed",
+                "3",
+            )
+            deadline = time.monotonic() + 90
+            while time.monotonic() < deadline and view.traces[0].frames < 700:  # 70 s
+                if (m := gw_bus.recv(timeout=0.5)) is not None:
+                    view.receive(m)
+            assert view.traces[0].frames >= 700
+            before = [tr.mass[-1] for tr in view.traces]
+            est.send_signal(signal.SIGKILL)
+            est.wait(10)
+            n_before = [len(tr.mass) for tr in view.traces]
+            est2 = can_mass("estimate", *_remote(bus.url), "--state", str(state))
+            line = _wait_for(est2, "can-mass estimate:")
+            assert "resumed from" in line, line
+            while sim.poll() is None:
+                if (m := gw_bus.recv(timeout=0.5)) is not None:
+                    view.receive(m)
+            while (m := gw_bus.recv(timeout=1.0)) is not None and view.traces[0].status[
+                -1
+            ] != "DEGRADED":
+                view.receive(m)
+        finally:
+            close_bus(gw_bus)
+            for p in (est, est2, sim):
+                if p is not None:
+                    stop(p)
+    for c, truth in enumerate(MASSES):
+        after = view.traces[c].mass[n_before[c]]
+        # The first estimate of the restarted daemon is the converged one, not the prior.
+        assert after is not None and abs(after - before[c]) < 0.02 * truth
+        assert abs(after - 1008.0) > 50 or abs(truth - 1008) < 60
+        assert abs(view.traces[c].mass[-1] / truth - 1) < 0.10
+
+
+@pytest.mark.parametrize("command", ["estimate", "gateway", "simulate", "bus"])
+def test_sigterm_stops_every_service_with_exit_0(command, tmp_path):
+    with BusProcess() as bus:
+        args = {
+            "estimate": ["--no-state"],
+            "gateway": ["--format", "json"],
+            "simulate": ["--duration", "60"],
+            "bus": ["--port", "0"],
+        }[command]
+        bus_args = [] if command == "bus" else _remote(bus.url)
+        proc = can_mass(command, *args, *bus_args)
+        time.sleep(1.5)
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGTERM)
+        code, _, err = stop(proc)
+    assert code == 0, err
+
+
+def test_an_unreachable_bus_is_a_one_line_error():
+    port = free_port()
+    proc = can_mass("estimate", "--no-state", *_remote(f"ws://127.0.0.1:{port}/"))
+    try:
+        out, err = proc.communicate(timeout=30)
+    finally:
+        stop(proc)
+    assert proc.returncode == 1
+    assert err.startswith("error: ") and err.strip().count("\n") == 0, err
+    assert str(port) in err
+
+
+def test_demo_runs_end_to_end(tmp_path):
+    port = str(free_port())
+    proc = can_mass(
+        "demo", "--duration", "125", "--speedup", SPEEDUP, "--out", str(tmp_path), "--port", port
+    )
+    try:
+        out, err = proc.communicate(timeout=150)
+    finally:
+        stop(proc)
+    assert proc.returncode == 0, out + err
+    assert "within 10% from" in out and "total" in out
+    assert (tmp_path / "convergence.png").stat().st_size > 10_000
+    rows = (tmp_path / "estimates.csv").read_text().splitlines()
+    assert rows[0] == "time_s,corner,mass_kg,damping_Nspm,mass_std_kg,status"
+    assert np.isfinite(float(rows[-1].split(",")[2]))
