@@ -160,11 +160,18 @@ def _wait_for_line(path: Path, text: str, proc: subprocess.Popen[bytes], timeout
     raise CanMassError(f"process did not start within {timeout:g} s; see {path}")
 
 
+FRESH = ("CONVERGING", "CONVERGED", "HOLD")
+
+
 def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
-    """The closing table, and whether every corner ended within 10 %."""
+    """The closing table, and whether every corner ended within 10 %.
+
+    The estimate shown is the last one published with a fresh status: once the
+    simulator has stopped, the daemon re-publishes its estimates as stale (DEGRADED).
+    """
     header = (
         f"{'corner':<7}{'true kg':>9}{'estimate kg':>13}{'+/- kg':>8}{'error':>8}"
-        f"{'within 10% from':>17}  status"
+        f"{'within 10% from':>17}{'CONVERGED at':>14}"
     )
     rows = [header]
     all_ok = True
@@ -173,19 +180,22 @@ def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
         tr = view.traces[c]
         truth = truths[c]
         tot_true += truth
-        last = next((m for m in reversed(tr.mass) if m is not None), None)
-        std = next((s for s in reversed(tr.std) if s is not None), None)
-        if last is None:
+        fresh = [i for i, st in enumerate(tr.status) if st in FRESH and tr.mass[i] is not None]
+        if not fresh:
             all_ok = False
             rows.append(f"{name:<7}{truth:>9.1f}{'n/a':>13}")
             continue
+        last = float(tr.mass[fresh[-1]])  # type: ignore[arg-type]
+        std = tr.std[fresh[-1]] or 0.0
         tot_est += last
         err = last / truth - 1.0
-        t10 = time_within(tr.times, tr.mass, truth)
+        t10 = time_within([tr.times[i] for i in fresh], [tr.mass[i] for i in fresh], truth)
+        conv = next((tr.times[i] for i, st in enumerate(tr.status) if st == "CONVERGED"), None)
         all_ok &= abs(err) <= 0.10
         rows.append(
-            f"{name:<7}{truth:>9.1f}{last:>13.1f}{(std or 0.0):>8.1f}{100 * err:>+7.1f}%"
-            f"{'never' if t10 is None else f'{t10:.1f} s':>17}  {tr.status[-1]}"
+            f"{name:<7}{truth:>9.1f}{last:>13.1f}{std:>8.1f}{100 * err:>+7.1f}%"
+            f"{'never' if t10 is None else f'{t10:.1f} s':>17}"
+            f"{'never' if conv is None else f'{conv:.1f} s':>14}"
         )
     if tot_est:
         rows.append(
@@ -215,7 +225,7 @@ def write_traces(path: Path, view: GatewayView) -> None:
 
 
 def plot_convergence(path: Path, view: GatewayView, truths: Sequence[float]) -> bool:
-    """PNG of the mass estimates against sample time; False if matplotlib is missing."""
+    """PNG of each corner's mass estimate against sample time; False without matplotlib."""
     try:
         import matplotlib  # noqa: PLC0415  (optional extra: can-mass[plot])
 
@@ -223,31 +233,33 @@ def plot_convergence(path: Path, view: GatewayView, truths: Sequence[float]) -> 
         import matplotlib.pyplot as plt  # noqa: PLC0415
     except ImportError:
         return False
-    fig, ax = plt.subplots(figsize=(10, 6), dpi=100)
-    colors = ("tab:blue", "tab:orange", "tab:green", "tab:red")
-    for c, name in enumerate(CORNERS):
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), dpi=100, sharex=True)
+    for c, (name, ax) in enumerate(zip(CORNERS, axes.ravel(), strict=True)):
         tr = view.traces[c]
-        t = [ti for ti, m in zip(tr.times, tr.mass, strict=True) if m is not None]
-        m = [mi for mi in tr.mass if mi is not None]
-        s = [si or 0.0 for si, mi in zip(tr.std, tr.mass, strict=True) if mi is not None]
-        color = colors[c]
-        ax.axhspan(truths[c] * 0.9, truths[c] * 1.1, color=color, alpha=0.06)
-        ax.axhline(truths[c], color=color, ls="--", lw=1.2)
-        ax.plot(
-            t, m, color=color, lw=1.6, label=f"{name}: estimate (true {truths[c]:g} kg, dashed)"
-        )
+        keep = [i for i, m in enumerate(tr.mass) if m is not None]
+        t = [tr.times[i] for i in keep]
+        m = [float(tr.mass[i]) for i in keep]  # type: ignore[arg-type]
+        s = [float(tr.std[i] or 0.0) for i in keep]
+        truth = truths[c]
+        ax.axhspan(truth * 0.9, truth * 1.1, color="tab:green", alpha=0.12, label="true +/-10 %")
+        ax.axhline(truth, color="black", ls="--", lw=1.2, label=f"true {truth:g} kg")
         ax.fill_between(
             t,
             [a - b for a, b in zip(m, s, strict=True)],
             [a + b for a, b in zip(m, s, strict=True)],
-            color=color,
-            alpha=0.2,
+            color="tab:blue",
+            alpha=0.25,
+            label="estimate +/-1 sigma (MassStd)",
         )
-    ax.set_xlabel("sample time [s]")
-    ax.set_ylabel("sprung mass per corner [kg]")
-    ax.set_title("can-mass demo: PCE estimate over the CAN bus (band: +/-1 sigma; shade: +/-10 %)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=9)
+        ax.plot(t, m, color="tab:blue", lw=1.4, label="estimate (MassEst)")
+        ax.set_ylim(truth * 0.7, truth * 1.3)
+        ax.set_title(f"{name}", loc="left")
+        ax.set_ylabel("sprung mass [kg]")
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("sample time [s]")
+    axes[0, 0].legend(loc="lower right", fontsize=8)
+    fig.suptitle("can-mass demo: PCE sprung-mass estimates decoded from the CAN bus")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -21,7 +21,7 @@ import can
 
 from can_mass.errors import BusError, ConfigError
 from can_mass.wire.bus import BUS_FAULTS, add_bus_arguments, close_bus, open_bus_from_args
-from can_mass.wire.codec import FrameChecker
+from can_mass.wire.codec import FrameChecker, FrameClass
 from can_mass.wire.dbc import (
     CORNERS,
     DIAG_PAGES,
@@ -148,8 +148,10 @@ class GatewayView:
         if self.diag:
             lines.append("diag: " + ", ".join(f"{k} {v}" for k, v in self.diag.items()))
         stats = self.checker.total
+        # Frames of other IDs (the sensors' SuspAccel, say) are not the gateway's business.
+        rejected = stats.rejected - stats[FrameClass.UNKNOWN_ID]
         lines.append(
-            f"gateway: {stats.accepted} frames accepted, {stats.rejected} rejected, "
+            f"gateway: {stats.accepted} estimate frames accepted, {rejected} rejected, "
             f"{stats.lost} lost"
         )
         return "\n".join(lines)
