@@ -1,10 +1,11 @@
-"""Benchmark of the PCE estimator: ``python -m can_mass.bench``.
+"""Benchmark of the estimators: ``python -m can_mass.bench``.
 
-Prints, for S = 2, 3, 4, 5, 7, the cost of one estimator step single-stream (microseconds
-and CPU seconds per simulated second at Ts = 5 ms, beside the paper's Matlab/Simulink
-figures) and the cost per estimator-step of a batch of 256. Figures are CPU time of this
-process (``time.process_time``), the best of several repeats, so a busy machine inflates
-them less than wall-clock time would.
+Prints, for the PCE at S = 2, 3, 4, 5, 7 and for the RLS and EKF peers (default configs),
+the cost of one estimator step single-stream (microseconds and CPU seconds per simulated
+second at Ts = 5 ms, beside the paper's Matlab/Simulink figures for the PCE) and the cost
+per estimator-step of a batch of 256. Figures are CPU time of this process
+(``time.process_time``), the best of several repeats, so a busy machine inflates them less
+than wall-clock time would.
 """
 
 from __future__ import annotations
@@ -17,16 +18,38 @@ import argparse  # noqa: E402
 import os  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from functools import partial  # noqa: E402
+from typing import Protocol  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from can_mass.estimation import PceConfig, PceEstimator  # noqa: E402
+from can_mass.estimation import (  # noqa: E402
+    EkfConfig,
+    EkfEstimator,
+    PceConfig,
+    PceEstimator,
+    RlsConfig,
+    RlsEstimator,
+)
 
 # Paper, Section IV: CPU seconds per simulated second in Matlab/Simulink.
 PAPER_CPU_PER_SIM_S = {2: 0.044, 3: 0.055, 4: 0.068, 5: 0.084, 7: 0.123}
 
 
-def _cpu_per_step(est: PceEstimator, zu: np.ndarray, zs: np.ndarray, repeats: int) -> float:
+class _Steppable(Protocol):
+    count: int
+
+    def reset(self) -> None: ...
+
+    def step(self, zu_dd: np.ndarray, zs_dd: np.ndarray) -> None: ...
+
+
+def cpu_per_step(est: _Steppable, zu: np.ndarray, zs: np.ndarray, repeats: int) -> float:
+    """Best-of-``repeats`` CPU seconds per ``step()`` of ``est`` over ``zu``, ``zs`` (T, count).
+
+    A single estimator (count 1) is stepped with Python floats, as a real-time loop would.
+    """
     best = float("inf")
     single = est.count == 1
     rows_u = zu[:, 0].tolist() if single else list(zu)
@@ -54,6 +77,31 @@ def machine_description() -> str:
     return f"{cpu}, {os.cpu_count()} cores, Python {py}, numpy {np.__version__}"
 
 
+def time_estimator(
+    make: Callable[[int], _Steppable],
+    rng: np.random.Generator,
+    steps: int = 4000,
+    batch: int = 256,
+    repeats: int = 3,
+) -> tuple[float, float]:
+    """CPU cost of an estimator: (seconds per single-stream step, seconds per estimator-step
+    in a batch of ``batch``).
+
+    ``make(count)`` builds the estimator. The input is synthetic (white ``zu''`` of 9.3 m/s^2,
+    ``zs'' = 0.4 zu''`` plus noise): the estimators' cost does not depend on the values.
+    """
+    zu = rng.normal(0.0, 9.3, (steps, 1))
+    zs = 0.4 * zu + rng.normal(0.0, 0.5, zu.shape)
+    # An untimed pass first: the first calls of a process pay for imports and caches.
+    cpu_per_step(make(1), zu[:200], zs[:200], 1)
+    single = cpu_per_step(make(1), zu, zs, repeats)
+    n_batch = max(1, steps // 10)
+    zu_b = rng.normal(0.0, 9.3, (n_batch, batch))
+    zs_b = 0.4 * zu_b + rng.normal(0.0, 0.5, zu_b.shape)
+    per_batch_step = cpu_per_step(make(batch), zu_b, zs_b, repeats)
+    return single, per_batch_step / batch
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m can_mass.bench", description=__doc__)
     parser.add_argument("--steps", type=int, default=4000, help="samples per single-stream timing")
@@ -65,30 +113,34 @@ def main(argv: list[str] | None = None) -> int:
     print(f"BLAS threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}")
     print()
     header = (
-        f"{'S':>2} {'states':>6} {'us/step':>8} {'CPU s/sim s':>11} {'paper':>6} "
+        f"{'estimator':>9} {'states':>6} {'us/step':>8} {'CPU s/sim s':>11} {'paper':>6} "
         f"{'x faster':>8} {'batch us/est-step':>17}"
     )
     print(header)
+    rows: list[tuple[str, int, Callable[[int], _Steppable], float | None]] = []
     for order in (2, 3, 4, 5, 7):
         cfg = PceConfig(order=order)
-        zu = rng.normal(0.0, 9.3, (args.steps, 1))
-        zs = 0.4 * zu + rng.normal(0.0, 0.5, zu.shape)
-        single = _cpu_per_step(PceEstimator(cfg), zu, zs, args.repeats)
-        n_batch = max(1, args.steps // 10)
-        zu_b = rng.normal(0.0, 9.3, (n_batch, args.batch))
-        zs_b = 0.4 * zu_b
-        batch = _cpu_per_step(PceEstimator(cfg, count=args.batch), zu_b, zs_b, args.repeats)
-        cpu_per_sim_s = single / cfg.sample_time
-        paper = PAPER_CPU_PER_SIM_S[order]
         states = PceEstimator(cfg).filter_state.shape[1]
+        rows.append(
+            (f"PCE S={order}", states, partial(PceEstimator, cfg), PAPER_CPU_PER_SIM_S[order])
+        )
+    rows.append(("RLS", 2, partial(RlsEstimator, RlsConfig()), None))
+    rows.append(("EKF", 4, partial(EkfEstimator, EkfConfig()), None))
+    ts = PceConfig().sample_time
+    for name, states, make, paper in rows:
+        single, batch = time_estimator(make, rng, args.steps, args.batch, args.repeats)
+        cpu_per_sim_s = single / ts
+        paper_s = f"{paper:>6.3f}" if paper is not None else f"{'-':>6}"
+        faster = f"{paper / cpu_per_sim_s:>8.0f}" if paper is not None else f"{'-':>8}"
         print(
-            f"{order:>2} {states:>6} {single * 1e6:>8.1f} {cpu_per_sim_s:>11.4f} {paper:>6.3f} "
-            f"{paper / cpu_per_sim_s:>8.0f} {batch / args.batch * 1e6:>17.3f}"
+            f"{name:>9} {states:>6} {single * 1e6:>8.1f} {cpu_per_sim_s:>11.4f} {paper_s} "
+            f"{faster} {batch * 1e6:>17.3f}"
         )
     print()
     print("us/step: one estimator, step() with Python floats; CPU s/sim s = us/step x 200 Hz.")
     print("paper: Matlab/Simulink CPU s per simulated s (Section IV), the authors' 2009 machine.")
     print(f"batch: {args.batch} estimators stepped together, CPU us per estimator-step.")
+    print("states: PCE filter states 2(sigma+1); RLS parameters; EKF states x1, x2, mu, b_s.")
     return 0
 
 
