@@ -30,7 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from can_mass._blas import limit_blas_threads  # noqa: E402
+from can_mass._blas import limit_blas_threads
 
 limit_blas_threads()
 
@@ -140,7 +140,7 @@ class Runs:
 
     @property
     def t(self) -> FloatArray:
-        return np.arange(self.zs.shape[0]) * TS
+        return np.arange(self.zs.shape[0], dtype=np.float64) * TS
 
 
 def drive(scenarios: Sequence[Scenario], chunk: int) -> Runs:
@@ -186,8 +186,10 @@ class PrefilteredRls:
 
     def step(self, zu_dd: Any, zs_dd: Any) -> None:
         b0, b1, b2, a1, a2 = self._c
-        x = np.array([np.broadcast_to(zu_dd, (self.count,)), np.broadcast_to(zs_dd, (self.count,))],
-                     dtype=np.float64)
+        x = np.array(
+            [np.broadcast_to(zu_dd, (self.count,)), np.broadcast_to(zs_dd, (self.count,))],
+            dtype=np.float64,
+        )
         y = b0 * x + self._z[0]
         self._z[0] = b1 * x - a1 * y + self._z[1]
         self._z[1] = b2 * x - a2 * y
@@ -208,8 +210,9 @@ class RlsChoice:
     def label(self) -> str:
         c = self.config
         pre = f", low-pass {self.prefilter:g} Hz" if self.prefilter else ""
-        return (f"high-pass {c.highpass_hz:g} Hz order {c.highpass_order}, "
-                f"lambda {c.forgetting:g}{pre}")
+        return (
+            f"high-pass {c.highpass_hz:g} Hz order {c.highpass_order}, lambda {c.forgetting:g}{pre}"
+        )
 
     def make(self, count: int) -> RlsEstimator | PrefilteredRls:
         if self.prefilter is None:
@@ -262,12 +265,14 @@ def time_within(rel_err: FloatArray, tol: float) -> FloatArray:
     last = t_n - 1 - np.argmax(outside[::-1], axis=0)  # last sample outside
     out = (last + 1) * TS
     out = np.where(outside.any(axis=0), out, 0.0)
-    return np.where(outside[-1], np.inf, out)
+    result: FloatArray = np.where(outside[-1], np.inf, out)
+    return result
 
 
 def err_at(tr: Track, t_s: float) -> FloatArray:
     k = min(round(t_s / TS), tr.rel_err.shape[0] - 1)
-    return tr.rel_err[k]
+    row: FloatArray = tr.rel_err[k]
+    return row
 
 
 def worst_signed(x: FloatArray) -> float:
@@ -320,8 +325,10 @@ class Table:
         self.fmt.append(txt)
 
     def markdown(self) -> str:
-        lines = ["| " + " | ".join(self.columns) + " |",
-                 "|" + "|".join("---:" if i else ":---" for i in range(len(self.columns))) + "|"]
+        lines = [
+            "| " + " | ".join(self.columns) + " |",
+            "|" + "|".join("---:" if i else ":---" for i in range(len(self.columns))) + "|",
+        ]
         lines += ["| " + " | ".join(r) + " |" for r in self.fmt]
         return "\n".join(lines)
 
@@ -342,8 +349,9 @@ def secs(x: float) -> tuple[float | None, str]:
 COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
-def plot_band(ax: Any, t: FloatArray, y: FloatArray, label: str, color: str,
-              style: str = "-") -> None:
+def plot_band(
+    ax: Any, t: FloatArray, y: FloatArray, label: str, color: str, style: str = "-"
+) -> None:
     p10, p50, p90 = np.percentile(y, [10, 50, 90], axis=1)
     ax.fill_between(t, p10, p90, color=color, alpha=0.18, linewidth=0)
     ax.plot(t, p50, style, color=color, label=label, linewidth=1.4)
@@ -378,8 +386,10 @@ class Repro:
         self.figures: list[str] = []
         self.facts: dict[str, Any] = {}
         self.n_runs = 4 * len(plan.seeds)
-        self.band_note = (f"median (line) and 10-90 % band (shade) over {len(plan.seeds)} seeds "
-                          f"x 4 corners = {self.n_runs} estimators")
+        self.band_note = (
+            f"median (line) and 10-90 % band (shade) over {len(plan.seeds)} seeds "
+            f"x 4 corners = {self.n_runs} estimators"
+        )
 
     def log(self, msg: str) -> None:
         print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
@@ -405,23 +415,38 @@ class Repro:
     def orders(self) -> None:
         p = self.plan
         self.log("Figs. 5-6: noise-free, linear damper, S sweep")
-        runs = drive(self.scenarios(noise_std=0.0, damper="linear",
-                                    linear_damping=LINEAR_DAMPING), p.chunk)
+        runs = drive(
+            self.scenarios(noise_std=0.0, damper="linear", linear_damping=LINEAR_DAMPING), p.chunk
+        )
         tracks = [self.pce(runs, PceConfig(order=s), f"S = {s}") for s in p.orders]
-        tab = self.table("orders", ["S", "states", "mass err median [%]", "mass err worst [%]",
-                                    "damping err median [%]", "damping err worst [%]",
-                                    "paper (S >= 3)"])
+        tab = self.table(
+            "orders",
+            [
+                "S",
+                "states",
+                "mass err median [%]",
+                "mass err worst [%]",
+                "damping err median [%]",
+                "damping err worst [%]",
+                "paper (S >= 3)",
+            ],
+        )
         for s, tr in zip(p.orders, tracks, strict=True):
             dm = tr.rel_err[-1]
             db = (tr.damping[-1] - LINEAR_DAMPING) / LINEAR_DAMPING
             states = PceEstimator(PceConfig(order=s)).filter_state.shape[1]
-            tab.add(str(s), (states, "d"), pct(median(dm)), pct(worst_signed(dm)),
-                    pct(median(db)), pct(worst_signed(db)),
-                    "< 1.5 % mass, < 3 % damping" if s >= 3 else "-")
+            tab.add(
+                str(s),
+                (states, "d"),
+                pct(median(dm)),
+                pct(worst_signed(dm)),
+                pct(median(db)),
+                pct(worst_signed(db)),
+                "< 1.5 % mass, < 3 % damping" if s >= 3 else "-",
+            )
         for name, attr, truth, ylabel in (
             ("fig05_mass_vs_order.png", "mass", TRUE_MASS, "sprung mass estimate [kg]"),
-            ("fig06_damping_vs_order.png", "damping", LINEAR_DAMPING,
-             "damping estimate [N*s/m]"),
+            ("fig06_damping_vs_order.png", "damping", LINEAR_DAMPING, "damping estimate [N*s/m]"),
         ):
             fig, ax = plt.subplots(figsize=(8, 4.5))
             for i, tr in enumerate(tracks):
@@ -432,12 +457,14 @@ class Repro:
         self.md += [
             "## Figs. 5-6: polynomial order S (noise-free, linear damper)",
             "",
-            f"Scenario: default terrain and speed, `noise_std=0`, `damper=\"linear\"`, "
-            f"`linear_damping={LINEAR_DAMPING:g}`; PCE gamma 0.1, S as listed. Error at the "
-            f"end of the {p.duration:g} s run, relative to the truth (803 kg, "
-            f"{LINEAR_DAMPING:g} N*s/m); 'worst' is the largest magnitude over the "
-            f"{self.n_runs} estimators. Paper: \"as long as S >= 3, the estimation errors "
-            "remained less than 1.5% for mass and 3% for damping\" (one run per S).",
+            (
+                f'Scenario: default terrain and speed, `noise_std=0`, `damper="linear"`, '
+                f"`linear_damping={LINEAR_DAMPING:g}`; PCE gamma 0.1, S as listed. Error at the "
+                f"end of the {p.duration:g} s run, relative to the truth (803 kg, "
+                f"{LINEAR_DAMPING:g} N*s/m); 'worst' is the largest magnitude over the "
+                f'{self.n_runs} estimators. Paper: "as long as S >= 3, the estimation errors '
+                'remained less than 1.5% for mass and 3% for damping" (one run per S).'
+            ),
             "",
             tab.markdown(),
             "",
@@ -454,9 +481,16 @@ class Repro:
         p = self.plan
         self.log("CPU table")
         rng = np.random.default_rng(0)
-        tab = self.table("cpu", ["estimator", "us/step (single)", "CPU s / sim s",
-                                 "paper CPU s / sim s (Matlab/Simulink)",
-                                 "batched us per estimator-step (256)"])
+        tab = self.table(
+            "cpu",
+            [
+                "estimator",
+                "us/step (single)",
+                "CPU s / sim s",
+                "paper CPU s / sim s (Matlab/Simulink)",
+                "batched us per estimator-step (256)",
+            ],
+        )
         makers: list[tuple[str, Callable[[int], Any], float | None]] = [
             (f"PCE S={s}", partial(PceEstimator, PceConfig(order=s)), PAPER_CPU_PER_SIM_S[s])
             for s in p.orders
@@ -468,18 +502,25 @@ class Repro:
         for name, make, paper in makers:
             single, batched = time_estimator(make, rng, p.cpu_steps, 256, p.cpu_repeats)
             cpu[name] = single / TS
-            tab.add(name, (single * 1e6, ".1f"), (single / TS, ".4f"),
-                    (paper, ".3f") if paper is not None else "-", (batched * 1e6, ".3f"))
+            tab.add(
+                name,
+                (single * 1e6, ".1f"),
+                (single / TS, ".4f"),
+                (paper, ".3f") if paper is not None else "-",
+                (batched * 1e6, ".3f"),
+            )
         self.facts["cpu"] = cpu
         self.md += [
             "## CPU time",
             "",
-            f"Machine: {machine_description()}; BLAS single-threaded. CPU time of this process "
-            f"(`time.process_time`), best of {p.cpu_repeats}, over {p.cpu_steps} samples, "
-            "one estimator stepped with Python floats as a real-time loop would "
-            "(`can_mass.bench.time_estimator`). CPU s / sim s = time per step x 200 Hz. "
-            "The paper's column is its Matlab/Simulink figure, which also includes the "
-            "simulation of the vehicle; ours is the estimator alone.",
+            (
+                f"Machine: {machine_description()}; BLAS single-threaded. CPU time of this process "
+                f"(`time.process_time`), best of {p.cpu_repeats}, over {p.cpu_steps} samples, "
+                "one estimator stepped with Python floats as a real-time loop would "
+                "(`can_mass.bench.time_estimator`). CPU s / sim s = time per step x 200 Hz. "
+                "The paper's column is its Matlab/Simulink figure, which also includes the "
+                "simulation of the vehicle; ours is the estimator alone."
+            ),
             "",
             tab.markdown(),
             "",
@@ -492,42 +533,69 @@ class Repro:
         scen = [Scenario(seed=s, duration=p.rls_tune_duration) for s in p.rls_tune_seeds]
         runs = drive(scen, p.chunk)
         tail = round(0.2 * p.rls_tune_duration / TS)
-        tab = self.table("rls_sweep", ["high-pass [Hz]", "order", "forgetting",
-                                       "low-pass prefilter [Hz]", "mass err median [%]",
-                                       "mass err worst [%]", "unclamped mass median [kg]"])
+        tab = self.table(
+            "rls_sweep",
+            [
+                "high-pass [Hz]",
+                "order",
+                "forgetting",
+                "low-pass prefilter [Hz]",
+                "mass err median [%]",
+                "mass err worst [%]",
+                "unclamped mass median [kg]",
+            ],
+        )
         best: tuple[float, RlsChoice] | None = None
         for hp in p.rls_highpass:
             for order in p.rls_orders:
                 for lam in p.rls_forgetting:
                     for pre in p.rls_prefilter:
-                        cfg = RlsConfig(highpass_hz=hp, highpass_order=order, forgetting=lam,
-                                        mass_range=RLS_WIDE_MASS,
-                                        damping_range=RLS_WIDE_DAMPING)
+                        cfg = RlsConfig(
+                            highpass_hz=hp,
+                            highpass_order=order,
+                            forgetting=lam,
+                            mass_range=RLS_WIDE_MASS,
+                            damping_range=RLS_WIDE_DAMPING,
+                        )
                         choice = RlsChoice(cfg, pre)
                         out = choice.make(runs.n).run(runs.zu, runs.zs)
                         m = out.mass[-tail:].mean(axis=0)
                         e = (m - TRUE_MASS) / TRUE_MASS
                         score = float(np.median(np.abs(e)))
-                        tab.add((hp, "g"), (order, "d"), (lam, "g"),
-                                (pre, "g") if pre else "none", pct(median(e)),
-                                pct(worst_signed(e)), (median(m), ".0f"))
+                        tab.add(
+                            (hp, "g"),
+                            (order, "d"),
+                            (lam, "g"),
+                            (pre, "g") if pre else "none",
+                            pct(median(e)),
+                            pct(worst_signed(e)),
+                            (median(m), ".0f"),
+                        )
                         if best is None or score < best[0]:
                             best = (score, choice)
         assert best is not None
         # What the defaults do, unclamped: the known issue (pinned at the 700 kg clamp).
-        dflt = RlsEstimator(replace(RlsConfig(), mass_range=RLS_WIDE_MASS,
-                                    damping_range=RLS_WIDE_DAMPING), count=runs.n)
+        dflt = RlsEstimator(
+            replace(RlsConfig(), mass_range=RLS_WIDE_MASS, damping_range=RLS_WIDE_DAMPING),
+            count=runs.n,
+        )
         m_dflt = dflt.run(runs.zu, runs.zs).mass[-tail:].mean(axis=0)
         clamped = RlsEstimator(RlsConfig(), count=runs.n).run(runs.zu, runs.zs).mass[-1]
         # The same estimator on noise-free data and on a linear damper: which part is which.
-        diag = self.table("rls_diagnosis", ["data (tuning seeds)", "defaults, unclamped "
-                                            "mass median [kg]", "error [%]"])
-        diag.add("default scenario (Table-I damper, noise 0.54)", (median(m_dflt), ".0f"),
-                 pct(median(m_dflt) / TRUE_MASS - 1))
-        for tag, kw in (("Table-I damper, noise-free", {"noise_std": 0.0}),
-                        ("linear damper 7000, noise 0.54", {"damper": "linear"}),
-                        ("linear damper 7000, noise-free", {"damper": "linear",
-                                                            "noise_std": 0.0})):
+        diag = self.table(
+            "rls_diagnosis",
+            ["data (tuning seeds)", ("defaults, unclamped mass median [kg]"), "error [%]"],
+        )
+        diag.add(
+            "default scenario (Table-I damper, noise 0.54)",
+            (median(m_dflt), ".0f"),
+            pct(median(m_dflt) / TRUE_MASS - 1),
+        )
+        for tag, kw in (
+            ("Table-I damper, noise-free", {"noise_std": 0.0}),
+            ("linear damper 7000, noise 0.54", {"damper": "linear"}),
+            ("linear damper 7000, noise-free", {"damper": "linear", "noise_std": 0.0}),
+        ):
             r2 = drive([replace(sc, **kw) for sc in scen], p.chunk)
             m2 = RlsEstimator(dflt.config, count=r2.n).run(r2.zu, r2.zs).mass[-tail:]
             m2m = m2.mean(axis=0)
@@ -538,30 +606,36 @@ class Repro:
         self.rls_sweep_md = [
             "### RLS settings",
             "",
-            f"With `RlsConfig()` defaults the RLS estimate sits at its lower clamp "
-            f"(median final {self.facts['rls_defaults_clamped']:.0f} kg on the tuning seeds). "
-            "The clamp hides where the least squares actually is. Unclamped, and on "
-            "variations of the tuning drives (same seeds and terrain):",
+            (
+                f"With `RlsConfig()` defaults the RLS estimate sits at its lower clamp "
+                f"(median final {self.facts['rls_defaults_clamped']:.0f} kg on the tuning seeds). "
+                "The clamp hides where the least squares actually is. Unclamped, and on "
+                "variations of the tuning drives (same seeds and terrain):"
+            ),
             "",
             diag.markdown(),
             "",
-            "So the estimate is not stuck: the regression converges to a biased value. Two "
-            "causes, both structural to equation-error least squares, not bugs: (1) the "
-            "Table-I damper is asymmetric, and the part of its force the linear term b_s x' "
-            "cannot represent (even in x') is correlated with the regressor zs''; "
-            "(2) sensor noise on zs'' enters the regressor itself (errors in variables) and, "
-            "integrated, the velocity and stroke, which biases the fit towards a smaller mass. "
-            "On a linear damper without noise the same code is exact.",
+            (
+                "So the estimate is not stuck: the regression converges to a biased value. Two "
+                "causes, both structural to equation-error least squares, not bugs: (1) the "
+                "Table-I damper is asymmetric, and the part of its force the linear term b_s x' "
+                "cannot represent (even in x') is correlated with the regressor zs''; "
+                "(2) sensor noise on zs'' enters the regressor itself (errors in variables) and, "
+                "integrated, the velocity and stroke, which biases the fit towards a smaller mass. "
+                "On a linear damper without noise the same code is exact."
+            ),
             "",
-            f"Sweep (on tuning seeds {', '.join(map(str, p.rls_tune_seeds))}, not the "
-            f"evaluation seeds; {p.rls_tune_duration:g} s x 4 corners; score: median over "
-            "the estimators of |error| of the estimate averaged over the last 20 % of the "
-            "run). Reporting range widened to "
-            f"{RLS_WIDE_MASS[0]:g}-{RLS_WIDE_MASS[1]:g} kg so the numbers are the "
-            "estimator's, not the clamp's. The low-pass prefilter is not part of "
-            "`RlsConfig`: it is a causal 2nd-order Butterworth applied by this script to "
-            "both accelerations before the RLS (it keeps the force balance of a linear "
-            "damper and cuts the noise above the body modes).",
+            (
+                f"Sweep (on tuning seeds {', '.join(map(str, p.rls_tune_seeds))}, not the "
+                f"evaluation seeds; {p.rls_tune_duration:g} s x 4 corners; score: median over "
+                "the estimators of |error| of the estimate averaged over the last 20 % of the "
+                "run). Reporting range widened to "
+                f"{RLS_WIDE_MASS[0]:g}-{RLS_WIDE_MASS[1]:g} kg so the numbers are the "
+                "estimator's, not the clamp's. The low-pass prefilter is not part of "
+                "`RlsConfig`: it is a causal 2nd-order Butterworth applied by this script to "
+                "both accelerations before the RLS (it keeps the force balance of a linear "
+                "damper and cuts the noise above the body modes)."
+            ),
             "",
             tab.markdown(),
             "",
@@ -582,12 +656,20 @@ class Repro:
         pce = gam[0.1] if 0.1 in gam else self.pce(runs, PceConfig(), "PCE")
         pce.label = "PCE (S=7, gamma 0.1)"
         rls_t = track(f"RLS ({rls.label()})", rls.make(runs.n).run(runs.zu, runs.zs), runs, p)
-        rls_d = track("RLS (RlsConfig defaults)",
-                      RlsEstimator(RlsConfig(), count=runs.n).run(runs.zu, runs.zs), runs, p)
-        ekf = track("EKF (EkfConfig defaults)",
-                    EkfEstimator(EkfConfig(), count=runs.n).run(runs.zu, runs.zs), runs, p)
+        rls_d = track(
+            "RLS (RlsConfig defaults)",
+            RlsEstimator(RlsConfig(), count=runs.n).run(runs.zu, runs.zs),
+            runs,
+            p,
+        )
+        ekf = track(
+            "EKF (EkfConfig defaults)",
+            EkfEstimator(EkfConfig(), count=runs.n).run(runs.zu, runs.zs),
+            runs,
+            p,
+        )
         self.peers = {"PCE": pce, "RLS (chosen)": rls_t, "RLS (defaults)": rls_d, "EKF": ekf}
-        self.default_runs_meta = {
+        self.default_runs_meta: dict[str, Any] = {
             "c_eq_median": float(np.median(runs.c_eq)),
             "c_eq_min": float(runs.c_eq.min()),
             "c_eq_max": float(runs.c_eq.max()),
@@ -600,11 +682,18 @@ class Repro:
     def gamma_section(self) -> None:
         p = self.plan
         gam = self.gamma_tracks
-        tab = self.table("gamma", ["gamma", "t within 10 % median [s]", "t within 5 % median [s]",
-                                   "final err median [%]", "final err 10-90 % [%]",
-                                   "jitter (last third) [%]"])
-        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.5),
-                                      gridspec_kw={"width_ratios": [2, 1]})
+        tab = self.table(
+            "gamma",
+            [
+                "gamma",
+                "t within 10 % median [s]",
+                "t within 5 % median [s]",
+                "final err median [%]",
+                "final err 10-90 % [%]",
+                "jitter (last third) [%]",
+            ],
+        )
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.5), gridspec_kw={"width_ratios": [2, 1]})
         pts = []
         for i, (g, tr) in enumerate(gam.items()):
             plot_band(ax, tr.t, tr.mass, tr.label, COLORS[i])
@@ -612,15 +701,25 @@ class Repro:
             t5 = time_within(tr.rel_err, 0.05)
             lo, hi = band_end(tr)
             jit = jitter(tr)
-            tab.add((g, "g"), secs(median(t10)), secs(median(t5)),
-                    pct(median(tr.rel_err[-1])), f"{100 * lo:+.1f} .. {100 * hi:+.1f}",
-                    (100 * jit, ".2f"))
+            tab.add(
+                (g, "g"),
+                secs(median(t10)),
+                secs(median(t5)),
+                pct(median(tr.rel_err[-1])),
+                f"{100 * lo:+.1f} .. {100 * hi:+.1f}",
+                (100 * jit, ".2f"),
+            )
             pts.append((median(t10), jit, g, COLORS[i]))
         finish(ax, "sprung mass estimate [kg]", TRUE_MASS, "true 803")
         ax.set_title("PCE, noise 0.54 m/s^2, Table-I damper")
-        for t10, jit, g, c in pts:
-            x = t10 if math.isfinite(t10) else p.duration
-            ax2.plot(x, 100 * jit, "o", color=c, label=f"gamma = {g:g}")
+        for t10_med, jit, g, c in pts:
+            ax2.plot(
+                t10_med if math.isfinite(t10_med) else p.duration,
+                100 * jit,
+                "o",
+                color=c,
+                label=f"gamma = {g:g}",
+            )
         ax2.set_xlabel("median time to stay within 10 % [s]")
         ax2.set_ylabel("median jitter of the error, last third [%]")
         ax2.set_title("rate vs precision")
@@ -630,11 +729,13 @@ class Repro:
         self.md += [
             "## Fig. 7: MIT-rule gain gamma (gamma1 = gamma2)",
             "",
-            f"Default scenario (noise 0.54 m/s^2 on both channels, Table-I piecewise damper), "
-            f"S = 7. 'jitter' is the median over the estimators of the standard deviation in "
-            f"time of the relative error over the last third of the run: the precision. "
-            f"'never' means the median estimator did not stay within the band by "
-            f"{p.duration:g} s. Paper: higher gains converge faster but less precisely.",
+            (
+                f"Default scenario (noise 0.54 m/s^2 on both channels, Table-I piecewise damper), "
+                f"S = 7. 'jitter' is the median over the estimators of the standard deviation in "
+                f"time of the relative error over the last third of the run: the precision. "
+                f"'never' means the median estimator did not stay within the band by "
+                f"{p.duration:g} s. Paper: higher gains converge faster but less precisely."
+            ),
             "",
             tab.markdown(),
             "",
@@ -645,53 +746,76 @@ class Repro:
         ]
 
     # ---- Figs. 8, 9 ------------------------------------------------------------------
-    def sweep(self, key: str, values: Sequence[float], reuse: float | None,
-              make_kw: Callable[[float], dict[str, Any]], label: Callable[[float], str]
-              ) -> list[tuple[float, Track, Runs | None, tuple[float, float]]]:
-        out = []
+    def sweep(
+        self,
+        key: str,
+        values: Sequence[float],
+        reuse: float | None,
+        make_kw: Callable[[float], dict[str, Any]],
+        label: Callable[[float], str],
+    ) -> list[tuple[float, Track, tuple[float, float]]]:
+        out: list[tuple[float, Track, tuple[float, float]]] = []
         for v in values:
             if reuse is not None and math.isclose(v, reuse):
                 tr = self.peers["PCE"]
                 meta = self.default_runs_meta
-                out.append((v, replace(tr, label=label(v)), None,
-                            (meta["sigma_zs"], meta["sigma_zu"])))
+                out.append((v, replace(tr, label=label(v)), (meta["sigma_zs"], meta["sigma_zu"])))
                 continue
             self.log(f"{key} = {v:g}")
             runs = drive(self.scenarios(**make_kw(v)), self.plan.chunk)
             tr = self.pce(runs, PceConfig(), label(v))
-            out.append((v, tr, None, (float(np.mean(runs.sigma_zs)),
-                                      float(np.mean(runs.sigma_zu)))))
+            out.append((v, tr, (float(np.mean(runs.sigma_zs)), float(np.mean(runs.sigma_zu)))))
             del runs
         return out
 
     def speed_section(self) -> None:
         p = self.plan
         self.log("Fig. 8: speed sweep (noise 0.73)")
-        res = self.sweep("speed", p.speeds, None, lambda v: {"speed": v, "noise_std": 0.73},
-                         lambda v: f"{v:g} m/s")
-        tab = self.table("speed", ["speed [m/s]", "std zs'' true [m/s^2]",
-                                   "std zu'' true [m/s^2]", "t within 10 % median [s]",
-                                   "final err median [%]", "final err 10-90 % [%]",
-                                   "jitter (last third) [%]"])
+        res = self.sweep(
+            "speed",
+            p.speeds,
+            None,
+            lambda v: {"speed": v, "noise_std": 0.73},
+            lambda v: f"{v:g} m/s",
+        )
+        tab = self.table(
+            "speed",
+            [
+                "speed [m/s]",
+                "std zs'' true [m/s^2]",
+                "std zu'' true [m/s^2]",
+                "t within 10 % median [s]",
+                "final err median [%]",
+                "final err 10-90 % [%]",
+                "jitter (last third) [%]",
+            ],
+        )
         fig, ax = plt.subplots(figsize=(8, 4.5))
-        for i, (v, tr, _, (sz, su)) in enumerate(res):
+        for i, (v, tr, (sz, su)) in enumerate(res):
             plot_band(ax, tr.t, tr.mass, tr.label, COLORS[i])
             lo, hi = band_end(tr)
-            tab.add((v, "g"), (sz, ".2f"), (su, ".2f"),
-                    secs(median(time_within(tr.rel_err, 0.10))),
-                    pct(median(tr.rel_err[-1])), f"{100 * lo:+.1f} .. {100 * hi:+.1f}",
-                    (100 * jitter(tr), ".2f"))
+            tab.add(
+                (v, "g"),
+                (sz, ".2f"),
+                (su, ".2f"),
+                secs(median(time_within(tr.rel_err, 0.10))),
+                pct(median(tr.rel_err[-1])),
+                f"{100 * lo:+.1f} .. {100 * hi:+.1f}",
+                (100 * jitter(tr), ".2f"),
+            )
         finish(ax, "sprung mass estimate [kg]", TRUE_MASS, "true 803")
         ax.set_title("PCE (S=7, gamma 0.1), noise 0.73 m/s^2, Table-I damper, class F terrain")
         img = self.figure("fig08_speed.png", fig)
         self.md += [
             "## Fig. 8: vehicle speed (gamma 0.1, noise 0.73 m/s^2)",
             "",
-            "Same terrain class (F) at each speed, so the speed sets both the frequency "
-            "content and the amplitude of the excitation (the columns 'std true' are the "
-            "noise-free accelerations of these runs). Paper: faster converges faster; at "
-            "higher speeds the damper nonlinearity degrades the precision. The paper does "
-            "not give its speeds; ours bracket the calibrated 3.2 m/s.",
+            (
+                "Same terrain class (F) at each speed, so the speed sets both the frequency "
+                "content and the amplitude of the excitation (the columns 'std true' are the "
+                "noise-free accelerations of these runs). Paper: faster converges faster; at "
+                "higher speeds the damper nonlinearity degrades the precision. The paper does "
+                "not give its speeds; ours bracket the calibrated 3.2 m/s."
+            ),
             "",
             tab.markdown(),
             "",
@@ -704,22 +828,40 @@ class Repro:
     def noise_section(self) -> None:
         p = self.plan
         self.log("Fig. 9: noise sweep")
-        res = self.sweep("noise", p.noises, 0.54, lambda v: {"noise_std": v},
-                         lambda v: f"sigma_noise = {v:g} m/s^2")
-        tab = self.table("noise", ["sigma noise [m/s^2]", "SNR zs'' [dB]", "SNR zu'' [dB]",
-                                   "t within 10 % median [s]", "t within 5 % median [s]",
-                                   "final err median [%]", "final err 10-90 % [%]"])
+        res = self.sweep(
+            "noise",
+            p.noises,
+            0.54,
+            lambda v: {"noise_std": v},
+            lambda v: f"sigma_noise = {v:g} m/s^2",
+        )
+        tab = self.table(
+            "noise",
+            [
+                "sigma noise [m/s^2]",
+                "SNR zs'' [dB]",
+                "SNR zu'' [dB]",
+                "t within 10 % median [s]",
+                "t within 5 % median [s]",
+                "final err median [%]",
+                "final err 10-90 % [%]",
+            ],
+        )
         fig, ax = plt.subplots(figsize=(8, 4.5))
-        for i, (v, tr, _, (sz, su)) in enumerate(res):
+        for i, (v, tr, (sz, su)) in enumerate(res):
             plot_band(ax, tr.t, tr.mass, tr.label, COLORS[i])
             lo, hi = band_end(tr)
             snr_s = 20 * math.log10(sz / v) if v > 0 else None
             snr_u = 20 * math.log10(su / v) if v > 0 else None
-            tab.add((v, "g"), (snr_s, ".1f") if snr_s else "inf",
-                    (snr_u, ".1f") if snr_u else "inf",
-                    secs(median(time_within(tr.rel_err, 0.10))),
-                    secs(median(time_within(tr.rel_err, 0.05))),
-                    pct(median(tr.rel_err[-1])), f"{100 * lo:+.1f} .. {100 * hi:+.1f}")
+            tab.add(
+                (v, "g"),
+                (snr_s, ".1f") if snr_s else "inf",
+                (snr_u, ".1f") if snr_u else "inf",
+                secs(median(time_within(tr.rel_err, 0.10))),
+                secs(median(time_within(tr.rel_err, 0.05))),
+                pct(median(tr.rel_err[-1])),
+                f"{100 * lo:+.1f} .. {100 * hi:+.1f}",
+            )
         finish(ax, "sprung mass estimate [kg]", TRUE_MASS, "true 803")
         ax.set_title("PCE (S=7, gamma 0.1), default scenario, Table-I damper")
         img = self.figure("fig09_noise.png", fig)
@@ -727,11 +869,13 @@ class Repro:
         self.md += [
             "## Fig. 9: sensor noise",
             "",
-            f"Default scenario; measured noise-free std of zs'' {meta['sigma_zs']:.2f} and of "
-            f"zu'' {meta['sigma_zu']:.2f} m/s^2 (paper: {PAPER_SIGMA_ZS} and "
-            f"{PAPER_SIGMA_ZU}). The same seeds (terrain) at each noise level. SNR = "
-            "20 log10(std signal / std noise) as in the paper (16 and 25 dB at 0.54). "
-            "Paper: noise affects the transient more than the steady state.",
+            (
+                f"Default scenario; measured noise-free std of zs'' {meta['sigma_zs']:.2f} and of "
+                f"zu'' {meta['sigma_zu']:.2f} m/s^2 (paper: {PAPER_SIGMA_ZS} and "
+                f"{PAPER_SIGMA_ZU}). The same seeds (terrain) at each noise level. SNR = "
+                "20 log10(std signal / std noise) as in the paper (16 and 25 dB at 0.54). "
+                "Paper: noise affects the transient more than the steady state."
+            ),
             "",
             tab.markdown(),
             "",
@@ -744,17 +888,35 @@ class Repro:
     # ---- Fig. 10, 11, summary ---------------------------------------------------------
     def peers_section(self) -> None:
         p = self.plan
-        pce, rls_t, rls_d, ekf = (self.peers[k] for k in
-                                  ("PCE", "RLS (chosen)", "RLS (defaults)", "EKF"))
+        pce, rls_t, rls_d, ekf = (
+            self.peers[k] for k in ("PCE", "RLS (chosen)", "RLS (defaults)", "EKF")
+        )
         fig, ax = plt.subplots(figsize=(8, 4.5))
         plot_band(ax, pce.t, pce.mass, pce.label, COLORS[0])
         plot_band(ax, rls_t.t, rls_t.mass, "RLS (chosen settings)", COLORS[1])
-        ax.plot(rls_d.t, np.median(rls_d.mass, axis=1), ":", color=COLORS[3],
-                label="RLS (RlsConfig defaults, clamped), median")
-        ax.plot(pce.t, pce.mass[:, 0], color=COLORS[0], linewidth=0.6, alpha=0.8,
-                label="PCE, one typical run (seed 0, FL)")
-        ax.plot(rls_t.t, rls_t.mass[:, 0], color=COLORS[1], linewidth=0.6, alpha=0.8,
-                label="RLS, same run")
+        ax.plot(
+            rls_d.t,
+            np.median(rls_d.mass, axis=1),
+            ":",
+            color=COLORS[3],
+            label="RLS (RlsConfig defaults, clamped), median",
+        )
+        ax.plot(
+            pce.t,
+            pce.mass[:, 0],
+            color=COLORS[0],
+            linewidth=0.6,
+            alpha=0.8,
+            label="PCE, one typical run (seed 0, FL)",
+        )
+        ax.plot(
+            rls_t.t,
+            rls_t.mass[:, 0],
+            color=COLORS[1],
+            linewidth=0.6,
+            alpha=0.8,
+            label="RLS, same run",
+        )
         finish(ax, "sprung mass estimate [kg]", TRUE_MASS, "true 803")
         ax.set_title("PCE vs base-excitation RLS, default scenario (same runs)")
         img10 = self.figure("fig10_pce_vs_rls.png", fig)
@@ -765,39 +927,57 @@ class Repro:
             plot_band(a1, tr.t, tr.mass, tr.label.split(" (")[0], COLORS[i])
             plot_band(a2, tr.t, tr.damping, tr.label.split(" (")[0], COLORS[i])
         finish(a1, "sprung mass estimate [kg]", TRUE_MASS, "true 803")
-        a2.axhline(7000.0, color="grey", linestyle=":", linewidth=1.0,
-                   label="mean of Table-I branches 7000")
+        a2.axhline(
+            7000.0,
+            color="grey",
+            linestyle=":",
+            linewidth=1.0,
+            label="mean of Table-I branches 7000",
+        )
         finish(a2, "damping estimate [N*s/m]", c_eq, f"c_eq (median) {c_eq:.0f}")
         a1.set_title("mass: PCE, RLS (chosen), EKF")
         a2.set_title("damping")
         img11 = self.figure("fig11_peers.png", fig)
 
-        cols = ["estimator", "t 10 % median [s]", "t 10 % worst [s]", "t 5 % median [s]",
-                "t 5 % worst [s]"]
+        cols = [
+            "estimator",
+            "t 10 % median [s]",
+            "t 10 % worst [s]",
+            "t 5 % median [s]",
+            "t 5 % worst [s]",
+        ]
         for ct in p.check_times:
             cols += [f"err {ct:g} s median [%]", f"err {ct:g} s worst [%]"]
         cols += ["damping bias vs c_eq median [%]", "damping bias worst [%]", "CPU s / sim s"]
         tab = self.table("summary", cols)
-        cal = self.table("calibration", ["estimator", "abs err <= 1 std [%]",
-                                         "abs err <= 2 std [%]", "ideal Gaussian [%]"])
+        cal = self.table(
+            "calibration",
+            ["estimator", "abs err <= 1 std [%]", "abs err <= 2 std [%]", "ideal Gaussian [%]"],
+        )
         cpu = self.facts["cpu"]
         c_eq_runs = self.default_runs_meta["c_eq"]
-        for name, tr, cpu_key in (("PCE", pce, "PCE S=7"), ("RLS (chosen)", rls_t,
-                                                           "RLS (chosen)"),
-                                  ("RLS (defaults)", rls_d, "RLS (defaults)"),
-                                  ("EKF", ekf, "EKF")):
+        for name, tr, cpu_key in (
+            ("PCE", pce, "PCE S=7"),
+            ("RLS (chosen)", rls_t, "RLS (chosen)"),
+            ("RLS (defaults)", rls_d, "RLS (defaults)"),
+            ("EKF", ekf, "EKF"),
+        ):
             t10 = time_within(tr.rel_err, 0.10)
             t5 = time_within(tr.rel_err, 0.05)
-            cells: list[Any] = [name, secs(median(t10)), secs(float(t10.max())),
-                                secs(median(t5)), secs(float(t5.max()))]
+            cells: list[Any] = [
+                name,
+                secs(median(t10)),
+                secs(float(t10.max())),
+                secs(median(t5)),
+                secs(float(t5.max())),
+            ]
             for ct in p.check_times:
                 e = err_at(tr, ct)
                 cells += [pct(median(e)), pct(worst_signed(e))]
             bias = (tr.final_damping - c_eq_runs) / c_eq_runs
             cells += [pct(median(bias)), pct(worst_signed(bias)), (cpu[cpu_key], ".4f")]
             tab.add(*cells)
-            cal.add(name, (100 * tr.within_1, ".1f"), (100 * tr.within_2, ".1f"),
-                    "68.3 / 95.4")
+            cal.add(name, (100 * tr.within_1, ".1f"), (100 * tr.within_2, ".1f"), "68.3 / 95.4")
         self.summary_tracks = {"PCE": pce, "RLS": rls_t, "EKF": ekf}
         meta = self.default_runs_meta
         t_pce = median(time_within(pce.rel_err, 0.10))
@@ -809,37 +989,43 @@ class Repro:
         self.md += [
             "## Fig. 10: PCE against the base-excitation RLS (same runs)",
             "",
-            "Paper: \"The RLS method converges at a faster rate, but the PCE method produces "
-            f"a less biased estimate.\" Here (medians): the RLS reaches and keeps 10 % "
-            f"at {self._s(t_rls)} vs the PCE at {self._s(t_pce)} ({faster}); final error "
-            f"RLS {100 * e_rls:+.1f} % vs PCE {100 * e_pce:+.1f} % (PCE {less} biased).",
+            (
+                'Paper: "The RLS method converges at a faster rate, but the PCE method produces '
+                f'a less biased estimate." Here (medians): the RLS reaches and keeps 10 % '
+                f"at {self._s(t_rls)} vs the PCE at {self._s(t_pce)} ({faster}); final error "
+                f"RLS {100 * e_rls:+.1f} % vs PCE {100 * e_pce:+.1f} % (PCE {less} biased)."
+            ),
             "",
             img10,
             "",
             *self.rls_sweep_md,
             "## Summary: PCE, RLS and EKF on the default scenario",
             "",
-            f"{len(p.seeds)} seeds x 4 corners = {self.n_runs} estimators of each kind on the "
-            f"same runs (default scenario: class F terrain, 3.2 m/s, Table-I damper, noise "
-            f"0.54 m/s^2, {p.duration:g} s). 't 10 %' is the time after which the error stays "
-            "within 10 % to the end of the run ('never' if it is outside at the end); "
-            "'worst' is the largest over the estimators, for errors the one of largest "
-            "magnitude (signed). Damping bias: the damping estimate averaged over the last "
-            f"{min(60.0, 0.2 * p.duration):g} s against c_eq = sum(F v) / sum(v^2), the "
-            "least-squares equivalent linear damping computed per run from the simulator's "
-            "true damper force F and suspension velocity v (median c_eq "
-            f"{meta['c_eq_median']:.0f}, range {meta['c_eq_min']:.0f}-{meta['c_eq_max']:.0f} "
-            "N*s/m; the mean of the two Table-I branches is 7000). CPU: single-stream, "
-            "from the CPU table above. EKF: `EkfConfig()` defaults (noise 0.54 assumed, the "
-            "true level here), not tuned.",
+            (
+                f"{len(p.seeds)} seeds x 4 corners = {self.n_runs} estimators of each kind on the "
+                f"same runs (default scenario: class F terrain, 3.2 m/s, Table-I damper, noise "
+                f"0.54 m/s^2, {p.duration:g} s). 't 10 %' is the time after which the error stays "
+                "within 10 % to the end of the run ('never' if it is outside at the end); "
+                "'worst' is the largest over the estimators, for errors the one of largest "
+                "magnitude (signed). Damping bias: the damping estimate averaged over the last "
+                f"{min(60.0, 0.2 * p.duration):g} s against c_eq = sum(F v) / sum(v^2), the "
+                "least-squares equivalent linear damping computed per run from the simulator's "
+                "true damper force F and suspension velocity v (median c_eq "
+                f"{meta['c_eq_median']:.0f}, range {meta['c_eq_min']:.0f}-{meta['c_eq_max']:.0f} "
+                "N*s/m; the mean of the two Table-I branches is 7000). CPU: single-stream, "
+                "from the CPU table above. EKF: `EkfConfig()` defaults (noise 0.54 assumed, the "
+                "true level here), not tuned."
+            ),
             "",
             tab.markdown(),
             "",
             img11,
             "",
-            f"Confidence calibration: the fraction of samples (t >= {p.calib_from:g} s, all "
-            "estimators) with |mass estimate - true mass| within 1 and 2 reported "
-            "`mass_std`. PCE's `mass_std` includes a 2 % model floor (PceConfig.model_floor).",
+            (
+                f"Confidence calibration: the fraction of samples (t >= {p.calib_from:g} s, all "
+                "estimators) with |mass estimate - true mass| within 1 and 2 reported "
+                "`mass_std`. PCE's `mass_std` includes a 2 % model floor (PceConfig.model_floor)."
+            ),
             "",
             cal.markdown(),
             "",
@@ -857,11 +1043,17 @@ class Repro:
             "",
         ]
         if p.quick:
-            head += ["> **Quick run** (`--quick`): reduced seeds and durations, for the test. "
-                     "The numbers are not the reproduction; run the full mode.", ""]
+            head += [
+                (
+                    "> **Quick run** (`--quick`): reduced seeds and durations, for the test. "
+                    "The numbers are not the reproduction; run the full mode."
+                ),
+                "",
+            ]
         head += [
             "Written by `python tools/reproduce_paper.py"
-            + (" " + " ".join(argv) if argv else "") + "` on "
+            + (" " + " ".join(argv) if argv else "")
+            + "` on "
             f"{datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')} in {elapsed:.0f} s "
             f"(machine: {machine_description()}). Every number below comes from that run, "
             "except those quoted as the paper's (Pence, Fathy, Stein, DSCC2009-2641, "
@@ -872,24 +1064,34 @@ class Repro:
             "",
             "## Where we differ from the paper, and why",
             "",
-            "* **Terrain.** Kern's ARIMA(8,1,0) coefficients are not available; ours are "
-            "fitted to an ISO 8608 spectrum with a tire-enveloping low-pass "
-            "(docs/simulator.md). The default scenario (class F, 3.2 m/s) is calibrated to "
-            "the paper's noise-free sigma(zs'') 3.6 and sigma(zu'') 9.3 m/s^2; the paper "
-            "gives neither its speed nor its speeds for Fig. 8, so our speed axis is ours.",
-            "* **Discretization.** The PCE filter is discretized exactly with a first-order "
-            "hold of zu'' at Ts = 5 ms, and the MIT rule by forward Euler; the paper ran "
-            "Simulink (solver not stated).",
-            "* **Simulator.** Exact piecewise-linear integration at 4 substeps per sample, "
-            "with the damper switch placed within a step; accelerometers quantized to "
-            "0.005 m/s^2. Four corners on two tracks, each corner an independent "
-            "estimator; the paper shows one quarter car and (as far as it says) one run per "
-            "curve, we show medians and 10-90 % bands.",
-            "* **CPU.** Our figures are the estimator alone in Python/numpy; the paper's "
-            "Matlab/Simulink figures include its simulation.",
-            "* **RLS.** Ours is a re-implementation of the base-excitation RLS of the "
-            "paper's ref. [1] (can_mass/estimation/rls.py); its settings for the comparison "
-            "are chosen by a documented sweep (below). The EKF is our addition.",
+            (
+                "* **Terrain.** Kern's ARIMA(8,1,0) coefficients are not available; ours are "
+                "fitted to an ISO 8608 spectrum with a tire-enveloping low-pass "
+                "(docs/simulator.md). The default scenario (class F, 3.2 m/s) is calibrated to "
+                "the paper's noise-free sigma(zs'') 3.6 and sigma(zu'') 9.3 m/s^2; the paper "
+                "gives neither its speed nor its speeds for Fig. 8, so our speed axis is ours."
+            ),
+            (
+                "* **Discretization.** The PCE filter is discretized exactly with a first-order "
+                "hold of zu'' at Ts = 5 ms, and the MIT rule by forward Euler; the paper ran "
+                "Simulink (solver not stated)."
+            ),
+            (
+                "* **Simulator.** Exact piecewise-linear integration at 4 substeps per sample, "
+                "with the damper switch placed within a step; accelerometers quantized to "
+                "0.005 m/s^2. Four corners on two tracks, each corner an independent "
+                "estimator; the paper shows one quarter car and (as far as it says) one run per "
+                "curve, we show medians and 10-90 % bands."
+            ),
+            (
+                "* **CPU.** Our figures are the estimator alone in Python/numpy; the paper's "
+                "Matlab/Simulink figures include its simulation."
+            ),
+            (
+                "* **RLS.** Ours is a re-implementation of the base-excitation RLS of the "
+                "paper's ref. [1] (can_mass/estimation/rls.py); its settings for the comparison "
+                "are chosen by a documented sweep (below). The EKF is our addition."
+            ),
             "",
         ]
         text = "\n".join(head + self.md)
@@ -909,8 +1111,12 @@ class Repro:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="reduced run (~1 min)")
-    parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "docs",
-                        help="output directory (results.md, results.json, figures/)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path(__file__).resolve().parents[1] / "docs",
+        help="output directory (results.md, results.json, figures/)",
+    )
     args = parser.parse_args(argv)
     plan = QUICK if args.quick else FULL
     t0 = time.perf_counter()
