@@ -73,6 +73,7 @@ PAPER_SIGMA_ZU = 9.3
 # RLS reporting range for the comparison: wide, so the plots show where the least squares
 # actually is rather than the clamp (RlsConfig's default clamp is the PCE prior 700-1800 kg).
 RLS_WIDE_MASS = (200.0, 5000.0)
+SETTLE_TOL = 0.05  # settling band around an estimator's own final value [1]
 RLS_WIDE_DAMPING = (200.0, 50000.0)
 
 
@@ -235,6 +236,8 @@ class Track:
     final_damping: FloatArray  # (N,) mean damping estimate over the last window
     within_1: float  # fraction of samples (t >= calib_from) with |err| <= 1 mass_std
     within_2: float
+    settle: FloatArray  # (N,) time [s] after which the mass stays within 5 % of its own
+    # final value (mean of the last window): the convergence *rate*, whatever the bias
 
 
 def track(label: str, out: EstimateRun, runs: Runs, plan: Plan) -> Track:
@@ -255,6 +258,7 @@ def track(label: str, out: EstimateRun, runs: Runs, plan: Plan) -> Track:
         final_damping=out.damping[-tail:].mean(axis=0),
         within_1=float(np.mean(abs_err <= std)),
         within_2=float(np.mean(abs_err <= 2.0 * std)),
+        settle=time_within(out.mass / out.mass[-tail:].mean(axis=0) - 1.0, SETTLE_TOL),
     )
 
 
@@ -431,9 +435,13 @@ class Repro:
                 "paper (S >= 3)",
             ],
         )
+        claim_m, claim_b = 0.0, 0.0
         for s, tr in zip(p.orders, tracks, strict=True):
             dm = tr.rel_err[-1]
             db = (tr.damping[-1] - LINEAR_DAMPING) / LINEAR_DAMPING
+            if s >= 3:
+                claim_m = max(claim_m, float(np.max(np.abs(dm))))
+                claim_b = max(claim_b, float(np.max(np.abs(db))))
             states = PceEstimator(PceConfig(order=s)).filter_state.shape[1]
             tab.add(
                 str(s),
@@ -444,6 +452,7 @@ class Repro:
                 pct(worst_signed(db)),
                 "< 1.5 % mass, < 3 % damping" if s >= 3 else "-",
             )
+        self.facts["claim"] = (claim_m, claim_b)
         for name, attr, truth, ylabel in (
             ("fig05_mass_vs_order.png", "mass", TRUE_MASS, "sprung mass estimate [kg]"),
             ("fig06_damping_vs_order.png", "damping", LINEAR_DAMPING, "damping estimate [N*s/m]"),
@@ -847,7 +856,8 @@ class Repro:
                 "final err 10-90 % [%]",
             ],
         )
-        fig, ax = plt.subplots(figsize=(8, 4.5))
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+        base = next((tr for v, tr, _ in res if v == 0.0), None)
         for i, (v, tr, (sz, su)) in enumerate(res):
             plot_band(ax, tr.t, tr.mass, tr.label, COLORS[i])
             lo, hi = band_end(tr)
@@ -864,6 +874,13 @@ class Repro:
             )
         finish(ax, "sprung mass estimate [kg]", TRUE_MASS, "true 803")
         ax.set_title("PCE (S=7, gamma 0.1), default scenario, Table-I damper")
+        if base is not None:
+            # Same seeds and corners in every sweep point: the difference is the noise's doing.
+            for i, (v, tr, _) in enumerate(res):
+                if v > 0.0:
+                    plot_band(ax2, tr.t, tr.mass - base.mass, tr.label, COLORS[i])
+            finish(ax2, "estimate minus noise-free estimate [kg]", 0.0, "no effect")
+            ax2.set_title("effect of the noise alone (same runs)")
         img = self.figure("fig09_noise.png", fig)
         meta = self.default_runs_meta
         self.md += [
@@ -927,6 +944,9 @@ class Repro:
             plot_band(a1, tr.t, tr.mass, tr.label.split(" (")[0], COLORS[i])
             plot_band(a2, tr.t, tr.damping, tr.label.split(" (")[0], COLORS[i])
         finish(a1, "sprung mass estimate [kg]", TRUE_MASS, "true 803")
+        # Cropped to the steady range: the first seconds' bands would flatten the rest.
+        a1.set_ylim(600.0, 1150.0)
+        a2.set_ylim(4000.0, 9500.0)
         a2.axhline(
             7000.0,
             color="grey",
@@ -941,6 +961,8 @@ class Repro:
 
         cols = [
             "estimator",
+            "t settle median [s]",
+            "t settle worst [s]",
             "t 10 % median [s]",
             "t 10 % worst [s]",
             "t 5 % median [s]",
@@ -966,6 +988,8 @@ class Repro:
             t5 = time_within(tr.rel_err, 0.05)
             cells: list[Any] = [
                 name,
+                secs(median(tr.settle)),
+                secs(float(tr.settle.max())),
                 secs(median(t10)),
                 secs(float(t10.max())),
                 secs(median(t5)),
@@ -984,6 +1008,20 @@ class Repro:
         t_rls = median(time_within(rls_t.rel_err, 0.10))
         e_pce = median(pce.rel_err[-1])
         e_rls = median(rls_t.rel_err[-1])
+        t_ekf = median(time_within(ekf.rel_err, 0.10))
+        self.facts["peers"] = {
+            "t_pce": t_pce,
+            "t_pce_worst": float(time_within(pce.rel_err, 0.10).max()),
+            "t_rls": t_rls,
+            "t_ekf": t_ekf,
+            "s_pce": median(pce.settle),
+            "s_rls": median(rls_t.settle),
+            "e_pce": e_pce,
+            "e_rls": e_rls,
+            "e_ekf": median(ekf.rel_err[-1]),
+            "cal_pce": (pce.within_1, pce.within_2),
+            "cal_ekf": (ekf.within_1, ekf.within_2),
+        }
         faster = "faster" if t_rls < t_pce else "not faster"
         less = "less" if abs(e_pce) < abs(e_rls) else "not less"
         self.md += [
@@ -1005,7 +1043,10 @@ class Repro:
                 f"{len(p.seeds)} seeds x 4 corners = {self.n_runs} estimators of each kind on the "
                 f"same runs (default scenario: class F terrain, 3.2 m/s, Table-I damper, noise "
                 f"0.54 m/s^2, {p.duration:g} s). 't 10 %' is the time after which the error stays "
-                "within 10 % to the end of the run ('never' if it is outside at the end); "
+                "within 10 % of the truth to the end of the run ('never' if it is outside at the "
+                f"end); 't settle' the time after which it stays within {100 * SETTLE_TOL:g} % of "
+                "the estimator's own final value (mean of the last window), i.e. the "
+                "convergence rate regardless of bias; "
                 "'worst' is the largest over the estimators, for errors the one of largest "
                 "magnitude (signed). Damping bias: the damping estimate averaged over the last "
                 f"{min(60.0, 0.2 * p.duration):g} s against c_eq = sum(F v) / sum(v^2), the "
@@ -1022,12 +1063,60 @@ class Repro:
             img11,
             "",
             (
+                "Axes cropped to 600-1150 kg and 4000-9500 N*s/m; the bands of the first "
+                "seconds reach beyond."
+            ),
+            "",
+            (
                 f"Confidence calibration: the fraction of samples (t >= {p.calib_from:g} s, all "
                 "estimators) with |mass estimate - true mass| within 1 and 2 reported "
                 "`mass_std`. PCE's `mass_std` includes a 2 % model floor (PceConfig.model_floor)."
             ),
             "",
             cal.markdown(),
+            "",
+        ]
+
+    def findings(self) -> list[str]:
+        """Short computed statements, each beside the paper's claim."""
+        p = self.plan
+        cm, cb = self.facts["claim"]
+        f = self.facts["peers"]
+        cpu = self.facts["cpu"]
+        ok = "holds" if cm < 0.015 and cb < 0.03 else "does NOT hold"
+        return [
+            "## Findings (computed by this run)",
+            "",
+            (
+                f'* **Figs. 5-6.** The paper\'s "< 1.5 % mass, < 3 % damping for S >= 3" {ok} '
+                f"here: worst final error over S >= 3 and all estimators {100 * cm:.2f} % mass, "
+                f"{100 * cb:.2f} % damping."
+            ),
+            (
+                f"* **CPU.** PCE S = 7: {cpu['PCE S=7']:.4f} CPU s per simulated s (paper, "
+                f"Matlab/Simulink with the simulation: {PAPER_CPU_PER_SIM_S[7]}); the cost grows "
+                "little with S here, because at these sizes the per-step Python overhead dominates."
+            ),
+            (
+                f"* **Convergence.** PCE on the default scenario stays within 10 % after "
+                f"{self._s(f['t_pce'])} (median; worst {self._s(f['t_pce_worst'])}); the paper: "
+                '"typically within 120 seconds". Final error (median) '
+                f"{100 * f['e_pce']:+.1f} %."
+            ),
+            f"* **Fig. 10.** RLS (chosen settings): within 10 % after {self._s(f['t_rls'])}, "
+            f'final error {100 * f["e_rls"]:+.1f} %. The paper\'s "PCE less biased" is '
+            + ("reproduced" if abs(f["e_pce"]) < abs(f["e_rls"]) else "NOT reproduced")
+            + '; its "RLS converges faster" (to its own, biased, value) is '
+            + ("reproduced" if f["s_rls"] < f["s_pce"] else "NOT reproduced")
+            + f": settling time (median, within {100 * SETTLE_TOL:g} % of the own final value) "
+            + f"RLS {self._s(f['s_rls'])} vs PCE {self._s(f['s_pce'])}.",
+            (
+                f"* **EKF** (not in the paper): within 10 % after {self._s(f['t_ekf'])}, final "
+                f"error {100 * f['e_ekf']:+.1f} %; its `mass_std` covers the error "
+                f"{100 * f['cal_ekf'][0]:.0f} % / {100 * f['cal_ekf'][1]:.0f} % of the time at "
+                f"1 / 2 sigma (PCE: {100 * f['cal_pce'][0]:.0f} % / {100 * f['cal_pce'][1]:.0f} %)."
+            ),
+            f"* Monte Carlo: {len(p.seeds)} seeds x 4 corners per point.",
             "",
         ]
 
@@ -1094,7 +1183,7 @@ class Repro:
             ),
             "",
         ]
-        text = "\n".join(head + self.md)
+        text = "\n".join(head + self.findings() + self.md)
         (self.out / "results.md").write_text(text, encoding="utf-8")
         data = {
             "quick": p.quick,
