@@ -93,7 +93,7 @@ def test_quick_tables_are_finite(quick: Path) -> None:
                     assert math.isfinite(cell), (name, col, cell)
     summary = tables["summary"]
     names = [r[0] for r in summary["rows"]]
-    assert names == ["PCE", "RLS (chosen)", "RLS (defaults)", "EKF"]
+    assert names == ["PCE", "RLS (chosen)", "RLS (defaults)", "RLS (defaults, unclamped)", "EKF"]
     cols = summary["columns"]
     for row in summary["rows"]:
         errs = [v for c, v in zip(cols, row, strict=True) if c.startswith("err ")]

@@ -73,7 +73,7 @@ PAPER_SIGMA_ZU = 9.3
 # RLS reporting range for the comparison: wide, so the plots show where the least squares
 # actually is rather than the clamp (RlsConfig's default clamp is the PCE prior 700-1800 kg).
 RLS_WIDE_MASS = (200.0, 5000.0)
-SETTLE_TOL = 0.05  # settling band around an estimator's own final value [1]
+SETTLE_TOLS = (0.10, 0.05)  # settling bands around an estimator's own final value [1]
 RLS_WIDE_DAMPING = (200.0, 50000.0)
 
 
@@ -96,7 +96,7 @@ class Plan:
     rls_forgetting: tuple[float, ...] = (0.9995, 0.9998, 0.99995)
     rls_prefilter: tuple[float | None, ...] = (None, 3.0, 5.0)
     cpu_steps: int = 4000
-    cpu_repeats: int = 3
+    cpu_repeats: int = 5
     plot_step: float = 0.5  # [s] between plotted points
     calib_from: float = 60.0  # [s] confidence calibration over t >= this
     chunk: int = 5  # scenarios per simulate_many call (memory)
@@ -236,8 +236,9 @@ class Track:
     final_damping: FloatArray  # (N,) mean damping estimate over the last window
     within_1: float  # fraction of samples (t >= calib_from) with |err| <= 1 mass_std
     within_2: float
-    settle: FloatArray  # (N,) time [s] after which the mass stays within 5 % of its own
-    # final value (mean of the last window): the convergence *rate*, whatever the bias
+    settle: dict[float, FloatArray]  # tol -> (N,) time [s] after which the mass stays within
+    # tol of its own final value (mean of the last window): the convergence *rate*, whatever
+    # the bias
 
 
 def track(label: str, out: EstimateRun, runs: Runs, plan: Plan) -> Track:
@@ -258,7 +259,10 @@ def track(label: str, out: EstimateRun, runs: Runs, plan: Plan) -> Track:
         final_damping=out.damping[-tail:].mean(axis=0),
         within_1=float(np.mean(abs_err <= std)),
         within_2=float(np.mean(abs_err <= 2.0 * std)),
-        settle=time_within(out.mass / out.mass[-tail:].mean(axis=0) - 1.0, SETTLE_TOL),
+        settle={
+            tol: time_within(out.mass / out.mass[-tail:].mean(axis=0) - 1.0, tol)
+            for tol in SETTLE_TOLS
+        },
     )
 
 
@@ -671,13 +675,28 @@ class Repro:
             runs,
             p,
         )
+        rls_raw = track(
+            "RLS (RlsConfig defaults, unclamped)",
+            RlsEstimator(
+                replace(RlsConfig(), mass_range=RLS_WIDE_MASS, damping_range=RLS_WIDE_DAMPING),
+                count=runs.n,
+            ).run(runs.zu, runs.zs),
+            runs,
+            p,
+        )
         ekf = track(
             "EKF (EkfConfig defaults)",
             EkfEstimator(EkfConfig(), count=runs.n).run(runs.zu, runs.zs),
             runs,
             p,
         )
-        self.peers = {"PCE": pce, "RLS (chosen)": rls_t, "RLS (defaults)": rls_d, "EKF": ekf}
+        self.peers = {
+            "PCE": pce,
+            "RLS (chosen)": rls_t,
+            "RLS (defaults)": rls_d,
+            "RLS (defaults, unclamped)": rls_raw,
+            "EKF": ekf,
+        }
         self.default_runs_meta: dict[str, Any] = {
             "c_eq_median": float(np.median(runs.c_eq)),
             "c_eq_min": float(runs.c_eq.min()),
@@ -961,8 +980,8 @@ class Repro:
 
         cols = [
             "estimator",
-            "t settle median [s]",
-            "t settle worst [s]",
+            "t settle 10 % median [s]",
+            "t settle 5 % median [s]",
             "t 10 % median [s]",
             "t 10 % worst [s]",
             "t 5 % median [s]",
@@ -982,14 +1001,19 @@ class Repro:
             ("PCE", pce, "PCE S=7"),
             ("RLS (chosen)", rls_t, "RLS (chosen)"),
             ("RLS (defaults)", rls_d, "RLS (defaults)"),
+            (
+                "RLS (defaults, unclamped)",
+                self.peers["RLS (defaults, unclamped)"],
+                "RLS (defaults)",
+            ),
             ("EKF", ekf, "EKF"),
         ):
             t10 = time_within(tr.rel_err, 0.10)
             t5 = time_within(tr.rel_err, 0.05)
             cells: list[Any] = [
                 name,
-                secs(median(tr.settle)),
-                secs(float(tr.settle.max())),
+                secs(median(tr.settle[0.10])),
+                secs(median(tr.settle[0.05])),
                 secs(median(t10)),
                 secs(float(t10.max())),
                 secs(median(t5)),
@@ -1014,8 +1038,10 @@ class Repro:
             "t_pce_worst": float(time_within(pce.rel_err, 0.10).max()),
             "t_rls": t_rls,
             "t_ekf": t_ekf,
-            "s_pce": median(pce.settle),
-            "s_rls": median(rls_t.settle),
+            "s_pce": median(pce.settle[0.10]),
+            "s_rls": median(rls_t.settle[0.10]),
+            "s_rls_raw": median(self.peers["RLS (defaults, unclamped)"].settle[0.10]),
+            "e_rls_raw": median(self.peers["RLS (defaults, unclamped)"].rel_err[-1]),
             "e_pce": e_pce,
             "e_rls": e_rls,
             "e_ekf": median(ekf.rel_err[-1]),
@@ -1044,7 +1070,7 @@ class Repro:
                 f"same runs (default scenario: class F terrain, 3.2 m/s, Table-I damper, noise "
                 f"0.54 m/s^2, {p.duration:g} s). 't 10 %' is the time after which the error stays "
                 "within 10 % of the truth to the end of the run ('never' if it is outside at the "
-                f"end); 't settle' the time after which it stays within {100 * SETTLE_TOL:g} % of "
+                "end); 't settle' the time after which it stays within 10 % (5 %) of "
                 "the estimator's own final value (mean of the last window), i.e. the "
                 "convergence rate regardless of bias; "
                 "'worst' is the largest over the estimators, for errors the one of largest "
@@ -1108,8 +1134,10 @@ class Repro:
             + ("reproduced" if abs(f["e_pce"]) < abs(f["e_rls"]) else "NOT reproduced")
             + '; its "RLS converges faster" (to its own, biased, value) is '
             + ("reproduced" if f["s_rls"] < f["s_pce"] else "NOT reproduced")
-            + f": settling time (median, within {100 * SETTLE_TOL:g} % of the own final value) "
-            + f"RLS {self._s(f['s_rls'])} vs PCE {self._s(f['s_pce'])}.",
+            + ": settling time (median, within 10 % of the own final value) "
+            + f"RLS {self._s(f['s_rls'])} vs PCE {self._s(f['s_pce'])}; the RLS with its "
+            + f"default settings, unclamped, settles in {self._s(f['s_rls_raw'])} at "
+            + f"{100 * f['e_rls_raw']:+.1f} %.",
             (
                 f"* **EKF** (not in the paper): within 10 % after {self._s(f['t_ekf'])}, final "
                 f"error {100 * f['e_ekf']:+.1f} %; its `mass_std` covers the error "
