@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Self
 
 import can
 
@@ -53,11 +54,11 @@ class BusProcess:
         self.proc = can_mass("bus", "--port", "0")
         line = self.proc.stdout.readline() if self.proc.stdout else ""
         if " at ws://" not in line:
-            code, out, err = stop(self.proc)
+            _, _, err = stop(self.proc)
             raise RuntimeError(f"can-mass bus did not start: {line!r} {err!r}")
         self.url = line.split(" at ", 1)[1].split()[0]
 
-    def __enter__(self) -> "BusProcess":
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -153,7 +153,7 @@ def test_an_unreachable_bus_is_a_one_line_error():
     port = free_port()
     proc = can_mass("estimate", "--no-state", *_remote(f"ws://127.0.0.1:{port}/"))
     try:
-        out, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=30)
     finally:
         stop(proc)
     assert proc.returncode == 1
