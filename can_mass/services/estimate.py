@@ -137,8 +137,10 @@ class EstimatorDaemon:
         node: EstimatorNode,
         store: StateStore | None = None,
         save_every_s: float = 5.0,
+        poll_s: float = 0.02,
     ) -> None:
         self.bus = bus
+        self.poll_s = poll_s
         self.node = node
         self.store = store
         self.save_every_s = save_every_s
@@ -165,39 +167,64 @@ class EstimatorDaemon:
             self.store.save(self.node.state_dict())
 
     def run(self, stop: object, duration_s: float | None = None) -> DaemonReport:
-        """Serve until ``stop`` is set (or ``duration_s`` passes); saves state at the end."""
+        """Serve until ``stop`` is set (or ``duration_s`` passes); saves state at the end.
+
+        Each wake-up takes every frame already queued, then the loop sleeps ``poll_s``
+        so that a few frames gather: one wake-up per frame costs more CPU than the
+        estimator itself. The price is at most ``poll_s`` of added latency, well inside the
+        100 ms between estimate frames.
+        """
         is_set = getattr(stop, "is_set", lambda: False)
         node, bus, report = self.node, self.bus, self.report
         start = last_save = time.monotonic()
         try:
             while not is_set():
-                msg = bus.recv(timeout=0.01)
-                now = time.monotonic()
-                out: list[can.Message] = []
-                if msg is not None:
+                msg = bus.recv(timeout=0.05)
+                while msg is not None:
+                    now = time.monotonic()
                     report.frames += 1
                     out = node.receive(msg, now)
-                out.extend(node.tick(now))
+                    if out:
+                        for frame in out:
+                            bus.send(frame)
+                        report.sent += len(out)
+                        done = time.monotonic()
+                        report.latencies_s.append(_latency(msg, now, done))
+                    else:
+                        done = time.monotonic()
+                    if done - now > SAMPLE_PERIOD_S:
+                        node.overruns += 1
+                    msg = bus.recv(timeout=0.0)
+                now = time.monotonic()
+                out = node.tick(now)
                 for frame in out:
                     bus.send(frame)
                 report.sent += len(out)
-                done = time.monotonic()
-                if msg is not None:
-                    if out:
-                        # From the frame that completed the sample to the estimate sent.
-                        report.latencies_s.append(done - now)
-                    if done - now > SAMPLE_PERIOD_S:
-                        node.overruns += 1
-                if done - last_save >= self.save_every_s:
+                if now - last_save >= self.save_every_s:
                     self.save()
-                    last_save = done
-                if duration_s is not None and done - start >= duration_s:
+                    last_save = now
+                if duration_s is not None and now - start >= duration_s:
                     break
+                if self.poll_s:
+                    time.sleep(self.poll_s)
         except BUS_FAULTS as err:
             raise BusError(f"bus fault: {err}") from err
         finally:
             self.save()
         return report
+
+
+def _latency(msg: can.Message, received: float, sent: float) -> float:
+    """Seconds from the frame that completed a sample to its estimate frames on the bus.
+
+    From the frame's own timestamp when it is a time of this machine's wall clock (the
+    simulator stamps frames when it sends them), so the transport is included; else from
+    when the daemon took the frame in.
+    """
+    age = time.time() - msg.timestamp
+    if 0.0 <= age < 1.0:
+        return age
+    return sent - received
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -228,6 +255,14 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help="stop after S seconds of wall time (default: run until signalled)",
     )
+    p.add_argument(
+        "--poll-ms",
+        type=float,
+        default=20.0,
+        metavar="MS",
+        help="gather frames for MS between wake-ups: less CPU, at most MS more latency "
+        "(default 20; estimate frames go out every 100 ms)",
+    )
     add_bus_arguments(p)
     p.set_defaults(func=run)
 
@@ -246,11 +281,13 @@ def _latency_line(latencies: list[float]) -> str:
 def run(args: argparse.Namespace) -> int:
     if not args.save_every > 0:
         raise ConfigError(f"save interval {args.save_every} s must be > 0")
+    if not 0 <= args.poll_ms <= 50:
+        raise ConfigError(f"poll interval {args.poll_ms} ms must be in [0, 50]")
     config = pipeline_config_from_args(args)
     node = EstimatorNode(config, keep_published=False)
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args)
-    daemon = EstimatorDaemon(bus, node, store, args.save_every)
+    daemon = EstimatorDaemon(bus, node, store, args.save_every, args.poll_ms / 1000.0)
     print(f"can-mass estimate: {daemon.resume()}", file=sys.stderr)
     try:
         with graceful_stop() as stop:
