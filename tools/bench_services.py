@@ -5,8 +5,9 @@ Prints three figures, each measured in this run:
 1. the estimator daemon's CPU at four corners x 200 Hz, real time, as a share of one core
    (its user + system time from /proc over the run, divided by the wall time), with the
    simulator as a separate process on the loopback remote bus;
-2. the daemon's latency from the frame that completes a sample to its estimate frames
-   (it prints median, p99 and max at exit);
+2. the daemon's latency from the frame that completes a sample (its send time, stamped
+   by the simulator) to the estimate frames on the bus (median, p99, max);
+   both for the default ``--poll-ms 20`` and for ``--poll-ms 0`` (a wake-up per frame);
 3. ``can-mass replay`` speed over a generated log, in multiples of real time.
 """
 
@@ -38,12 +39,12 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICKS  # utime + stime
 
 
-def daemon_cpu(seconds: float) -> None:
+def daemon_cpu(seconds: float, poll_ms: float) -> None:
     bus = _can_mass("bus", "--port", "0")
     line = bus.stdout.readline()  # type: ignore[union-attr]
     url = line.split(" at ", 1)[1].split()[0]
     remote = ["--interface", "remote", "--channel", url]
-    est = _can_mass("estimate", *remote, "--no-state")
+    est = _can_mass("estimate", *remote, "--no-state", "--poll-ms", f"{poll_ms:g}")
     est.stderr.readline()  # type: ignore[union-attr]  (started)
     sim = _can_mass("simulate", *remote, "--duration", f"{seconds + 10:g}")
     time.sleep(5.0)  # past start-up and the first estimates
@@ -56,10 +57,10 @@ def daemon_cpu(seconds: float) -> None:
     sim.communicate(timeout=30)
     bus.communicate(timeout=30)
     share = (c1 - c0) / (t1 - t0)
-    print(f"daemon CPU at 4 corners x 200 Hz (real time, {seconds:g} s): "
+    print(f"daemon --poll-ms {poll_ms:g}: CPU at 4 corners x 200 Hz (real time, {seconds:g} s) "
           f"{100 * share:.1f} % of one core")
     latency = re.search(r"latency .*", err)
-    print(f"daemon {latency.group(0) if latency else 'latency: not reported'}")
+    print(f"daemon --poll-ms {poll_ms:g}: {latency.group(0) if latency else 'no latency'}")
 
 
 def replay_speed(seconds: float) -> None:
@@ -87,7 +88,8 @@ def main() -> int:
     parser.add_argument("--live-seconds", type=float, default=30.0)
     parser.add_argument("--replay-seconds", type=float, default=300.0)
     args = parser.parse_args()
-    daemon_cpu(args.live_seconds)
+    for poll_ms in (20.0, 0.0):
+        daemon_cpu(args.live_seconds, poll_ms)
     replay_speed(args.replay_seconds)
     return 0
 

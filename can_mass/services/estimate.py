@@ -141,6 +141,7 @@ class EstimatorDaemon:
     ) -> None:
         self.bus = bus
         self.poll_s = poll_s
+        self.save_failed = False
         self.node = node
         self.store = store
         self.save_every_s = save_every_s
@@ -163,8 +164,20 @@ class EstimatorDaemon:
         return f"resumed from {self.store.path} ({k} samples processed before)"
 
     def save(self) -> None:
-        if self.store is not None:
+        """Save the state; a failure is reported once and estimation goes on."""
+        if self.store is None:
+            return
+        try:
             self.store.save(self.node.state_dict())
+        except StateFileError as err:
+            if not self.save_failed:
+                print(
+                    f"can-mass estimate: warning: {err}; estimating on without saving",
+                    file=sys.stderr,
+                )
+            self.save_failed = True
+        else:
+            self.save_failed = False
 
     def run(self, stop: object, duration_s: float | None = None) -> DaemonReport:
         """Serve until ``stop`` is set (or ``duration_s`` passes); saves state at the end.

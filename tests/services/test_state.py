@@ -84,3 +84,17 @@ def test_load_errors_name_the_file(tmp_path):
         (tmp_path / "x.json").write_text("{")
         StateStore(tmp_path / "x.json").load()
     assert StateStore(tmp_path / "none.json").load() is None
+
+
+def test_a_state_that_cannot_be_saved_is_reported_once_and_estimation_goes_on(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    daemon, bus = _daemon(blocker / "state.json")  # a directory that cannot exist
+    try:
+        daemon.save()
+        daemon.save()
+    finally:
+        bus.shutdown()
+    err = capsys.readouterr().err
+    assert err.count("warning: cannot save state") == 1
+    assert daemon.save_failed
