@@ -96,3 +96,15 @@ def check_range(name: str, bounds: tuple[float, float], *, positive: bool = True
 def check_positive(name: str, value: float) -> None:
     if not (isinstance(value, int | float | np.floating) and np.isfinite(value) and value > 0):
         raise ConfigError(f"{name} {value!r} must be a finite number > 0")
+
+
+def as_mask(mask: ArrayLike | None, count: int, name: str = "mask") -> np.ndarray:
+    """A boolean selection of estimators, shape ``(count,)``; None selects all."""
+    if mask is None:
+        return np.ones(count, dtype=bool)
+    arr = np.asarray(mask)
+    if arr.dtype != np.bool_ or arr.shape != (count,):
+        raise InputError(
+            f"{name} has dtype {arr.dtype} and shape {arr.shape}, expected bool ({count},)"
+        )
+    return arr

@@ -49,6 +49,7 @@ from can_mass.errors import ConfigError, InputError
 from can_mass.estimation.base import (
     EstimateRun,
     FloatArray,
+    as_mask,
     as_sample,
     as_series,
     check_count,
@@ -129,17 +130,6 @@ class EkfConfig:
         _check_nonnegative("damping_walk_std", self.damping_walk_std)
 
 
-def _as_mask(mask: ArrayLike | None, count: int) -> np.ndarray:
-    if mask is None:
-        return np.ones(count, dtype=bool)
-    arr = np.asarray(mask)
-    if arr.dtype != np.bool_ or arr.shape != (count,):
-        raise InputError(
-            f"reset mask has dtype {arr.dtype} and shape {arr.shape}, expected bool ({count},)"
-        )
-    return arr
-
-
 class EkfEstimator:
     """``count`` independent joint EKFs, vectorized with batched 4x4 covariances.
 
@@ -200,7 +190,7 @@ class EkfEstimator:
 
     def reset(self, mask: ArrayLike | None = None) -> None:
         """Re-initialize all estimators, or those where the boolean ``mask`` (count,) is set."""
-        m = _as_mask(mask, self.count)
+        m = as_mask(mask, self.count, "reset mask")
         self._x[m] = (0.0, 0.0, 1.0, 1.0)
         self._cov[m] = self._p0
         self._u_prev[m] = 0.0

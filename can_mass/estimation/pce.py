@@ -35,6 +35,7 @@ from can_mass.errors import ConfigError, InputError, StateFileError
 from .base import (
     EstimateRun,
     FloatArray,
+    as_mask,
     as_sample,
     as_series,
     check_count,
@@ -284,14 +285,7 @@ class PceEstimator:
         self._any_fresh = bool(self._fresh.any())
 
     def _mask(self, mask: ArrayLike | None) -> np.ndarray:
-        if mask is None:
-            return np.ones(self.count, dtype=bool)
-        sel = np.asarray(mask)
-        if sel.dtype != bool or sel.shape != (self.count,):
-            raise InputError(
-                f"mask has dtype {sel.dtype} shape {sel.shape}, expected bool ({self.count},)"
-            )
-        return sel
+        return as_mask(mask, self.count)
 
     @property
     def xi(self) -> FloatArray:

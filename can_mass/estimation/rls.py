@@ -60,6 +60,7 @@ from can_mass.errors import ConfigError, InputError
 from can_mass.estimation.base import (
     EstimateRun,
     FloatArray,
+    as_mask,
     as_sample,
     as_series,
     check_count,
@@ -148,17 +149,6 @@ class RlsConfig:
         check_positive("residual_std", self.residual_std)
 
 
-def _as_mask(mask: ArrayLike | None, count: int) -> np.ndarray:
-    if mask is None:
-        return np.ones(count, dtype=bool)
-    arr = np.asarray(mask)
-    if arr.dtype != np.bool_ or arr.shape != (count,):
-        raise InputError(
-            f"reset mask has dtype {arr.dtype} and shape {arr.shape}, expected bool ({count},)"
-        )
-    return arr
-
-
 class RlsEstimator:
     """``count`` independent base-excitation RLS estimators, vectorized.
 
@@ -209,7 +199,7 @@ class RlsEstimator:
 
     def reset(self, mask: ArrayLike | None = None) -> None:
         """Re-initialize all estimators, or those where the boolean ``mask`` (count,) is set."""
-        m = _as_mask(mask, self.count)
+        m = as_mask(mask, self.count, "reset mask")
         cfg = self.config
         self._theta[0, m] = cfg.initial_mass
         self._theta[1, m] = cfg.initial_damping

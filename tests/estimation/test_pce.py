@@ -286,7 +286,7 @@ def test_invalid_samples_are_refused_and_leave_the_estimator_untouched():
         est.step([0.0, 0.0], [0.0, float("inf")])
     with pytest.raises(InputError, match=r"zu_dd has shape \(3,\), expected \(2,\)"):
         est.step([0.0, 0.0, 0.0], [0.0, 0.0])
-    with pytest.raises(InputError, match=r"mask has dtype int64 shape \(2,\), expected bool"):
+    with pytest.raises(InputError, match=r"mask has dtype int64 and shape \(2,\), expected bool"):
         est.step([0.0, 0.0], [0.0, 0.0], adapt=np.array([1, 0]))
     assert est.state_dict() == before
     single = PceEstimator(PceConfig())
