@@ -26,6 +26,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "can_mass.services.estimate",
     "can_mass.services.gateway",
     "can_mass.services.replay",
+    "can_mass.services.command",
     "can_mass.services.bus",
 )
 

@@ -7,6 +7,7 @@ import can
 import numpy as np
 import pytest
 
+from can_mass.cli import main
 from can_mass.services.estimate import EstimatorDaemon
 from can_mass.services.gateway import GatewayView
 from can_mass.services.node import EstimatorNode
@@ -141,3 +142,38 @@ def test_estimate_frames_carry_not_available_for_a_faulted_corner(frames):
     # Raw 0xFFFF in SprungMass: not available, once RL has been silent for > 2 s.
     assert est[-1].data[2:4] == b"\xff\xff"
     assert est[-1].data[1] >> 4 == EstStatus.FAULT
+
+
+def test_the_command_subcommand_sends_a_frame_the_daemon_obeys(frames, capsys):
+    rx = can.Bus(interface="virtual", channel="test-command")
+    try:
+        code = main(
+            [
+                "command",
+                "hold",
+                "--corners",
+                "FL",
+                "RR",
+                "--counter",
+                "3",
+                "-i",
+                "virtual",
+                "-c",
+                "test-command",
+            ]
+        )
+        frame = rx.recv(timeout=1.0)
+    finally:
+        rx.shutdown()
+    assert code == 0 and frame is not None and frame.arbitration_id == ESTIMATOR_CMD_ID
+    node = EstimatorNode()
+    for f in frames[:4000]:
+        node.receive(f, 0.0)
+    node.take_published()
+    node.receive(frame, 0.0)
+    for f in frames[4000:4400]:
+        node.receive(f, 0.0)
+    statuses = [[ce.status for ce in p.batch.corners] for p in node.take_published()]
+    assert all(s[0] == EstStatus.HOLD and s[3] == EstStatus.HOLD for s in statuses)
+    assert all(s[1] != EstStatus.HOLD for s in statuses)
+    assert "sent HOLD for FL RR" in capsys.readouterr().err
