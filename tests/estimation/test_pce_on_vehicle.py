@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from can_mass.estimation import PceConfig, PceEstimator
-from can_mass.sim import Scenario, simulate_many
+from can_mass.sim import LoadChange, Scenario, simulate_many
 
 TS = 0.005
 
@@ -39,3 +39,30 @@ def test_confidence_is_calibrated_on_the_nonlinear_vehicle(five_seeds):
     assert 0.55 < within_1 < 0.95
     assert within_2 > 0.9
     assert np.median(res.mass_std[-1]) < 0.05 * 803
+
+
+def test_cargo_loaded_at_a_stop_is_relearnt_and_flagged_meanwhile():
+    # Stop at 100-120 s; at 110 s every corner goes from 803 to 1200 kg.
+    profile = ((0.0, 3.2), (97.0, 3.2), (100.0, 0.0), (120.0, 0.0), (123.0, 3.2), (240.0, 3.2))
+    runs = simulate_many(
+        [
+            Scenario(
+                seed=s,
+                duration=240.0,
+                speed_profile=profile,
+                load_changes=(LoadChange(110.0, None, 1200.0),),
+            )
+            for s in range(3)
+        ]
+    )
+    zu = np.concatenate([r.zu_dd for r in runs], axis=1)
+    zs = np.concatenate([r.zs_dd for r in runs], axis=1)
+    truth = np.concatenate([r.mass for r in runs], axis=1)
+    res = PceEstimator(PceConfig(), count=zu.shape[1]).run(zu, zs)
+    err = np.abs(res.mass / truth - 1)
+    k = lambda t: round(t / TS) - 1  # noqa: E731
+    assert err[k(95)].max() < 0.10
+    # Right after the load change the estimate is stale, and its std says so.
+    assert np.all(res.mass_std[k(125)] > 0.05 * res.mass[k(125)])
+    # Within a minute of driving again (measured: worst 6.9 % at 160 s) it has re-learnt.
+    assert err[k(180) :].max() < 0.10
