@@ -14,7 +14,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from can_mass._blas import limit_blas_threads  # noqa: E402
+from can_mass._blas import limit_blas_threads
 
 limit_blas_threads()
 
