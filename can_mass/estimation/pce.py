@@ -556,6 +556,8 @@ class PceEstimator:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Resume from :meth:`state_dict`; refuses a state of another configuration."""
+        if not isinstance(state, dict):
+            raise StateFileError(f"state is a {type(state).__name__}, not a PceEstimator state")
         try:
             if state.get("kind") != "PceEstimator":
                 raise StateFileError(f"state kind {state.get('kind')!r} is not 'PceEstimator'")
@@ -596,7 +598,7 @@ class PceEstimator:
                 raise StateFileError(
                     f"state field 'block_pos' {block_pos} outside [0, {self._block})"
                 )
-        except (KeyError, TypeError, ValueError) as err:
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise StateFileError(f"state is malformed: {err}") from err
         self._w = loaded["w"]
         self._xi = np.ascontiguousarray(loaded["xi"].T)

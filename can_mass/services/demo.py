@@ -297,7 +297,9 @@ def run(args: argparse.Namespace) -> int:
             f"bus: {interface} {channel}"
             + (" (loopback remote bus started here)" if server else "")
         )
-        bus_args = ["--interface", interface, "--channel", str(channel)]
+        bus_args = ["--interface", interface]
+        if channel is not None:  # else python-can's configuration supplies it
+            bus_args += ["--channel", str(channel)]
         estimator = _spawn(
             ["estimate", *bus_args, "--state", str(state), "--save-every", "2"],
             out_dir / "estimator.log",

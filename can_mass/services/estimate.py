@@ -19,6 +19,8 @@ import os
 import statistics
 import sys
 import time
+from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -124,8 +126,10 @@ def pipeline_config_from_args(args: argparse.Namespace) -> PipelineConfig:
 class DaemonReport:
     frames: int = 0
     sent: int = 0
-    latencies_s: list[float] = field(default_factory=list)
+    # The most recent latencies only: a daemon runs for months.
+    latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=100_000))
     resumed: bool = False
+    send_errors: int = 0
 
 
 class EstimatorDaemon:
@@ -142,6 +146,7 @@ class EstimatorDaemon:
         self.bus = bus
         self.poll_s = poll_s
         self.save_failed = False
+        self._send_errors_in_row = 0
         self.node = node
         self.store = store
         self.save_every_s = save_every_s
@@ -157,7 +162,12 @@ class EstimatorDaemon:
                 return f"no saved state at {self.store.path}; starting fresh"
             self.node.load_state_dict(state)
         except StateFileError as err:
-            moved = self.store.set_aside()
+            try:
+                moved = self.store.set_aside()
+            except StateFileError as aside:
+                # Keep the evidence and do not overwrite it: estimate on without saving.
+                self.store = None
+                return f"warning: {err}; {aside}; starting fresh without saving state"
             return f"warning: {err}; moved it to {moved}; starting fresh"
         self.report.resumed = True
         k = self.node.pipeline.counters.samples
@@ -179,6 +189,21 @@ class EstimatorDaemon:
         else:
             self.save_failed = False
 
+    #: Consecutive failed sends after which the bus counts as gone.
+    MAX_SEND_ERRORS = 50
+
+    def _send(self, frame: can.Message) -> None:
+        """Send one frame; a transient failure (a full TX queue) is counted, not fatal."""
+        try:
+            self.bus.send(frame)
+        except BUS_FAULTS:
+            self.report.send_errors += 1
+            self._send_errors_in_row += 1
+            if self._send_errors_in_row >= self.MAX_SEND_ERRORS:
+                raise
+            return
+        self._send_errors_in_row = 0
+
     def run(self, stop: object, duration_s: float | None = None) -> DaemonReport:
         """Serve until ``stop`` is set (or ``duration_s`` passes); saves state at the end.
 
@@ -199,7 +224,7 @@ class EstimatorDaemon:
                     out = node.receive(msg, now)
                     if out:
                         for frame in out:
-                            bus.send(frame)
+                            self._send(frame)
                         report.sent += len(out)
                         done = time.monotonic()
                         report.latencies_s.append(_latency(msg, now, done))
@@ -211,7 +236,7 @@ class EstimatorDaemon:
                 now = time.monotonic()
                 out = node.tick(now)
                 for frame in out:
-                    bus.send(frame)
+                    self._send(frame)
                 report.sent += len(out)
                 if now - last_save >= self.save_every_s:
                     self.save()
@@ -280,10 +305,10 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _latency_line(latencies: list[float]) -> str:
-    if not latencies:
-        return "no estimate frames sent"
+def _latency_line(latencies: Iterable[float]) -> str:
     ms = sorted(x * 1e3 for x in latencies)
+    if not ms:
+        return "no estimate frames sent"
     p99 = ms[min(len(ms) - 1, int(0.99 * len(ms)))]
     return (
         f"latency from last sensor frame to estimate frames: median "
@@ -301,13 +326,15 @@ def run(args: argparse.Namespace) -> int:
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args)
     daemon = EstimatorDaemon(bus, node, store, args.save_every, args.poll_ms / 1000.0)
-    print(f"can-mass estimate: {daemon.resume()}", file=sys.stderr)
     try:
+        print(f"can-mass estimate: {daemon.resume()}", file=sys.stderr)
         with graceful_stop() as stop:
             report = daemon.run(stop, args.duration)
     finally:
         close_bus(bus)
     counts = node.diag_counters()
+    if report.send_errors:
+        print(f"can-mass estimate: {report.send_errors} frames could not be sent", file=sys.stderr)
     print(
         f"can-mass estimate: {report.frames} frames received, {report.sent} sent; "
         + ", ".join(f"{k} {v}" for k, v in counts.items()),

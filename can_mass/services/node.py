@@ -25,9 +25,12 @@ from can_mass.wire.dbc import (
     CORNERS,
     ESTIMATOR_CMD_ID,
     ESTIMATOR_CMD_NAME,
+    SAMPLE_PERIOD_S,
     SUSP_ACCEL_IDS,
     VEHICLE_MASS_NAME,
+    cycle_time_s,
 )
+from can_mass.wire.e2e import COUNTER_MODULUS
 
 from .pipeline import EstimateBatch, EstimatorPipeline, PipelineConfig
 
@@ -67,11 +70,29 @@ class EstimatorNode:
         self._last_sensor_at: float | None = None
         self._last_idle_at: float | None = None
         self._last_idle_diag_at: float | None = None
+        self._last_publish_at: float | None = None
+        self._started_at: float | None = None
+        self._last_frame_at: dict[int, float] = {}
+        self._reset_after = {
+            fid: (COUNTER_MODULUS - 0.5) * (cycle_time_s(name) or SAMPLE_PERIOD_S)
+            for fid, name in zip(SUSP_ACCEL_IDS, SUSP_ACCEL_NAMES, strict=True)
+        }
         self._batches = 0
 
     # ------------------------------------------------------------------ input
     def receive(self, msg: can.Message, now: float) -> list[can.Message]:
         """Check one received frame and act on it; returns the frames to send."""
+        fid = msg.arbitration_id
+        reset_after = self._reset_after.get(fid)
+        if reset_after is not None:
+            last = self._last_frame_at.get(fid)
+            if last is not None and now - last > reset_after:
+                # Silent for 15 cycles or more: the 0..14 counter may have come round
+                # unseen, so the next frame starts a new sequence instead of being judged
+                # (say, REPEATED) against a stale counter. The samples missed are in
+                # the SampleIndex, and the silence in Timeouts.
+                self.checker.reset(fid)
+            self._last_frame_at[fid] = now
         res = self.checker.check(msg)
         corner = self._corner_of.get(res.frame_id)
         if corner is not None:
@@ -98,22 +119,33 @@ class EstimatorNode:
         return []
 
     def tick(self, now: float) -> list[can.Message]:
-        """Publish stale-marked estimates while the sensors are silent (every 100 ms)."""
+        """What to send while the sensors are silent (the caller's clock ``now`` [s]).
+
+        * Every 100 ms: the last estimates, re-judged for the silence (DEGRADED after
+          100 ms, FAULT with values not available after 2 s), once there are estimates.
+        * Every second: EstimatorDiag, whenever the sample-driven one has stopped, even
+          before the first good sample (a bus of corrupt frames is then explained).
+        """
+        if self._started_at is None:
+            self._started_at = now
+        frames: list[can.Message] = []
         last = self._last_sensor_at
-        if last is None or now - last < IDLE_AFTER_S:
-            return []
-        if self._last_idle_at is not None and now - self._last_idle_at < IDLE_AFTER_S:
-            return []
-        self._last_idle_at = now
-        batch = self.pipeline.idle(now - last)
-        if batch is None:
-            return []
-        frames = self._estimate_frames(batch, now)
-        if self._last_idle_diag_at is None or now - self._last_idle_diag_at >= 1.0:
+        silent = last is None or now - last > IDLE_AFTER_S
+        if silent and (self._last_idle_at is None or now - self._last_idle_at >= IDLE_AFTER_S):
+            self._last_idle_at = now
+            batch = self.pipeline.idle(now - (self._started_at if last is None else last))
+            if batch is not None:
+                frames = self._estimate_frames(batch, now)
+                if self.keep_published:
+                    self.published.append(Published(batch, tuple(frames)))
+        quiet_since = (
+            self._last_publish_at if self._last_publish_at is not None else self._started_at
+        )
+        if now - quiet_since >= 1.0 and (
+            self._last_idle_diag_at is None or now - self._last_idle_diag_at >= 1.0
+        ):
             self._last_idle_diag_at = now
             frames.extend(self.diag_frames(now))
-        if self.keep_published:
-            self.published.append(Published(batch, tuple(frames)))
         return frames
 
     # ------------------------------------------------------------------ output
@@ -127,6 +159,7 @@ class EstimatorNode:
             if self.keep_published:
                 self.published.append(Published(batch, tuple(frames)))
             out.extend(frames)
+        self._last_publish_at = now
         return out
 
     def _estimate_frames(self, batch: EstimateBatch, now: float) -> list[can.Message]:

@@ -151,6 +151,7 @@ class PipelineCounters:
     late: int = 0
     duplicates: int = 0
     resyncs: int = 0
+    misaligned: int = 0
     timeouts: int = 0
     commands: int = 0
     rejected_commands: int = 0
@@ -182,6 +183,7 @@ class EstimatorPipeline:
         self._timed_out = [False] * N_CORNERS
         self._last_batch: EstimateBatch | None = None
         self._pending: list[EstimateBatch] = []
+        self._far: list[int | None] = [None] * N_CORNERS
 
     # ------------------------------------------------------------------ input
     def push(
@@ -198,7 +200,7 @@ class EstimatorPipeline:
         zu_dd, zs_dd : float
             Unsprung and sprung acceleration [m/s^2].
         """
-        k = self._place(sample_index)
+        k = self._place(sample_index, corner)
         if k is None:
             return self._take_pending()
         entry = self._buffer.get(k)
@@ -230,9 +232,9 @@ class EstimatorPipeline:
         if status in (SensorStatus.FAULT, SensorStatus.NOT_AVAILABLE):
             self._sensor_fault[corner] = True
         elif self._next is not None:
-            k = None if sample_index is None else self._place(sample_index, store=False)
-            now = self._next if k is None else k
-            self._degraded_until[corner] = max(self._degraded_until[corner], now + self._resettle)
+            # From the sample being processed: the frame's own index may be anywhere.
+            until = self._next + self._resettle
+            self._degraded_until[corner] = max(self._degraded_until[corner], until)
 
     def command(self, command: int, corner_mask: int) -> bool:
         """Apply an EstimatorCmd; False (and counted) when it is not a valid command."""
@@ -260,20 +262,26 @@ class EstimatorPipeline:
         """The bus has carried no sensor frame for ``silent_s`` seconds (caller's clock).
 
         Returns the last estimates re-judged for the silence (DEGRADED after
-        ``silent_samples``, FAULT after ``fault_s``), or None before any sample.
+        ``silent_samples``, FAULT after ``fault_s``), or None before any sample (this
+        run's or, when resumed, the saved state's).
         """
-        if self._last_batch is None:
+        if self._next is None:
             return None
-        assert self._next is not None
-        extra = max(0, round(silent_s / self.config.sample_time))
+        # Rounded up: a silence just over 100 ms must already count as over 100 ms.
+        extra = max(0, math.ceil(silent_s / self.config.sample_time - 1e-9))
         return self._make_batch(self._next - 1, extra_silence=extra)
 
     # ------------------------------------------------------------------ alignment
-    def _place(self, sample_index: int, store: bool = True) -> int | None:
-        """Unwrap a 16-bit SampleIndex near the expected one; None if it is late."""
+    def _place(self, sample_index: int, corner: int | None = None) -> int | None:
+        """Unwrap a 16-bit SampleIndex near the expected one; None if it is not placed.
+
+        A frame far behind or far ahead of the expected index means that a sender (or
+        this daemon, resumed from a saved state) restarted. The pipeline resynchronizes
+        only when two corners agree on the new index (one, if only one corner is alive):
+        a single sensor module that rebooted must not take the other three with it. Its
+        frames are dropped (``misaligned``) until it agrees with the others again.
+        """
         if self._next is None:
-            if not store:
-                return None
             self._next = sample_index
             self._newest = sample_index - 1
             # Every corner counts as heard just before the first sample, so none is taken
@@ -283,20 +291,37 @@ class EstimatorPipeline:
         half = SAMPLE_INDEX_MODULUS // 2
         delta = (sample_index - self._next + half) % SAMPLE_INDEX_MODULUS - half
         k = self._next + delta
+        if -self.config.resync_samples <= delta < 0:
+            self.counters.late += 1
+            return None
+        if 0 <= delta <= self._fault:
+            return k
+        if not self._agreed(corner, k):
+            self.counters.misaligned += 1
+            return None
+        # Process what is buffered, then move to the new index instead of stepping
+        # through the void between them.
+        self._flush()
+        shift = k - self._next
         if delta < 0:
-            if -delta <= self.config.resync_samples:
-                if store:
-                    self.counters.late += 1
-                return None
-            if store:
-                self._resync(k)
-            return k if store else None
-        if store and delta > self._fault:
-            # Far ahead: a sender that restarted, or a daemon resumed from a saved state.
-            # Process what is buffered, then jump instead of stepping through the void.
-            self._flush()
+            self._resync(k)
+        else:
             self._jump(k)
+        self._degraded_until = [d + shift if d >= 0 else d for d in self._degraded_until]
         return k
+
+    def _agreed(self, corner: int | None, k: int) -> bool:
+        """Record a far-off index from ``corner``; True once enough corners agree on it."""
+        assert self._next is not None
+        if corner is not None:
+            self._far[corner] = k
+        window = self.config.bridge_samples + 1
+        agreeing = sum(1 for f in self._far if f is not None and abs(f - k) <= window)
+        alive = sum(1 for c in range(N_CORNERS) if self._next - self._last_k[c] <= self._fault)
+        if agreeing >= (2 if alive >= 2 else 1):
+            self._far = [None] * N_CORNERS
+            return True
+        return False
 
     def _resync(self, k: int) -> None:
         self._flush()
@@ -451,13 +476,15 @@ class EstimatorPipeline:
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to resume (JSON-friendly); buffered samples are not kept."""
+        """Everything needed to resume exactly (JSON-friendly), waiting samples included."""
         return {
             "kind": "EstimatorPipeline",
             "version": 1,
             "fingerprint": self.config.fingerprint(),
             "estimator": self.estimator.state_dict(),
             "next": self._next,
+            "newest": self._newest,
+            "buffer": [[k, entry] for k, entry in sorted(self._buffer.items())],
             "elapsed": self._elapsed,
             "last_k": self._last_k,
             "last_u": self._last_u,
@@ -503,17 +530,33 @@ class EstimatorPipeline:
                 raise StateFileError(f"state field 'mode' {lists['mode']} is invalid")
             nxt = state["next"]
             nxt = None if nxt is None else int(nxt)
+            newest = int(state.get("newest", -1 if nxt is None else nxt - 1))
+            buffer: dict[int, list[Any]] = {}
+            for k, entry in state.get("buffer", []):
+                present, zu, zs, count = entry
+                if not (len(present) == len(zu) == len(zs) == N_CORNERS):
+                    raise StateFileError(f"state buffer entry {k} does not have 4 corners")
+                vals = [float(v) for v in (*zu, *zs)]
+                if not all(math.isfinite(v) for v in vals):
+                    raise StateFileError(f"state buffer entry {k} holds a non-finite value")
+                buffer[int(k)] = [
+                    [bool(x) for x in present],
+                    vals[:N_CORNERS],
+                    vals[N_CORNERS:],
+                    int(count),
+                ]
             elapsed = int(state["elapsed"])
             counters = PipelineCounters(**{k: int(v) for k, v in state["counters"].items()})
             estimator = PceEstimator(self.config.estimator, count=N_CORNERS)
             estimator.load_state_dict(state["estimator"])
-        except (KeyError, TypeError, ValueError) as err:
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise StateFileError(f"state is malformed: {err}") from err
         self.estimator = estimator
         self._next = nxt
-        self._newest = -1 if nxt is None else nxt - 1
+        self._newest = newest
         self._elapsed = elapsed
-        self._buffer.clear()
+        self._buffer = buffer
+        self._far = [None] * N_CORNERS
         self.counters = counters
         self._last_k = lists["last_k"]
         self._last_u = lists["last_u"]

@@ -219,12 +219,14 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     node = EstimatorNode(pipeline_config_from_args(args))
     out_csv: IO[str] | None = None
+    log_out = open_log_writer(args.log_out) if args.log_out else None
     if args.out:
         try:
             out_csv = open(args.out, "w", encoding="utf-8", newline="")  # noqa: SIM115
         except OSError as err:
+            if log_out is not None:
+                log_out.stop()
             raise ConfigError(f"cannot write {args.out}: {err.strerror}") from err
-    log_out = open_log_writer(args.log_out) if args.log_out else None
     progress = sys.stderr if sys.stderr.isatty() else None
     sink = CsvSink(out_csv) if out_csv is not None else None
     try:

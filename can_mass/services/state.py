@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from can_mass.errors import StateFileError
+from can_mass.errors import ConfigError, StateFileError
 
 
 class StateStore:
@@ -23,6 +23,8 @@ class StateStore:
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+        if self.path.exists() and not self.path.is_file():
+            raise ConfigError(f"state file {self.path} exists and is not a regular file")
 
     def save(self, state: dict[str, Any]) -> None:
         """Write ``state`` atomically (temp file, fsync, rename)."""
@@ -74,8 +76,8 @@ class StateStore:
 
     def set_aside(self) -> Path | None:
         """Move an unusable state file out of the way; returns where it went."""
-        if not self.path.exists():
-            return None
+        if not self.path.is_file():
+            return None  # never move a directory (or a device) out of the way
         stamp = time.strftime("%Y%m%dT%H%M%S")
         target = self.path.with_name(f"{self.path.name}.bad-{stamp}")
         n = 1

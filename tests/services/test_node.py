@@ -177,3 +177,45 @@ def test_the_command_subcommand_sends_a_frame_the_daemon_obeys(frames, capsys):
     assert all(s[0] == EstStatus.HOLD and s[3] == EstStatus.HOLD for s in statuses)
     assert all(s[1] != EstStatus.HOLD for s in statuses)
     assert "sent HOLD for FL RR" in capsys.readouterr().err
+
+
+def test_diagnostics_go_out_even_when_no_frame_is_good(frames):
+    node = EstimatorNode()
+    sent = []
+    for i, f in enumerate(frames[:4000]):
+        bad = can.Message(
+            arbitration_id=f.arbitration_id,
+            is_extended_id=False,
+            data=bytes([f.data[0] ^ 0xFF, *f.data[1:]]),
+        )
+        t = i * 0.00125
+        sent.extend(node.receive(bad, t))
+        sent.extend(node.tick(t))
+    diag = [m for m in sent if m.arbitration_id == 0x320]
+    assert diag, "EstimatorDiag must explain a bus of corrupt frames"
+    assert all(m.arbitration_id == 0x320 for m in sent)  # no estimate without a sample
+    assert node.diag_counters()["CrcErrors"] == 4000
+
+
+def test_idle_republication_is_never_fresh(frames):
+    node = EstimatorNode()
+    for f in frames[:8000]:
+        node.receive(f, 0.0)
+    node.take_published()
+    out = node.tick(0.1) + node.tick(0.1 + 1e-6) + node.tick(0.2005)
+    batches = [p.batch for p in node.take_published()]
+    assert out and batches
+    assert all(ce.status == EstStatus.DEGRADED for b in batches for ce in b.corners)
+
+
+def test_a_silence_longer_than_the_counter_cycle_does_not_drop_the_next_frame(frames):
+    node = EstimatorNode()
+    fl = [f for f in frames if f.arbitration_id == 0x110]
+    for i, f in enumerate(fl[:100]):
+        node.receive(f, i * 0.005)
+    # 14 frames lost: the 15th has the counter of the last one received.
+    late = fl[114]
+    node.receive(late, 114 * 0.005)
+    stats = node.checker.stats(0x110)
+    assert stats.counts[3] == 0  # REPEATED: none
+    assert stats.accepted == 101

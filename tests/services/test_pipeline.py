@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 
@@ -223,3 +225,58 @@ def test_idle_bus_degrades_then_faults(record):
 def test_pipeline_config_refuses_invalid_values(kwargs, message):
     with pytest.raises(ConfigError, match=message):
         PipelineConfig(**kwargs)
+
+
+def test_one_rebooted_sensor_does_not_take_the_other_corners_with_it(record):
+    zu, zs = (a[:8000] for a in record)
+    pipe = EstimatorPipeline()
+    feed(pipe, zu[:4000], zs[:4000], first_index=30000)
+    # FL's module reboots: its SampleIndex restarts at 0, the other three go on.
+    batches = []
+    for k in range(4000, 8000):
+        for c in range(4):
+            idx = (k - 4000) if c == 0 else (30000 + k) % 65536
+            batches.extend(pipe.push(c, idx, float(zu[k, c]), float(zs[k, c])))
+    assert pipe.counters.resyncs == 0 and pipe.counters.misaligned == 4000
+    last = batches[-1]
+    assert last.corners[0].status == EstStatus.FAULT
+    assert all(
+        last.corners[c].status in (EstStatus.CONVERGING, EstStatus.CONVERGED) for c in (1, 2, 3)
+    )
+    assert np.diff([b.time_s for b in batches]).max() < 0.11
+
+
+@pytest.mark.parametrize(("first_index", "resyncs", "jumps"), [(6000, 1, 0), (30000, 0, 4)])
+def test_a_restart_of_every_sensor_resynchronizes_once(record, first_index, resyncs, jumps):
+    zu, zs = (a[:8000] for a in record)
+    pipe = EstimatorPipeline()
+    feed(pipe, zu[:4000], zs[:4000], first_index=first_index)
+    pipe.sensor_status(0, None, SensorStatus.SATURATED)
+    batches = feed(pipe, zu, zs, start=4000, first_index=-4000)  # all restart at index 0
+    # From 10000 back to 0 is a resync; from 34000 to 0 reads as a jump ahead (the wrap
+    # cannot tell). Either is taken once two corners agree (FL's first frame waited).
+    assert pipe.counters.misaligned == 1
+    assert pipe.counters.resyncs == resyncs and pipe.counters.long_gaps == jumps
+    # Re-settled after the restart, SATURATED's hold included: fresh again 3 s on.
+    after = [b for b in batches if b.time_s > batches[0].time_s + 3.0]
+    assert after and all(ce.status != EstStatus.DEGRADED for b in after for ce in b.corners)
+    assert np.all(np.diff([b.time_s for b in batches]) > 0)
+
+
+def test_a_state_saved_mid_sample_resumes_exactly(record):
+    zu, zs = (a[:6000] for a in record)
+    whole = feed(EstimatorPipeline(), zu, zs)
+    first = EstimatorPipeline()
+    feed(first, zu[:3000], zs[:3000])
+    for c in range(2):  # FL and FR of sample 3000 are waiting for RL and RR
+        first.push(c, 3000, float(zu[3000, c]), float(zs[3000, c]))
+    resumed = EstimatorPipeline()
+    resumed.load_state_dict(json.loads(json.dumps(first.state_dict())))
+    tail = []
+    for k in range(3000, 6000):
+        for c in range(4):
+            if k == 3000 and c < 2:
+                continue
+            tail.extend(resumed.push(c, k, float(zu[k, c]), float(zs[k, c])))
+    ref = {b.sample: b for b in whole}
+    assert tail and all(b.corners == ref[b.sample].corners for b in tail)

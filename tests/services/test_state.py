@@ -5,7 +5,7 @@ import json
 import can
 import pytest
 
-from can_mass.errors import StateFileError
+from can_mass.errors import ConfigError, StateFileError
 from can_mass.estimation import PceConfig
 from can_mass.services.estimate import EstimatorDaemon
 from can_mass.services.node import EstimatorNode
@@ -98,3 +98,48 @@ def test_a_state_that_cannot_be_saved_is_reported_once_and_estimation_goes_on(tm
     err = capsys.readouterr().err
     assert err.count("warning: cannot save state") == 1
     assert daemon.save_failed
+
+
+def test_a_directory_as_state_path_is_refused_not_moved(tmp_path):
+    with pytest.raises(ConfigError, match=r"state file .* exists and is not a regular file"):
+        StateStore(tmp_path)
+    assert tmp_path.is_dir()
+
+
+def test_a_malformed_state_with_the_right_fingerprint_is_set_aside(tmp_path):
+    state = EstimatorNode().state_dict()
+    state["pipeline"]["counters"] = []
+    path = tmp_path / "state.json"
+    StateStore(path).save(state)
+    daemon, bus = _daemon(path)
+    try:
+        message = daemon.resume()
+    finally:
+        bus.shutdown()
+    assert message.startswith("warning: ") and "malformed" in message
+    state = EstimatorNode().state_dict()
+    state["pipeline"]["estimator"] = []
+    StateStore(path).save(state)
+    daemon, bus = _daemon(path)
+    try:
+        assert "starting fresh" in daemon.resume()
+    finally:
+        bus.shutdown()
+
+
+def test_a_state_that_cannot_be_set_aside_is_kept_and_not_overwritten(tmp_path, monkeypatch):
+    path = tmp_path / "state.json"
+    path.write_text("{broken")
+
+    def refuse(*args):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr("can_mass.services.state.os.replace", refuse)
+    daemon, bus = _daemon(path)
+    try:
+        message = daemon.resume()
+        daemon.save()
+    finally:
+        bus.shutdown()
+    assert "starting fresh without saving state" in message
+    assert path.read_text() == "{broken"
