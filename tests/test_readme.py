@@ -1,0 +1,25 @@
+"""The README's Quick start: two commands, and CI runs the second one verbatim."""
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _quick_start_commands():
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    return [b.strip() for b in re.findall(r"```sh\n(.*?)```", section, flags=re.DOTALL)]
+
+
+def test_quick_start_is_two_commands_demo_then_tests():
+    commands = _quick_start_commands()
+    assert len(commands) == 2 and all("\n" not in c for c in commands)
+    assert commands[0].endswith("can-mass demo") and "pip install -e '.[demo]'" in commands[0]
+    assert commands[1].endswith("-m pytest") and "pip install -e '.[dev]'" in commands[1]
+
+
+def test_ci_runs_the_readme_test_command():
+    ci = (ROOT / ".ci" / "run").read_text()
+    test_command = _quick_start_commands()[1]
+    assert test_command in ci.splitlines()
