@@ -423,9 +423,10 @@ class PceEstimator:
         grad = np.empty((2, c))
         grad[0] = -self._mu[1] * q[:, 0] - mu * q[:, 1]
         grad[1] = -mu * (self._b[1] * r2[:, 1, 0] + q[:, 2])
-        step = (self._rate[:, None] * e) * grad
-        if gate is not None:
-            step *= gate
+        # The gate multiplies the error first: a held estimator's step is exactly 0, even
+        # where gamma * e * grad would overflow.
+        eg = e if gate is None else e * gate
+        step = (self._rate[:, None] * eg) * grad
         # NaN and inf propagate into the sum; one scalar test instead of a full isfinite.
         if not math.isfinite(float(step.sum())):
             raise InputError(_NOT_FINITE)
@@ -480,8 +481,9 @@ class PceEstimator:
             e = z[i] + mu * q0
             g1 = -mu1 * q0 - mu * (ks * a1 + b * c1)
             g2 = -mu * (b1 * c0 + ks * a2 + b * c2)
-            s1 = e * rate1 * g1 * g
-            s2 = e * rate2 * g2 * g
+            eg = e * g  # gate first: a held estimator's step is exactly 0
+            s1 = eg * rate1 * g1
+            s2 = eg * rate2 * g2
             if not (math.isfinite(s1) and math.isfinite(s2)):
                 raise InputError(_NOT_FINITE)
             new1.append(min(1.0, max(-1.0, xi1 + s1)))

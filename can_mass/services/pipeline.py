@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from can_mass.errors import ConfigError, StateFileError
+from can_mass.errors import ConfigError, InputError, StateFileError
 from can_mass.estimation import PceConfig, PceEstimator
 from can_mass.wire.dbc import CORNERS, Command, EstStatus, SensorStatus
 
@@ -152,6 +152,7 @@ class PipelineCounters:
     duplicates: int = 0
     resyncs: int = 0
     misaligned: int = 0
+    estimator_faults: int = 0
     timeouts: int = 0
     commands: int = 0
     rejected_commands: int = 0
@@ -417,7 +418,14 @@ class EstimatorPipeline:
             u[c] = self._last_u[c]
         if any(restart):
             self.estimator.restart_filter(np.array(restart))
-        self.estimator.step(u, z, adapt=None if all(adapt) else np.array(adapt))
+        try:
+            self.estimator.step(u, z, adapt=None if all(adapt) else np.array(adapt))
+        except InputError:
+            # An update that would not be finite (only absurd gains or ranges get here;
+            # the estimator has kept its state): propagate the filters, adapt nothing.
+            self.counters.estimator_faults += 1
+            adapt = [False] * N_CORNERS
+            self.estimator.step(u, z, adapt=np.zeros(N_CORNERS, dtype=bool))
         for c in range(N_CORNERS):
             if adapt[c]:
                 self._adapted[c] += 1

@@ -280,3 +280,15 @@ def test_a_state_saved_mid_sample_resumes_exactly(record):
             tail.extend(resumed.push(c, k, float(zu[k, c]), float(zs[k, c])))
     ref = {b.sample: b for b in whole}
     assert tail and all(b.corners == ref[b.sample].corners for b in tail)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+def test_an_update_that_would_overflow_is_contained(record):
+    # Accelerations near the wire's limit and a gain near float's: e * gamma * grad
+    # overflows, which a configuration may ask for but a frame must never crash.
+    zu, zs = (np.clip(20 * a[:2000], -163.0, 163.0) for a in record)
+    pipe = EstimatorPipeline(PipelineConfig(estimator=PceConfig(gains=(1e308, 1e308))))
+    batches = feed(pipe, zu, zs)  # must not raise
+    assert pipe.counters.estimator_faults > 0
+    assert all(np.isfinite(ce.mass) for b in batches for ce in b.corners if ce.mass is not None)
