@@ -79,6 +79,17 @@ def as_series(values: ArrayLike, count: int, name: str) -> FloatArray:
     return arr
 
 
+def as_series_pair(
+    zu_dd: ArrayLike, zs_dd: ArrayLike, count: int
+) -> tuple[FloatArray, FloatArray]:
+    """The two acceleration records of an offline run, each ``(T, count)``, of equal length."""
+    zu = as_series(zu_dd, count, "zu_dd")
+    zs = as_series(zs_dd, count, "zs_dd")
+    if zu.shape != zs.shape:
+        raise InputError(f"zu_dd has shape {zu.shape} but zs_dd has shape {zs.shape}")
+    return zu, zs
+
+
 def check_range(name: str, bounds: tuple[float, float], *, positive: bool = True) -> None:
     """A physical range ``(lower, upper)`` with ``lower < upper`` (and > 0 if asked)."""
     try:

@@ -37,7 +37,7 @@ from .base import (
     FloatArray,
     as_mask,
     as_sample,
-    as_series,
+    as_series_pair,
     check_count,
     check_positive,
     check_range,
@@ -371,10 +371,7 @@ class PceEstimator:
         EstimateRun
             ``mass``, ``damping``, ``mass_std`` after each sample, each (T, count).
         """
-        u = as_series(zu_dd, self.count, "zu_dd")
-        z = as_series(zs_dd, self.count, "zs_dd")
-        if u.shape != z.shape:
-            raise InputError(f"zu_dd has {u.shape[0]} samples but zs_dd has {z.shape[0]}")
+        u, z = as_series_pair(zu_dd, zs_dd, self.count)
         t = u.shape[0]
         xi_hist = np.empty((t, self.count, 2))
         std_hist = np.empty((t, self.count))

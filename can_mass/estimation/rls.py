@@ -56,13 +56,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import signal
 
-from can_mass.errors import ConfigError, InputError
+from can_mass.errors import ConfigError
 from can_mass.estimation.base import (
     EstimateRun,
     FloatArray,
     as_mask,
     as_sample,
-    as_series,
+    as_series_pair,
     check_count,
     check_positive,
     check_range,
@@ -263,10 +263,7 @@ class RlsEstimator:
         EstimateRun
             Estimates after each sample, arrays (T, count); identical to stepping.
         """
-        zu = as_series(zu_dd, self.count, "zu_dd")
-        zs = as_series(zs_dd, self.count, "zs_dd")
-        if zu.shape != zs.shape:
-            raise InputError(f"zu_dd has shape {zu.shape} but zs_dd has shape {zs.shape}")
+        zu, zs = as_series_pair(zu_dd, zs_dd, self.count)
         t = zu.shape[0]
         mass = np.empty((t, self.count))
         damping = np.empty((t, self.count))

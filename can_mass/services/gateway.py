@@ -27,15 +27,19 @@ from can_mass.wire.dbc import (
     DIAG_PAGES,
     ESTIMATOR_DIAG_ID,
     MASS_EST_IDS,
+    MASS_EST_NAMES,
     VEHICLE_MASS_ID,
     EstStatus,
+    cycle_time_s,
 )
 
 from ._signals import graceful_stop
 
 CSV_HEADER = ("time_s", "corner", "mass_kg", "damping_Nspm", "mass_std_kg", "status")
-#: Estimate frames are sent every 100 ms of sample time.
-ESTIMATE_PERIOD_S = 0.1
+_MASS_EST_CYCLE = cycle_time_s(MASS_EST_NAMES[0])
+assert _MASS_EST_CYCLE is not None  # MassEst_* are cyclic in ICD v1
+#: Estimate frames are sent once per MassEst cycle (100 ms) of sample time.
+ESTIMATE_PERIOD_S: float = _MASS_EST_CYCLE
 
 EXAMPLES = """\
 examples:
@@ -50,6 +54,11 @@ def status_name(value: Any) -> str:
         return EstStatus(int(value)).name
     except (TypeError, ValueError):
         return str(value)
+
+
+def format_value(value: Any, fmt: str) -> str:
+    """A value for a table, "n/a" when it is not available."""
+    return "n/a" if value is None else format(float(value), fmt)
 
 
 def csv_row(time_s: float, corner: int, values: dict[str, Any]) -> list[str]:
@@ -124,10 +133,7 @@ class GatewayView:
 
     def render(self) -> str:
         """The live table."""
-
-        def num(v: Any, fmt: str) -> str:
-            return "n/a" if v is None else format(float(v), fmt)
-
+        num = format_value
         lines = [f"{'corner':<7}{'mass kg':>10}{'+/- kg':>9}{'damping N*s/m':>15}  status"]
         for c, name in enumerate(CORNERS):
             v = self.corners[c]
@@ -266,5 +272,5 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["CSV_HEADER", "GatewayView", "csv_row", "serve"]
+__all__ = ["CSV_HEADER", "GatewayView", "csv_row", "format_value", "serve"]
 _ = io  # re-exported for callers that render into a StringIO

@@ -22,11 +22,12 @@ import can
 from can_mass.errors import StateFileError
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, diag_counters
 from can_mass.wire.dbc import (
-    CORNERS,
     ESTIMATOR_CMD_ID,
-    ESTIMATOR_CMD_NAME,
+    ESTIMATOR_DIAG_NAME,
+    MASS_EST_NAMES,
     SAMPLE_PERIOD_S,
     SUSP_ACCEL_IDS,
+    SUSP_ACCEL_NAMES,
     VEHICLE_MASS_NAME,
     cycle_time_s,
 )
@@ -34,8 +35,6 @@ from can_mass.wire.e2e import COUNTER_MODULUS
 
 from .pipeline import EstimateBatch, EstimatorPipeline, PipelineConfig
 
-MASS_EST_NAMES = tuple(f"MassEst_{c}" for c in CORNERS)
-SUSP_ACCEL_NAMES = tuple(f"SuspAccel_{c}" for c in CORNERS)
 #: Sensor silence [s] after which the node re-publishes its estimates as stale.
 IDLE_AFTER_S = 0.1
 #: Estimate batches between EstimatorDiag cycles (10 x 100 ms = 1 s).
@@ -225,7 +224,7 @@ class EstimatorNode:
             "batches": self._batches,
             "counters": {
                 name: self.encoder.next_counter(name)
-                for name in (*MASS_EST_NAMES, VEHICLE_MASS_NAME, "EstimatorDiag")
+                for name in (*MASS_EST_NAMES, VEHICLE_MASS_NAME, ESTIMATOR_DIAG_NAME)
             },
         }
 
@@ -248,7 +247,7 @@ class EstimatorNode:
             counters = {str(k): int(v) for k, v in state["counters"].items()}
         except (KeyError, TypeError, ValueError, AttributeError) as err:
             raise StateFileError(f"state is malformed: {err}") from err
-        known = (*MASS_EST_NAMES, VEHICLE_MASS_NAME, "EstimatorDiag")
+        known = (*MASS_EST_NAMES, VEHICLE_MASS_NAME, ESTIMATOR_DIAG_NAME)
         for name, value in counters.items():
             if name not in known or not 0 <= value <= 14:
                 raise StateFileError(f"state counter {name!r} = {value} is not valid")
@@ -262,10 +261,4 @@ class EstimatorNode:
         self._batches = batches
 
 
-__all__ = [
-    "ESTIMATOR_CMD_NAME",
-    "MASS_EST_NAMES",
-    "SUSP_ACCEL_NAMES",
-    "EstimatorNode",
-    "Published",
-]
+__all__ = ["EstimatorNode", "Published"]

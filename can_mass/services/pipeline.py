@@ -37,10 +37,9 @@ import numpy as np
 
 from can_mass.errors import ConfigError, InputError, StateFileError
 from can_mass.estimation import PceConfig, PceEstimator
-from can_mass.wire.dbc import CORNERS, Command, EstStatus, SensorStatus
+from can_mass.wire.dbc import CORNERS, SAMPLE_INDEX_MODULUS, Command, EstStatus, SensorStatus
 
 N_CORNERS = len(CORNERS)
-SAMPLE_INDEX_MODULUS = 1 << 16
 
 # Corner modes.
 _RUN, _GAP, _RESETTLE = 0, 1, 2

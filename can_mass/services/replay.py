@@ -26,7 +26,7 @@ from can_mass.wire.dbc import CORNERS, MASS_EST_IDS, SAMPLE_PERIOD_S, EstStatus
 from can_mass.wire.logs import open_log_writer, read_log
 
 from .estimate import add_estimator_arguments, pipeline_config_from_args
-from .gateway import CSV_HEADER, csv_row
+from .gateway import CSV_HEADER, csv_row, format_value
 from .node import EstimatorNode, Published
 from .pipeline import EstimateBatch
 
@@ -157,9 +157,7 @@ class CsvSink:
 
 def summary(result: ReplayResult) -> str:
     """A per-corner summary, the frame counts and the speed."""
-
-    def num(v: float | None, fmt: str) -> str:
-        return "n/a" if v is None else format(v, fmt)
+    num = format_value
 
     lines = [
         f"{'corner':<7}{'mass kg':>10}{'+/- kg':>9}{'damping':>9}  {'status':<11}first CONVERGED"

@@ -22,12 +22,10 @@ from can_mass.errors import BusError, ConfigError
 from can_mass.sim import CORNERS, TS, LoadChange, Scenario, SensorFault, VehicleStream, simulate
 from can_mass.wire.bus import BUS_FAULTS, add_bus_arguments, close_bus, open_bus_from_args
 from can_mass.wire.codec import Encoder
-from can_mass.wire.dbc import SAMPLE_INDEX_MODULUS
+from can_mass.wire.dbc import SAMPLE_INDEX_MODULUS, SUSP_ACCEL_NAMES
 from can_mass.wire.logs import open_log_writer
 
 from ._signals import graceful_stop
-
-SUSP_ACCEL = tuple(f"SuspAccel_{c}" for c in CORNERS)
 
 EXAMPLES = """\
 examples:
@@ -210,7 +208,7 @@ def sample_frames(
             continue
         frames.append(
             encoder.encode(
-                SUSP_ACCEL[c],
+                SUSP_ACCEL_NAMES[c],
                 {
                     "SensorStatus": int(status[c]),
                     "SampleIndex": wire_index,

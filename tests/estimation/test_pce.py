@@ -294,7 +294,7 @@ def test_invalid_samples_are_refused_and_leave_the_estimator_untouched():
         single.step(0.0, float("nan"))
     with pytest.raises(InputError, match=r"zu_dd\[2, 0\] = nan is not finite"):
         single.run([0.0, 1.0, float("nan")], [0.0, 0.0, 0.0])
-    with pytest.raises(InputError, match=r"zu_dd has 3 samples but zs_dd has 2"):
+    with pytest.raises(InputError, match=r"zu_dd has shape \(3, 1\) but zs_dd has shape \(2, 1\)"):
         single.run([0.0, 1.0, 2.0], [0.0, 0.0])
     with pytest.raises(InputError, match=r"zu_dd has shape \(3, 2\), expected \(T,\) or \(T, 1\)"):
         single.run(np.zeros((3, 2)), np.zeros((3, 2)))
