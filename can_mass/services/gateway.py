@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import json
 import sys
 import time
@@ -273,4 +272,3 @@ def run(args: argparse.Namespace) -> int:
 
 
 __all__ = ["CSV_HEADER", "GatewayView", "csv_row", "format_value", "serve"]
-_ = io  # re-exported for callers that render into a StringIO

@@ -181,7 +181,6 @@ class EstimatorPipeline:
         self._sensor_fault = [False] * N_CORNERS
         self._degraded_until = [-1] * N_CORNERS
         self._timed_out = [False] * N_CORNERS
-        self._last_batch: EstimateBatch | None = None
         self._pending: list[EstimateBatch] = []
         self._far: list[int | None] = [None] * N_CORNERS
 
@@ -436,11 +435,7 @@ class EstimatorPipeline:
         publish = self._elapsed % self.config.publish_every == 0
         self._elapsed += 1
         self._next = k + 1
-        if publish:
-            batch = self._make_batch(k)
-            self._last_batch = batch
-            return batch
-        return None
+        return self._make_batch(k) if publish else None
 
     def _next_present(self, corner: int, k: int) -> int | None:
         for j in range(k + 1, k + self.config.bridge_samples + 1):
@@ -574,7 +569,6 @@ class EstimatorPipeline:
         self._sensor_fault = lists["sensor_fault"]
         self._degraded_until = lists["degraded_until"]
         self._timed_out = lists["timed_out"]
-        self._last_batch = None
 
 
 def _new_entry() -> list[Any]:
