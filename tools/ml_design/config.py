@@ -1,7 +1,8 @@
 """How big each measurement is: one frozen configuration per experiment, ``FULL`` and ``QUICK``.
 
 Sizes are plain numbers so that the page can print them beside the tables. ``FULL`` writes
-docs/ml_design.md; ``QUICK`` is the test's run (seconds, not minutes).
+docs/ml_design.md (about 20 minutes on a loaded 2-core machine); ``QUICK`` is the test's run
+(seconds).
 """
 
 from __future__ import annotations
@@ -13,52 +14,50 @@ Grid = tuple[int, int, int]
 
 
 @dataclass(frozen=True)
-class GalerkinConfig:
-    """Experiment 1: Galerkin ML (S = 7, one linear damping) against PCE-ML (collocation)."""
+class AccuracyConfig:
+    """Experiment 1: every variant of the estimator on the same drives (one batch per variant).
 
-    speeds: tuple[float, ...] = (1.5, 3.2, 8.0)
-    seeds: int = 5
+    Noisy drives: at each speed the fixed mass set (700, 950, 1300, 1800 kg) and
+    ``noisy_seeds - 1`` drives of uniform draws over the prior; noise-free drives (the bias):
+    ``bias_seeds`` drives with masses inside the prior. Plus one drive per noise case on an
+    ISO 8608 sinusoid road, a terrain not of the simulator.
+    """
+
+    speeds: tuple[float, ...] = (1.5, 3.2, 8.0, 12.0)
+    noisy_seeds: int = 3
+    bias_seeds: int = 1
     duration: float = 300.0
-    marks: tuple[float, ...] = (30.0, 60.0, 120.0, 300.0)
-    # (damper, noise std [m/s^2]) of the simulated drives
-    cases: tuple[tuple[str, float], ...] = (
-        ("linear", 0.0),
-        ("piecewise", 0.0),
-        ("linear", NOISE),
-        ("piecewise", NOISE),
-    )
-    order: int = 7
-    grid: int = 41  # points per axis of the Galerkin's coarse grid over xi
+    marks: tuple[float, ...] = (60.0, 120.0, 300.0)
+    road_class: str = "D"  # the sinusoid road's ISO 8608 class
+    road_speed: float = 8.0  # [m/s]
+    node_grids: tuple[Grid, ...] = ((7, 3, 3), (7, 4, 4), (7, 5, 5))
+    galerkin_order: int = 7  # S = 7: 72 states, the paper's
+    galerkin_grid: int = 41  # points per axis of the Galerkin's coarse grid over xi
 
 
 @dataclass(frozen=True)
 class InterpolationConfig:
-    """Experiment 2: damping nodes linear in b against log b, and the node counts."""
+    """Experiment 2: damping nodes linear in b against log b, and the node counts, on the
+    collocation model alone (interpolation error, bare-likelihood bias)."""
 
     speeds: tuple[float, ...] = (3.2, 8.0, 12.0)
-    seeds: int = 2
+    seeds: int = 1
     duration: float = 60.0
-    log_grids: tuple[Grid, ...] = ((6, 4, 4), (7, 4, 4), (7, 5, 5), (9, 5, 5), (7, 8, 8))
-    linear_grids: tuple[Grid, ...] = (
-        (6, 4, 4),
-        (7, 4, 4),
-        (7, 5, 5),
-        (9, 5, 5),
-        (7, 6, 6),
-        (7, 8, 8),
-    )
+    log_grids: tuple[Grid, ...] = ((7, 3, 3), (7, 4, 4), (7, 5, 5), (9, 5, 5))
+    linear_grids: tuple[Grid, ...] = ((7, 4, 4), (7, 5, 5), (7, 6, 6), (7, 8, 8))
 
 
 @dataclass(frozen=True)
 class NoiseConfig:
-    """Experiment 3: the errors-in-variables bias of noise on zu'', with and without the twins."""
+    """Experiment 3: the errors-in-variables bias of noise on zu'', with and without the twins,
+    over realizations of the noise on the same noise-free drive."""
 
-    realizations: int = 8
+    realizations: int = 3
     duration: float = 300.0
     marks: tuple[float, ...] = (120.0, 300.0)
-    road_class: str = "D"  # the sinusoid road's ISO 8608 class
+    road_class: str = "D"
     road_speed: float = 8.0  # [m/s]
-    sim_speed: float = 3.2  # the simulator's own terrain (class F) for contrast [m/s]
+    sim_speed: float = 3.2  # the simulator's own terrain for contrast [m/s]
     seed: int = 7
 
 
@@ -67,21 +66,10 @@ class PoolingConfig:
     """Experiment 4: damper pooling across a vehicle's corners (damper_group 4 against 1)."""
 
     speed: float = 1.5
-    seeds: int = 20
+    seeds: int = 6
     duration: float = 120.0
     marks: tuple[float, ...] = (30.0, 60.0, 120.0)
     rear_damper_scale: float = 0.7  # rear dampers of the mixed vehicle: Table I's times this
-
-
-@dataclass(frozen=True)
-class FloorConfig:
-    """Experiment 5: the noise-free bias behind model_floor, with and without the crossing
-    correction."""
-
-    speeds: tuple[float, ...] = (3.2, 8.0, 12.0)
-    seeds: int = 5
-    duration: float = 300.0
-    marks: tuple[float, ...] = (60.0, 300.0)
 
 
 @dataclass(frozen=True)
@@ -94,31 +82,30 @@ class CostConfig:
 
 @dataclass(frozen=True)
 class Plan:
-    galerkin: GalerkinConfig = GalerkinConfig()
+    accuracy: AccuracyConfig = AccuracyConfig()
     interpolation: InterpolationConfig = InterpolationConfig()
     noise: NoiseConfig = NoiseConfig()
     pooling: PoolingConfig = PoolingConfig()
-    floor: FloorConfig = FloorConfig()
     cost: CostConfig = CostConfig()
 
 
 FULL = Plan()
-_QUICK_S = 12.0
-_QUICK_MARKS = (8.0, 12.0)
+_QUICK_S = 8.0
+_QUICK_MARKS = (6.0, 8.0)
 QUICK = Plan(
-    galerkin=GalerkinConfig(
-        speeds=(3.2,),
-        seeds=1,
+    accuracy=AccuracyConfig(
+        speeds=(8.0,),
+        noisy_seeds=1,
         duration=_QUICK_S,
         marks=_QUICK_MARKS,
-        cases=(("linear", 0.0), ("piecewise", NOISE)),
-        grid=11,
+        node_grids=((5, 3, 3), (7, 4, 4)),
+        galerkin_order=3,
+        galerkin_grid=9,
     ),
     interpolation=InterpolationConfig(
-        speeds=(8.0,), seeds=1, duration=_QUICK_S, log_grids=((5, 3, 3),), linear_grids=((5, 3, 3),)
+        speeds=(8.0,), duration=_QUICK_S, log_grids=((5, 3, 3),), linear_grids=((5, 3, 3),)
     ),
     noise=NoiseConfig(realizations=2, duration=_QUICK_S, marks=_QUICK_MARKS),
     pooling=PoolingConfig(seeds=1, duration=_QUICK_S, marks=_QUICK_MARKS),
-    floor=FloorConfig(speeds=(8.0,), seeds=1, duration=_QUICK_S, marks=_QUICK_MARKS),
-    cost=CostConfig(seconds=1.0, repeats=1),
+    cost=CostConfig(seconds=0.5, repeats=1),
 )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -21,12 +22,13 @@ from .config import CostConfig, Grid
 from .drives import simulated
 from .galerkin import GalerkinMl
 from .nodes import Points, node_bank, outputs
+from .variants import LinearDampingConfig, grid_name
 
 
 def costs(cfg: CostConfig, grids: tuple[Grid, ...]) -> list[Table]:
     """The Galerkin ML's and the collocation model's propagate-and-sum loops (this tool's code,
-    the same shape for both), and the whole PCE-ML step (the package's) for each node grid in
-    ``grids`` and with the crossing correction."""
+    the same shape for both), and the whole PCE-ML four-corner step (the package's) for each
+    node grid in ``grids`` and each other variant of :mod:`.accuracy`."""
     d = simulated(3.2, 1, cfg.seconds)
     zu, zs = d.zu, d.zs
     samples = zu.shape[0]
@@ -40,27 +42,31 @@ def costs(cfg: CostConfig, grids: tuple[Grid, ...]) -> list[Table]:
             _best(lambda: gal.accumulate(zu, zs, []), cfg.repeats) / samples,
         ),
         (
-            f"collocation {_name(ml.nodes)}: propagate nodes, fold the same sums (tool loop)",
+            f"collocation {grid_name(ml.nodes)}: propagate nodes, fold the same sums (tool loop)",
             f"{bank.size} nodes x 2 states",
             _best(lambda: _collocation_loop(bank, zu, zs), cfg.repeats) / samples,
         ),
     ]
-    for grid in dict.fromkeys((ml.nodes, *grids)):
-        for crossing in (False, True):
-            config = PceMlConfig(nodes=grid, crossing_correction=crossing)
-            est = PceMlEstimator(config, count=4)
-            label = f"PCE-ML step {_name(grid)}, crossing correction {'on' if crossing else 'off'}"
-            nodes = f"{est._bank.size} nodes + {est._bank.size} noise twins"
-            rows.append((label, nodes, cpu_per_step(est, zu, zs, cfg.repeats, kind="list")))
+    configs = [(f"PCE-ML step, default {grid_name(ml.nodes)}", ml)]
+    configs += [
+        (f"PCE-ML step, collocation {grid_name(g)}", replace(ml, nodes=g))
+        for g in grids
+        if g != ml.nodes
+    ]
+    configs += [
+        ("PCE-ML step, damping nodes linear in b", LinearDampingConfig()),
+        ("PCE-ML step, noise twins off (input_noise_std = 0)", replace(ml, input_noise_std=0.0)),
+        ("PCE-ML step, crossing correction on", replace(ml, crossing_correction=True)),
+    ]
+    for label, config in configs:
+        est = PceMlEstimator(config, count=4)
+        size = f"{est._bank.size} nodes + {est._bank.size} noise twins"
+        rows.append((label, size, cpu_per_step(est, zu, zs, cfg.repeats, kind="list")))
     reference = rows[2][2]  # the default PCE-ML step
     tab = Table("costs", ["what", "model size", "us per four-corner sample", "x the default step"])
     for label, size, seconds in rows:
         tab.add(label, size, (seconds * 1e6, ".1f"), (seconds / reference, ".2f"))
     return [tab]
-
-
-def _name(grid: Grid) -> str:
-    return "(" + ", ".join(map(str, grid)) + ")"
 
 
 def _collocation_loop(bank: NodeBank, zu: np.ndarray, zs: np.ndarray) -> None:

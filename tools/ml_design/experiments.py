@@ -1,4 +1,6 @@
-"""The five measurements behind PCE-ML's design, one function each, returning tables.
+"""The measurements of the collocation model alone, of the noise compensation over noise
+realizations and of damper pooling, one function each, returning tables (the whole-estimator
+variants are :mod:`.accuracy`).
 
 Errors are relative mass errors ``m_hat / m - 1`` in per cent; "worst" is the largest
 magnitude (signed where a bias is measured), "median" the median magnitude.
@@ -12,17 +14,9 @@ import numpy as np
 
 from can_mass.estimation import PceMlConfig, PceMlEstimator
 from can_mass.estimation import confidence as conf
-from can_mass.sim import TS
 from tools.paper.table import Table
 
-from .config import (
-    NOISE,
-    FloorConfig,
-    GalerkinConfig,
-    InterpolationConfig,
-    NoiseConfig,
-    PoolingConfig,
-)
+from .config import NOISE, InterpolationConfig, NoiseConfig, PoolingConfig
 from .drives import (
     Drives,
     at_marks,
@@ -32,7 +26,6 @@ from .drives import (
     scaled_dampers,
     simulated,
 )
-from .galerkin import GalerkinMl
 from .nodes import measure, node_bank
 
 FloatArray = np.ndarray
@@ -63,37 +56,7 @@ def _bias(errors: FloatArray) -> list[tuple[float, str]]:
     return [c for row in pct for c in ((row.mean(), "+.3f"), (_signed_worst(row), "+.3f"))]
 
 
-# ---------------------------------------------------------------------- 1. Galerkin vs collocation
-def galerkin_vs_collocation(cfg: GalerkinConfig) -> list[Table]:
-    """Issue 9's two causes: the Galerkin ML (paper's model, one linear damping, exact J,
-    global minimum) against PCE-ML on linear and Table-I dampers, noise-free and noisy."""
-    tab = Table(
-        "galerkin_vs_collocation",
-        ["damper", "noise [m/s^2]", "speed [m/s]", "method", *_worst_median_columns(cfg.marks)],
-    )
-    gal = GalerkinMl(cfg.order)
-    for damper, noise in cfg.cases:
-        for speed in cfg.speeds:
-            d = simulated(speed, cfg.seeds, cfg.duration, damper=damper, noise_std=noise)
-            for method, masses in _both_methods(gal, d, cfg, noise):
-                errors = relative_errors(masses, d.masses)
-                tab.add(damper, (noise, ".2f"), (speed, ".1f"), method, *_worst_median(errors))
-    return [tab]
-
-
-def _both_methods(
-    gal: GalerkinMl, d: Drives, cfg: GalerkinConfig, noise: float
-) -> list[tuple[str, list[FloatArray]]]:
-    sums = gal.accumulate(d.zu, d.zs, [round(t / TS) for t in cfg.marks])
-    rows = [(f"Galerkin ML, S = {cfg.order}", [gal.fit(s, 0.0, cfg.grid) for s in sums])]
-    if noise:
-        compensated = [gal.fit(s, noise**2, cfg.grid) for s in sums]
-        rows.append((f"Galerkin ML, S = {cfg.order}, input noise compensated", compensated))
-    rows.append(("PCE-ML (default config)", at_marks(PceMlConfig(), d.zu, d.zs, cfg.marks)))
-    return rows
-
-
-# ---------------------------------------------------------------------- 2. interpolation
+# ---------------------------------------------------------------------- interpolation
 def interpolation(cfg: InterpolationConfig) -> list[Table]:
     """Damping nodes linear in b against log b, for several node grids: the interpolation error
     of the model output and the noise-free ML mass bias (Table-I damper)."""
@@ -135,7 +98,7 @@ def interpolation(cfg: InterpolationConfig) -> list[Table]:
     return [tab]
 
 
-# ---------------------------------------------------------------------- 3. input noise
+# ---------------------------------------------------------------------- input noise
 def input_noise(cfg: NoiseConfig) -> list[Table]:
     """The errors-in-variables bias: realizations of sensor noise on one noise-free drive, with
     and without the noise twins' compensation; mean and spread over the realizations."""
@@ -152,7 +115,7 @@ def input_noise(cfg: NoiseConfig) -> list[Table]:
     last = cfg.marks[-1]
     columns = [c for t in cfg.marks for c in (f"mean {t:g} s [%]", f"sd {t:g} s [%]")]
     tab = Table(
-        "input_noise",
+        "input_noise_realizations",
         [
             "drive",
             "zu'' rms [m/s^2]",
@@ -217,7 +180,7 @@ def _spread_cells(errors: FloatArray) -> list[tuple[float, str]]:
     return cells
 
 
-# ---------------------------------------------------------------------- 4. pooling
+# ---------------------------------------------------------------------- pooling
 def pooling(cfg: PoolingConfig) -> list[Table]:
     """Damper pooling (damper_group 4) against none (1), on Table-I vehicles and on vehicles
     whose rear dampers differ from the front ones; noise 0.54 m/s^2."""
@@ -272,17 +235,3 @@ def _pooling_state(est: PceMlEstimator) -> tuple[FloatArray, FloatArray, float, 
     fours = conf._groups_agree(xi[:, 1:], prec_d, usable, 4)
     axles = conf._groups_agree(xi[:, 1:], prec_d, usable, 2) & ~fours
     return est.mass.copy(), forced, float(fours.mean()), float(axles.mean())
-
-
-# ---------------------------------------------------------------------- 5. model floor
-def model_floor(cfg: FloorConfig) -> list[Table]:
-    """The noise-free mass bias of the default PCE-ML, with and without the crossing correction
-    (masses inside the prior, so that the clip to its edges hides nothing)."""
-    tab = Table("model_floor", ["speed [m/s]", "crossing_correction", *_bias_columns(cfg.marks)])
-    for speed in cfg.speeds:
-        d = simulated(speed, cfg.seeds, cfg.duration, noise_std=0.0)
-        for crossing in (False, True):
-            masses = at_marks(PceMlConfig(crossing_correction=crossing), d.zu, d.zs, cfg.marks)
-            label = "on" if crossing else "off (default)"
-            tab.add((speed, ".1f"), label, *_bias(relative_errors(masses, d.masses)))
-    return [tab]
