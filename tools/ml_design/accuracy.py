@@ -132,16 +132,15 @@ def drives(cfg: AccuracyConfig, noise: float) -> tuple[Drives, list[DriveSet]]:
         start += d.count
 
     for i, speed in enumerate(cfg.speeds):
-        if noise:
-            extra = cfg.noisy_seeds - 1  # the fixed mass set (seed 0), then distinct draws
-            seeds = [0, *range(1 + i * extra, 1 + (i + 1) * extra)]
-            runs = [
-                simulated(speed, 1, cfg.duration, inside=False, first_seed=s, noise_std=noise)
-                for s in seeds
-            ]
-        else:
-            runs = [simulated(speed, cfg.bias_seeds, cfg.duration, first_seed=1 + i, noise_std=0.0)]
-        add("simulator", speed, Drives.stack(runs))
+        runs = simulated(
+            speed,
+            cfg.seeds,
+            cfg.duration,
+            inside=not noise,
+            first_seed=i * cfg.seeds,
+            noise_std=noise,
+        )
+        add("simulator", speed, runs)
     road = on_sinusoid_road(cfg.road_class, cfg.road_speed, cfg.duration, seed=1)
     if noise:
         rng = np.random.default_rng(2)

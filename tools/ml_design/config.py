@@ -17,15 +17,14 @@ Grid = tuple[int, int, int]
 class AccuracyConfig:
     """Experiment 1: every variant of the estimator on the same drives (one batch per variant).
 
-    Noisy drives: at each speed the fixed mass set (700, 950, 1300, 1800 kg) and
-    ``noisy_seeds - 1`` drives of uniform draws over the prior; noise-free drives (the bias):
-    ``bias_seeds`` drives with masses inside the prior. Plus one drive per noise case on an
-    ISO 8608 sinusoid road, a terrain not of the simulator.
+    At the ``i``-th speed, ``seeds`` drives of seeds ``i * seeds ...`` (seed 0 has the fixed
+    mass set, the prior's edges included; the others uniform draws over the prior, inside it
+    when noise-free, where the bias is measured). Plus one drive per noise case on an ISO 8608
+    sinusoid road, a terrain not of the simulator.
     """
 
     speeds: tuple[float, ...] = (1.5, 3.2, 8.0, 12.0)
-    noisy_seeds: int = 3
-    bias_seeds: int = 1
+    seeds: int = 1
     duration: float = 300.0
     marks: tuple[float, ...] = (60.0, 120.0, 300.0)
     road_class: str = "D"  # the sinusoid road's ISO 8608 class
@@ -40,11 +39,11 @@ class InterpolationConfig:
     """Experiment 2: damping nodes linear in b against log b, and the node counts, on the
     collocation model alone (interpolation error, bare-likelihood bias)."""
 
-    speeds: tuple[float, ...] = (3.2, 8.0, 12.0)
+    speeds: tuple[float, ...] = (3.2, 12.0)
     seeds: int = 1
     duration: float = 60.0
-    log_grids: tuple[Grid, ...] = ((7, 3, 3), (7, 4, 4), (7, 5, 5), (9, 5, 5))
-    linear_grids: tuple[Grid, ...] = ((7, 4, 4), (7, 5, 5), (7, 6, 6), (7, 8, 8))
+    log_grids: tuple[Grid, ...] = ((7, 3, 3), (7, 4, 4), (7, 5, 5))
+    linear_grids: tuple[Grid, ...] = ((7, 4, 4), (7, 6, 6), (7, 8, 8))
 
 
 @dataclass(frozen=True)
@@ -52,7 +51,7 @@ class NoiseConfig:
     """Experiment 3: the errors-in-variables bias of noise on zu'', with and without the twins,
     over realizations of the noise on the same noise-free drive."""
 
-    realizations: int = 3
+    realizations: int = 2
     duration: float = 300.0
     marks: tuple[float, ...] = (120.0, 300.0)
     road_class: str = "D"
@@ -66,7 +65,7 @@ class PoolingConfig:
     """Experiment 4: damper pooling across a vehicle's corners (damper_group 4 against 1)."""
 
     speed: float = 1.5
-    seeds: int = 6
+    seeds: int = 3
     duration: float = 120.0
     marks: tuple[float, ...] = (30.0, 60.0, 120.0)
     rear_damper_scale: float = 0.7  # rear dampers of the mixed vehicle: Table I's times this
@@ -95,7 +94,6 @@ _QUICK_MARKS = (6.0, 8.0)
 QUICK = Plan(
     accuracy=AccuracyConfig(
         speeds=(8.0,),
-        noisy_seeds=1,
         duration=_QUICK_S,
         marks=_QUICK_MARKS,
         node_grids=((5, 3, 3), (7, 4, 4)),
