@@ -89,8 +89,8 @@ class Plan:
 
 
 FULL = Plan()
-_QUICK_S = 8.0
-_QUICK_MARKS = (6.0, 8.0)
+_QUICK_S = 6.0
+_QUICK_MARKS = (5.0, 6.0)
 QUICK = Plan(
     accuracy=AccuracyConfig(
         speeds=(8.0,),

@@ -65,13 +65,12 @@ class Drives:
     @classmethod
     def stack(cls, parts: Sequence[Drives]) -> Drives:
         """Columns of several sets side by side."""
-        return cls(
-            *(np.concatenate([getattr(p, f) for p in parts], axis=1) for f in _SERIES),
-            masses=np.concatenate([p.masses for p in parts]),
-        )
+        series = {f: np.concatenate([getattr(p, f) for p in parts], axis=1) for f in _SERIES}
+        return cls(**series, masses=np.concatenate([p.masses for p in parts]))
 
     def columns(self, cols: Sequence[int] | slice) -> Drives:
-        return Drives(*(getattr(self, f)[:, cols] for f in _SERIES), masses=self.masses[cols])
+        series = {f: getattr(self, f)[:, cols] for f in _SERIES}
+        return Drives(**series, masses=self.masses[cols])
 
 
 _SERIES = ("zu", "zs", "zu_true", "zs_true")
@@ -169,7 +168,7 @@ def on_sinusoid_road(
     masses = np.array(INSIDE_SET)
     samples = round(duration / TS)
     h = TS / substeps
-    s = speed * h * np.arange(samples * substeps + 1)
+    s = np.asarray(speed * h * np.arange(samples * substeps + 1), dtype=np.float64)
     wheelbase = Scenario().wheelbase
     left, right = (sinusoid_road(terrain_class, s, rng) for _ in range(2))
     rear_s = s - wheelbase

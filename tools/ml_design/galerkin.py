@@ -164,6 +164,8 @@ def _fold(sums: GalerkinSums, x: FloatArray, z: FloatArray) -> None:
     sums.n[...] += z.shape[1]
 
 
-def _quadratic(w: FloatArray, szz: float, s: FloatArray, gram: FloatArray) -> FloatArray:
+def _quadratic(
+    w: FloatArray, szz: float | FloatArray, s: FloatArray, gram: FloatArray
+) -> FloatArray:
     """``J`` (N,) at the weight rows ``w`` (N, M)."""
     return np.asarray(szz - 2.0 * w @ s + np.einsum("ni,ij,nj->n", w, gram, w))
