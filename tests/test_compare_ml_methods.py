@@ -36,7 +36,12 @@ def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], str
     out = tmp_path_factory.mktemp("mldesign") / "ml_design.md"
     assert compare_ml_methods.main(["--quick", "--out", str(out)]) == 0
     data = json.loads(out.with_suffix(".json").read_text(encoding="utf-8"))
-    return data, out.read_text(encoding="utf-8")
+    page = out.read_text(encoding="utf-8")
+    # The page is drawn from its numbers alone: redrawn, it is the same page.
+    out.write_text("", encoding="utf-8")
+    assert compare_ml_methods.main(["--redraw", "--out", str(out)]) == 0
+    assert out.read_text(encoding="utf-8") == page
+    return data, page
 
 
 def _rows(tab: dict[str, Any]) -> list[dict[str, Any]]:

@@ -7,9 +7,9 @@ and writes docs/ml_design.md with its numbers beside it (docs/ml_design.json). B
 rewritten after each experiment, so a long run that is stopped keeps what it measured.
 
 Options: ``--quick`` (the test's sizes), ``--only NAME ...`` (rerun some experiments and keep
-the other tables of the earlier run), ``--jobs N`` (run the accuracy experiments in N
-processes; the costs always run last and alone), ``--out PATH`` (the page; the numbers go
-beside it).
+the other tables of the earlier run), ``--jobs N`` (run the experiments in N processes; the
+costs always run last and alone), ``--redraw`` (the page again from its numbers, measuring
+nothing), ``--out PATH`` (the page; the numbers go beside it).
 """
 
 from __future__ import annotations
@@ -53,12 +53,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--jobs", type=int, default=1, help="processes for the accuracy experiments (costs: alone)"
     )
+    parser.add_argument(
+        "--redraw", action="store_true", help="rewrite the page from its numbers, measure nothing"
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "ml_design.md")
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error(f"--jobs {args.jobs} must be at least 1")
     plan = QUICK if args.quick else FULL
     store = args.out.with_suffix(".json")
+    if args.redraw:
+        return _redraw(args.out, store)
     tables, seconds = _earlier(store, args.quick) if args.only else ({}, {})
     wanted = list(args.only or NAMES)
     # Costs last and alone: a timing measured beside another experiment is that one's too.
@@ -84,6 +89,15 @@ def _measure(name: str, quick: bool) -> tuple[str, list[Table], float]:
     return name, measured, time.perf_counter() - t0
 
 
+def _redraw(out: Path, store: Path) -> int:
+    """The page again from ``store`` alone (its prose may have changed, its numbers not)."""
+    data = json.loads(store.read_text(encoding="utf-8"))
+    tables = {name: Table.from_json(name, tab) for name, tab in data["tables"].items()}
+    out.write_text(render(tables, data["plan"], data["quick"], data["seconds"]), encoding="utf-8")
+    print(f"redrew {out} from {store}")
+    return 0
+
+
 def _earlier(store: Path, quick: bool) -> tuple[dict[str, Table], dict[str, float]]:
     """The tables of an earlier run of the same kind (full or quick), to keep beside new ones."""
     if not store.exists():
@@ -105,7 +119,7 @@ def _write(
 ) -> None:
     """The page and its numbers (rewritten after each experiment)."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(render(tables, plan, quick, seconds), encoding="utf-8")
+    out.write_text(render(tables, asdict(plan), quick, seconds), encoding="utf-8")
     data = {
         "quick": quick,
         "plan": asdict(plan),

@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict
 from typing import Any
 
 from tools.paper.table import Table
-
-from .config import Plan
 
 COMMAND = "python -m tools.compare_ml_methods"
 
@@ -20,18 +17,19 @@ Every design choice of the default estimator, PCE maximum likelihood
 (`can_mass.sim`: Table I's quarter cars, the piecewise damper, seeded drives) and on an ISO 8608
 road of random-phase sinusoids (a terrain not of the simulator). Errors are relative mass errors
 `m_hat / m - 1` in per cent over every corner of every drive: "worst" is the largest magnitude,
-"mean" the mean magnitude, "mean signed" the bias. Noisy drives (0.54 m/s^2 on both
-accelerometers, the paper's Section IV) carry the prior's edges (700, 950, 1300, 1800 kg) and
-uniform draws over the prior; noise-free drives, where a bias is measured, have masses inside
-the prior (750-1750 kg), since PCE-ML reports a mass beyond the prior at its edge, which would
-hide a bias outwards.
+"mean" the mean magnitude, "mean signed" the bias. Noisy drives carry 0.54 m/s^2 on both
+accelerometers (the paper's Section IV); the first of them the prior's edges and two masses
+inside (700, 950, 1300, 1800 kg), the others uniform draws over the prior. Noise-free drives,
+where a bias is measured, have masses inside the prior (750-1750 kg), since PCE-ML reports a
+mass beyond the prior at its edge, which would hide a bias outwards.
 
 Every figure on this page was printed by the command below in one run; nothing is typed in by
 hand. Timings are CPU time of one process on a shared 2-core machine: compare them as ratios
 within the cost table, not with other pages.
 
-    {COMMAND}
+    {COMMAND} --jobs 2
 
+(`--jobs 2`: the experiments in two processes, the same figures; the costs run last, alone.)
 One experiment only: `{COMMAND} --only NAME` (NAME: `accuracy`, `interpolation`, `input_noise`,
 `pooling`, `costs`; the other tables are kept). The sizes are `tools/ml_design/config.py`'s
 `FULL`, printed at each section. The test runs `{COMMAND} --quick --out DIR`.
@@ -138,15 +136,18 @@ SECTIONS: dict[str, tuple[str, str, str]] = {
 
 
 def render(
-    tables: Mapping[str, Table], plan: Plan, quick: bool, seconds: Mapping[str, float]
+    tables: Mapping[str, Table],
+    sizes: Mapping[str, Any],
+    quick: bool,
+    seconds: Mapping[str, float],
 ) -> str:
-    """The page from the tables measured so far (in the order of :data:`SECTIONS`)."""
+    """The page from the tables measured so far (in the order of :data:`SECTIONS`); ``sizes``
+    is the :class:`~.config.Plan` as a dict."""
     parts = [_INTRO]
     if quick:
         parts.append(
             "**This is a `--quick` run: the sizes are the test's, not the figures to cite.**\n"
         )
-    sizes: dict[str, Any] = asdict(plan)
     size_of = {"input_noise": "noise", "costs": "cost"}
     for name, (experiment, title, text) in SECTIONS.items():
         if name not in tables:
