@@ -89,12 +89,13 @@ def _measure(name: str, quick: bool) -> tuple[str, list[Table], float]:
     return name, measured, time.perf_counter() - t0
 
 
-def _redraw(out: Path, store: Path) -> int:
-    """The page again from ``store`` alone (its prose may have changed, its numbers not)."""
+def _redraw(out: Path, store: Path, quiet: bool = False) -> int:
+    """The page from ``store`` alone (after a run, its prose may change, its numbers not)."""
     data = json.loads(store.read_text(encoding="utf-8"))
     tables = {name: Table.from_json(name, tab) for name, tab in data["tables"].items()}
     out.write_text(render(tables, data["plan"], data["quick"], data["seconds"]), encoding="utf-8")
-    print(f"redrew {out} from {store}")
+    if not quiet:
+        print(f"redrew {out} from {store}")
     return 0
 
 
@@ -117,9 +118,9 @@ def _write(
     plan: Plan,
     quick: bool,
 ) -> None:
-    """The page and its numbers (rewritten after each experiment)."""
+    """The numbers, and the page drawn from them as ``--redraw`` would (rewritten after each
+    experiment)."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(render(tables, asdict(plan), quick, seconds), encoding="utf-8")
     data = {
         "quick": quick,
         "plan": asdict(plan),
@@ -127,6 +128,7 @@ def _write(
         "tables": {name: tab.as_json() for name, tab in tables.items()},
     }
     store.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    _redraw(out, store, quiet=True)
 
 
 if __name__ == "__main__":
