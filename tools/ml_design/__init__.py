@@ -1,7 +1,8 @@
 """The measurements behind PCE-ML's design choices (can_mass/estimation/pce_ml.py and its modules).
 
-Run from the repository root: ``python tools/compare_ml_methods.py [--quick] [--only NAME ...]``
-(it writes docs/ml_design.md and prints every table). Layout:
+Run from the repository root: ``python -m tools.compare_ml_methods [--quick] [--only NAME ...]
+[--jobs N] [--redraw]`` (it writes docs/ml_design.md and docs/ml_design.json and prints every
+table). Layout:
 
 * :mod:`.config` -- one frozen size per experiment; ``FULL`` and ``QUICK``.
 * :mod:`.drives` -- simulated four-corner drives, a vehicle with different front and rear
@@ -10,8 +11,11 @@ Run from the repository root: ``python tools/compare_ml_methods.py [--quick] [--
   exact quadratic form of its output error over the 2-D prior, minimized globally.
 * :mod:`.nodes` -- the collocation model's pieces rebuilt here, so that the damping nodes can be
   placed linearly in ``b`` (PCE-ML fixes them in ``log b``) and the interpolation measured alone.
-* :mod:`.experiments`, :mod:`.costs` -- one function per measurement, each returning tables.
-* :mod:`.page` -- docs/ml_design.md from the tables.
+* :mod:`.variants` -- the whole estimator with its damping nodes linear in ``b``.
+* :mod:`.accuracy` -- every design variant on the same drives: one table per choice.
+* :mod:`.experiments`, :mod:`.costs` -- the model alone, the noise bias over realizations,
+  damper pooling, the per-sample costs.
+* :mod:`.page` -- docs/ml_design.md from the stored numbers.
 
 Nothing here is imported by can_mass: these are measurements of it.
 """

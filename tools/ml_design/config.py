@@ -1,8 +1,8 @@
 """How big each measurement is: one frozen configuration per experiment, ``FULL`` and ``QUICK``.
 
 Sizes are plain numbers so that the page can print them beside the tables. ``FULL`` writes
-docs/ml_design.md (about 20 minutes on a loaded 2-core machine); ``QUICK`` is the test's run
-(seconds).
+docs/ml_design.md (26 minutes with ``--jobs 2`` on a 2-core machine at load 9-11); ``QUICK``
+is the test's run (about 10 s of CPU).
 """
 
 from __future__ import annotations
