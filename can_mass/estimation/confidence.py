@@ -29,12 +29,15 @@ class Judged:
         Enough data and a positive definite curvature.
     cov : ndarray, shape (count, 3, 3)
         Covariance of ``xi`` (the sandwich), zero where not ready.
+    hess_inv : ndarray, shape (count, 3, 3)
+        Inverse Hessian of ``J`` at the fit, zero where it is not positive definite.
     """
 
     mass: FloatArray
     std: FloatArray
     ready: BoolArray
     cov: FloatArray
+    hess_inv: FloatArray
 
 
 def judge(
@@ -65,7 +68,13 @@ def judge(
     std = pmap.mass_slope(fit.xi[:, 0]) * np.sqrt(np.maximum(var, 0.0))
     std = np.sqrt(std * std + (model_floor * mass) ** 2)
     std = np.where(ready, np.minimum(std, prior_std), prior_std)
-    return Judged(mass, std, ready, np.where(ready[:, None, None], cov, 0.0))
+    return Judged(
+        mass,
+        std,
+        ready,
+        np.where(ready[:, None, None], cov, 0.0),
+        np.where(pd[:, None, None], h_inv, 0.0),
+    )
 
 
 #: Chi-square 99.9 % points for 2 and 6 degrees of freedom (pairs, groups of four corners).

@@ -260,6 +260,27 @@ def newton_step(
     return out
 
 
+def anchored_newton(
+    sums: Sums, noise_var: FloatArray, anchor: Fit, hess_inv: FloatArray
+) -> FloatArray:
+    """The Newton step from ``anchor`` with today's sums but the anchor's basis and curvature.
+
+    Between two full evaluations (a second apart) a block of data moves the minimum very
+    little, so the gradient at the anchor (one product with the Gram matrix: the basis and its
+    gradient are the anchor's) and the anchor's inverse Hessian ``hess_inv`` (count, 3, 3) give
+    the minimum of the local quadratic model: the estimate every 0.1 s for a tenth of the cost
+    of evaluating the basis again (measured ~20 against ~280 us per block for four corners).
+    Returns the new point, clipped to the box; zero ``hess_inv`` (not ready) leaves the anchor.
+    """
+    g_basis = np.einsum("cqr,cr->cq", sums.gram, anchor.basis)
+    r = g_basis - sums.s - 0.5 * noise_var[:, None] * sums.noise
+    grad = 2.0 * np.einsum("ciq,cq->ci", anchor.basis_grad, r)
+    if sums.prior_hess.any():
+        grad += np.einsum("cij,cj->ci", sums.prior_hess, anchor.xi) - sums.prior_lin
+    step = np.einsum("cij,cj->ci", hess_inv, grad)
+    return np.asarray(np.clip(anchor.xi - step, -1.0, 1.0))
+
+
 def minimize(
     axes: tuple[Axis, ...],
     sums: Sums,

@@ -31,7 +31,6 @@ replayed run and :meth:`PceMlEstimator.run` give identical numbers.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -55,7 +54,7 @@ from .base import (
 )
 from .collocation import Axis, NodeBank, ParameterMap
 from .confidence import Judged, judge, pool_dampers
-from .likelihood import Fit, Sums, evaluate, global_minimum, newton_step
+from .likelihood import Fit, Sums, anchored_newton, evaluate, global_minimum
 from .windows import Windows
 
 #: Samples per estimate refresh: 0.1 s at 200 Hz, the MassEst period.
@@ -102,7 +101,7 @@ class PceMlConfig(EstimatorConfig):
     change_z : float
         ... and the z-score it must also exceed.
     change_confirm : int
-        Consecutive 1 s checks the change must hold for.
+        Consecutive checks (every ``CHECK_S``, 2 s) the change must hold for.
     min_excitation : float
         A block is excited when the unsprung acceleration power exceeds this many times the noise
         power; otherwise it is not accumulated.
@@ -217,8 +216,10 @@ def _twin_noise() -> FloatArray:
 
 #: A sample beyond this [m/s^2] (about 1000 g) is no suspension's: refused, never accumulated.
 ABSURD_ACCELERATION = 1.0e4
-#: Seconds between the global searches and the load-change checks.
-CHECK_S = 1.0
+#: Seconds between the global searches and the load-change checks. 2 s rather than 1 s halves
+#: their share of the step cost (bench: ``print_daemon_step``); a load change still takes
+#: ``change_confirm`` checks, a few seconds against the 45 s the issue allows.
+CHECK_S = 2.0
 #: The 4th difference of white noise has 70 times its variance (1 + 16 + 36 + 16 + 1).
 _D4_GAIN = 70.0
 
@@ -274,29 +275,44 @@ class PceMlEstimator(BatchEstimator):
 
     # ------------------------------------------------------------------ set-up
     def _setup_node_layout(self, bank: NodeBank) -> None:
-        """Real nodes and their noise twins side by side, ``(count, 2Q)``: one pass advances both.
+        """Real nodes and their noise twins side by side, ``(count, 4, 2, Q)``: one pass advances
+        both.
 
-        Both branches' steps ``[x, v]_new = P_b [x, v, u_prev, u]`` come from one contraction,
-        then the extension result is copied where the velocity is positive: measured 34 us for
-        four corners against 49 for a sign-weighted sum and 41 for a branch select of the eight
-        coefficient arrays.
+        Rows are ``[x, v, input slot A, input slot B]``; the new sample goes into the slot that
+        held the older one, and the coefficients of the step that reads the slots the other way
+        round are used (two sets), so no input is copied from slot to slot. Both branches' steps
+        ``[x, v]_new = P_b [x, v, u_prev, u]`` come from one contraction, then the extension
+        result is copied where the node's velocity is positive, a mask that broadcasts over node
+        and twin: measured 34 us for four corners against 49 for a sign-weighted sum and 41 for
+        a branch select of the eight coefficient arrays.
         """
-        q = bank.size
-        rows = bank.step.reshape(2, 2, 4, q)  # branch, state row, [x, v, u_prev, u], node
-        self._coef = np.ascontiguousarray(np.concatenate([rows, rows], axis=3))
+        rows = bank.step.reshape(2, 2, 4, bank.size)  # branch, state row, [x, v, u_prev, u], node
+        both = np.stack([rows, rows], axis=3)  # the twin (axis 3 = 1) steps like its node
+        # The output zs''_hat = -mu (k_s x + b v) as two coefficients per node and branch.
+        self._out_spring = -bank.mu * bank.ks
+        self._out_ext, self._out_cmp = -bank.mu * bank.b_ext, -bank.mu * bank.b_cmp
+        swapped = both[:, :, [0, 1, 3, 2]]
+        # New input in slot B (row 3): read as is; in slot A (row 2): inputs swapped.
+        self._coef = (np.ascontiguousarray(swapped), np.ascontiguousarray(both))
 
     def _allocate(self) -> None:
         c, q, b = self.count, self._q, self._block
-        self._work = np.zeros((c, 4, 2 * q))  # [x, v, input before, input now] per column
-        self._ext = np.zeros((c, 1, 2 * q), dtype=bool)
-        self._both = np.empty((2, c, 2, 2 * q))
+        self._work = np.zeros((c, 4, 2, q))  # [x, v, slot A, slot B] x [node, twin] x node
+        self._slot = 3  # where the next sample's input goes (the older of the two slots)
+        self._ext = np.zeros((c, 1, 1, q), dtype=bool)
+        self._both = np.empty((2, c, 2, 2, q))
+        # step() puts the samples here (the base class's input arrays, as views): one check
+        # and one buffer write cover both.
+        self._inputs = np.zeros((2, c))
+        self._zu_in, self._zs_in = self._inputs[0], self._inputs[1]
         self._fresh = np.ones(c, dtype=bool)
         self._any_fresh = True
         self._k = 0  # samples since construction: indexes the twins' noise sequence
         self._warm = np.zeros(c, dtype=np.int64)
         self._any_warm = False
-        self._buf_state = np.zeros((c, b, 2, 2 * q))
-        self._buf = {name: np.ones((c, b)) for name in ("z", "u", "gate", "weight")}
+        self._buf_state = np.zeros((c, b, 2, 2, q))
+        self._buf_in = np.zeros((2, c, b))  # zu'', zs''
+        self._buf = {name: np.ones((c, b)) for name in ("gate", "weight")}
         self._gated = False  # some gate or weight of the current block is not 1
         self._pos = 0
         self._blocks = 0
@@ -314,6 +330,7 @@ class PceMlEstimator(BatchEstimator):
         )
         self._long_fit = self._centre_fit(self._windows.long)
         self._long_judged = self._judge(self._long_fit, self._windows.long)
+        self._long_xi = self._long_fit.xi.copy()  # the estimate, refreshed every block
         self._short_sums = Sums.zeros(c, q)
         self._short_fit = self._centre_fit(self._short_sums)
         self._short_judged = self._judge(self._short_fit, self._short_sums)
@@ -390,6 +407,7 @@ class PceMlEstimator(BatchEstimator):
         self._short_sums.clear(sel)
         for fit in (self._long_fit, self._short_fit):
             _put_fit(fit, self._centre_fit(self._short_sums), sel)
+        self._long_xi[sel] = self._long_fit.xi[sel]
         self._long_judged = _merge_judged(
             self._long_judged, self._judge(self._long_fit, self._windows.long), sel
         )
@@ -421,23 +439,28 @@ class PceMlEstimator(BatchEstimator):
 
     # ------------------------------------------------------------------ samples
     def _step(self, zu: FloatArray, zs: FloatArray, gate: BoolArray | None) -> None:
-        if not float(zu @ zu + zs @ zs) < ABSURD_ACCELERATION**2:
+        pos, work, slot = self._pos, self._work, self._slot
+        if zu is self._zu_in:  # from step(): both inputs in one array
+            power = float(np.vdot(self._inputs, self._inputs))
+            self._buf_in[:, :, pos] = self._inputs
+        else:
+            power = float(zu @ zu + zs @ zs)
+            self._buf_in[0, :, pos] = zu
+            self._buf_in[1, :, pos] = zs
+        if not power < ABSURD_ACCELERATION**2:
             self._refuse()
-        q, pos, work = self._q, self._pos, self._work
-        work[:, 2] = work[:, 3]
-        work[:, 3, :q] = zu[:, None]
-        work[:, 3, q:] = self._noise_seq[self._k % TWIN_NOISE_LENGTH]
+        work[:, slot, 0] = zu[:, None]
+        work[:, slot, 1] = self._noise_seq[self._k % TWIN_NOISE_LENGTH]
         if self._any_fresh:
             # A (re)started node holds its first input over the step before it.
             fresh = self._fresh
-            work[fresh, 2] = work[fresh, 3]
+            work[fresh, 5 - slot] = work[fresh, slot]
             fresh[:] = False
             self._any_fresh = False
-        self._advance_nodes()
+        self._advance_nodes(self._coef[slot - 2])
+        self._slot = 5 - slot
         self._buf_state[:, pos] = work[:, :2]
         buf = self._buf
-        buf["z"][:, pos] = zs
-        buf["u"][:, pos] = zu
         # Gates and weights are 1 unless told otherwise (the buffers are refilled with ones
         # after a block that used them): two writes less per sample in the common case.
         if gate is not None:
@@ -454,29 +477,28 @@ class PceMlEstimator(BatchEstimator):
         if self._pos == self._block:
             self._end_block()
 
-    def _advance_nodes(self) -> None:
+    def _advance_nodes(self, coef: FloatArray) -> None:
         """One exact per-branch step of every node and its twin (paper Eq. 2, per damper branch).
 
         The branch of a step is the sign of the node's suspension velocity at its start; the twin
         follows its node's branch, so it measures the noise gain along the node's own switching.
         A step in which a node's velocity changes sign is corrected as the simulator does
-        (can_mass/sim/model.py): the crossing is placed by linear interpolation and the other
-        branch's impulse after it is added.
+        (can_mass/sim/model.py), if configured: the crossing is placed by linear interpolation
+        and the other branch's impulse after it is added.
         """
-        q, work, ext, both = self._q, self._work, self._ext, self._both
-        np.greater(work[:, 1, :q], 0.0, out=ext[:, 0, :q])
-        ext[:, 0, q:] = ext[:, 0, :q]
+        work, ext, both = self._work, self._ext, self._both
+        np.greater(work[:, 1, 0], 0.0, out=ext[:, 0, 0])
         if self.config.crossing_correction:
-            v0 = work[:, 1, :q].copy()
-        np.einsum("bjkq,ckq->bcjq", self._coef, work, out=both)
+            v0 = work[:, 1, 0].copy()
+        np.einsum("bjkhq,ckhq->bcjhq", coef, work, out=both)
         np.copyto(work[:, :2], both[1])
         np.copyto(work[:, :2], both[0], where=ext)
         if self.config.crossing_correction:
-            self._correct_crossings(v0, ext[:, 0, :q])
+            self._correct_crossings(v0, ext[:, 0, 0])
 
     def _correct_crossings(self, v0: FloatArray, ext: BoolArray) -> None:
-        q, work, bank = self._q, self._work, self._bank
-        v1 = work[:, 1, :q]
+        work, bank = self._work, self._bank
+        v1 = work[:, 1, 0]
         crossed = (v1 > 0.0) != ext
         if not crossed.any():
             return
@@ -486,17 +508,16 @@ class PceMlEstimator(BatchEstimator):
         jump = bank.b_cmp[cols] - bank.b_ext[cols]
         jump = np.where(ext[rows, cols], jump, -jump)
         dv = -bank.mu[cols] * jump * after * rest * 0.5
-        work[rows, 1, cols] += dv
-        work[rows, 0, cols] += dv * rest / 3.0
+        work[rows, 1, 0, cols] += dv
+        work[rows, 0, 0, cols] += dv * rest / 3.0
 
     def _outputs(self, states: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Model outputs ``zs''_hat = -mu (k_s x + F(v))`` of the nodes and twins, (count, B, Q)."""
-        q, bank = self._q, self._bank
+        """Model outputs ``zs''_hat = -mu (k_s x + F(v))`` of the nodes and twins, (count, B, Q),
+        from the buffered states (count, B, 2, 2, Q); a twin takes its node's branch."""
         x, v = states[:, :, 0], states[:, :, 1]
-        damping = np.where(v[:, :, :q] > 0.0, bank.b_ext, bank.b_cmp)
-        y = -bank.mu * (bank.ks * x[:, :, :q] + damping * v[:, :, :q])
-        y_twin = -bank.mu * (bank.ks * x[:, :, q:] + damping * v[:, :, q:])
-        return y, y_twin
+        damping = np.where(v[:, :, :1] > 0.0, self._out_ext, self._out_cmp)
+        y = self._out_spring * x + damping * v
+        return y[:, :, 0], y[:, :, 1]
 
     def _snapshot(self) -> FloatArray:
         return np.stack(
@@ -519,10 +540,10 @@ class PceMlEstimator(BatchEstimator):
         """Fold a block into the windows, refresh the estimates (every 0.1 s of sample time)."""
         n, buf = self._pos, self._buf
         y, y_twin = self._outputs(self._buf_state[:, :n])
-        z, gate = buf["z"][:, :n], buf["gate"][:, :n]
+        z, gate = self._buf_in[1, :, :n], buf["gate"][:, :n]
         self._update_noise(z, gate)
         noise_var = self._noise_var()
-        excited = self._update_excitation(buf["u"][:, :n], noise_var)
+        excited = self._update_excitation(self._buf_in[0, :, :n], noise_var)
         weight = buf["weight"][:, :n] * excited[:, None]
         twin = np.einsum("cb,cbq->cq", weight, y_twin * y_twin)
         self._after_stop(excited)
@@ -589,13 +610,18 @@ class PceMlEstimator(BatchEstimator):
 
     # ------------------------------------------------------------------ refresh
     def _refresh(self, noise_var: FloatArray, learnt: BoolArray) -> None:
-        """Warm Newton on the long window every block; the global search of both windows and the
-        change test every second. An estimator that learnt nothing in the block keeps its fit."""
+        """The estimate every block; the global search of both windows and the change test
+        every ``CHECK_S`` (2 s). An estimator that learnt nothing in the block keeps its estimate.
+
+        At every check the long window's fit (the anchor) is evaluated in full and judged; in
+        between, the estimate is the anchored Newton step of :func:`~.likelihood.anchored_newton`.
+        """
         axes, nodes, long = self._axes, self._bank.xi, self._windows.long
-        check = self._blocks % self._check_every == 0
-        if check:
-            fit = global_minimum(axes, long, noise_var, nodes, self._long_fit.xi)
+        if self._blocks % self._check_every == 0:
+            # The anchored steps keep the estimate at the minimum: no warm iteration needed.
+            fit = global_minimum(axes, long, noise_var, nodes, self._long_xi, iterations=0)
             self._long_fit = _merged_fit(self._long_fit, fit, learnt)
+            self._long_judged = self._judge(self._long_fit, long)
             # The short window changes even without new data (its start moves on), so its fit is
             # always refreshed.
             self._short_sums = self._windows.short()
@@ -603,19 +629,16 @@ class PceMlEstimator(BatchEstimator):
                 axes, self._short_sums, noise_var, nodes, self._short_fit.xi
             )
             self._short_judged = self._judge(self._short_fit, self._short_sums)
-        else:
-            # One Newton step from the last minimum (a block moves it very little). The curvature
-            # and basis stay those of the point the step started from: the next block evaluates
-            # where it landed.
-            start = evaluate(axes, long, noise_var, self._long_fit.xi)
-            xi = newton_step(axes, long, noise_var, start)
-            self._long_fit = _merged_fit(self._long_fit, dataclasses.replace(start, xi=xi), learnt)
-        self._long_judged = self._judge(self._long_fit, long)
-        if check:
             self._detect_change()
+            xi = self._long_fit.xi
+            pool = True
+        else:
+            xi = anchored_newton(long, noise_var, self._long_fit, self._long_judged.hess_inv)
+            pool = False
+        self._long_xi = np.where(learnt[:, None], xi, self._long_xi)
         # What an estimator that learnt nothing reports stays as it was (HOLD, bridged gaps),
         # even where its neighbours' damping information moved on.
-        self._publish(learnt, pool=check)
+        self._publish(learnt, pool=pool)
 
     def _detect_change(self) -> None:
         """Compare the short window with the long one; on a load change, the long window takes the
@@ -643,10 +666,10 @@ class PceMlEstimator(BatchEstimator):
         self.verifying = (self.verifying | fire) & ~(settled & ~fire)
 
     def _publish(self, sel: BoolArray, pool: bool = True) -> None:
-        """The reported values. Damper pooling is recomputed every second (``pool``); in between,
+        """The reported values. Damper pooling is recomputed at every check (``pool``); in between,
         its last shift and std ratio are applied to the refreshed estimate."""
         cfg, pmap = self.config, self._bank.pmap
-        xi, judged = self._long_fit.xi, self._long_judged
+        xi, judged = self._long_xi, self._long_judged
         if pool or (self._pooled_std < 0).any():
             pooled_mass, pooled_std = pool_dampers(
                 xi,
@@ -658,7 +681,8 @@ class PceMlEstimator(BatchEstimator):
             )
             self._pooled_shift = pooled_mass - judged.mass
             self._pooled_std = pooled_std / judged.std
-        raw = judged.mass + self._pooled_shift
+        # The mass at the refreshed estimate; its 1-sigma is the last full judgement's.
+        raw = pmap.mass(xi[:, 0]) + self._pooled_shift
         std = np.minimum(judged.std * self._pooled_std, self._prior_std)
         lo, hi = cfg.mass_range
         edge = np.abs(xi[:, 0]) >= 0.999
@@ -684,7 +708,7 @@ class PceMlEstimator(BatchEstimator):
         long = self._windows.long
         return {
             **self._state_header(),
-            "xi": self._long_fit.xi.tolist(),
+            "xi": self._long_xi.tolist(),
             "hessian": self._long_fit.hess.tolist(),
             "score_var": long.score_var.tolist(),
             "samples": long.n.tolist(),
@@ -718,6 +742,7 @@ class PceMlEstimator(BatchEstimator):
         long.n[:] = samples
         self._long_fit = evaluate(self._axes, long, self._noise_var(), xi)
         self._long_judged = self._judge(self._long_fit, long)
+        self._long_xi = xi.copy()
         self._d4_sum[:], self._d4_n[:] = noise_sum, noise_count
         self.changes[:] = changes
         # As after a stop: the next excited data restart the short window and verify.
@@ -746,6 +771,7 @@ def _merge_judged(base: Judged, other: Judged, sel: BoolArray) -> Judged:
         std=np.where(sel, other.std, base.std),
         ready=np.where(sel, other.ready, base.ready),
         cov=np.where(sel[:, None, None], other.cov, base.cov),
+        hess_inv=np.where(sel[:, None, None], other.hess_inv, base.hess_inv),
     )
 
 
@@ -758,9 +784,8 @@ def _scores(
     noise_var: FloatArray,
 ) -> FloatArray:
     """``dJ_block / dxi`` at each window's current estimate, (2, count, 3): the block's scores."""
-    basis = np.stack([f.basis for f in fits])  # (2, count, Q)
-    grads = np.stack([f.basis_grad for f in fits])  # (2, count, 3, Q)
-    resid = weight * (z - np.einsum("cbq,wcq->wcb", y, basis))
-    sens = np.einsum("cbq,wciq->wcbi", y, grads)
-    data = -2.0 * np.einsum("wcb,wcbi->wci", resid, sens)
-    return np.asarray(data - noise_var[:, None] * np.einsum("wciq,cq->wci", grads, twin))
+    basis = np.stack([np.concatenate((f.basis[:, None], f.basis_grad), axis=1) for f in fits])
+    model = np.einsum("cbq,wckq->wcbk", y, basis)  # (2, count, B, 4): output, sensitivities
+    resid = weight * (z - model[..., 0])
+    data = -2.0 * np.einsum("wcb,wcbi->wci", resid, model[..., 1:])
+    return np.asarray(data - noise_var[:, None] * np.einsum("wciq,cq->wci", basis[:, :, 1:], twin))

@@ -4,9 +4,9 @@
   accumulated block by block (:meth:`Sums.accumulate`). Its minimum is the estimate.
 * The **short** window holds the last ``change_window_s`` of samples, or only those since the
   vehicle drove on after a stop, if that is more recent. It is never accumulated on its own: it is
-  the long window minus a snapshot of it (:meth:`Sums.minus`), taken every second and at every
-  resume, so it costs a copy a second instead of a second Gram matrix updated every block, and it
-  is an exact rectangular window.
+  the long window minus a snapshot of it (:meth:`Sums.minus`), taken at every check (2 s) and at
+  every resume, so it costs a copy per check instead of a second Gram matrix updated every block,
+  and it is an exact rectangular window.
 
 A load change is decided by comparing the two (:mod:`.pce_ml`); then the long window either takes
 the short one's data (the change happened at a stop: everything since the resume is the new
@@ -25,6 +25,9 @@ import numpy as np
 
 from .base import BoolArray, FloatArray
 from .likelihood import ScoreVariance, Sums
+
+#: The data sums a snapshot holds (not the score variance, kept beside them; not the prior).
+_DATA = ("szz", "s", "gram", "noise", "n")
 
 
 class Windows:
@@ -82,15 +85,24 @@ class Windows:
         That is the snapshot of the last resume if it is more recent than the window's length,
         else the oldest valid rolling snapshot, else none (the long window began within it).
         """
-        ref = _Snapshot.empty(self.count, self.q)
-        for data, var, valid in self._snaps:  # oldest first: the first valid one wins
-            take = valid & ~ref.taken
-            ref.put(data, var, take)
+        out = Sums.zeros(self.count, self.q)
         recent = (self.resume_age >= 0) & (self.resume_age < self.window_blocks)
-        ref.put(self._resume.data, self._resume.var, recent, override=True)
-        out = self.long.minus(ref.data)
-        out.score_var = self.short_var - ref.var
+        for c in range(self.count):
+            ref = self._reference(c, bool(recent[c]))
+            for name in _DATA:
+                now = getattr(self.long, name)[c]
+                getattr(out, name)[c] = now if ref is None else now - getattr(ref[0], name)[c]
+            out.score_var[c] = self.short_var[c] - (0.0 if ref is None else ref[1][c])
         return out
+
+    def _reference(self, c: int, recent_resume: bool) -> tuple[Sums, FloatArray] | None:
+        """The snapshot estimator ``c``'s short window starts at (data and score variance)."""
+        if recent_resume:
+            return self._resume.data, self._resume.var
+        for data, var, valid in self._snaps:  # oldest first: the first valid one wins
+            if valid[c]:
+                return data, var
+        return None
 
     # ------------------------------------------------------------------ events
     def resume(self, mask: BoolArray) -> None:
@@ -106,7 +118,7 @@ class Windows:
     def take_short(self, mask: BoolArray) -> None:
         """A load change found after a stop: the long window keeps only the post-stop data."""
         short = self.long.minus(self._resume.data)
-        for name in ("szz", "s", "gram", "noise", "n"):
+        for name in _DATA:
             getattr(self.long, name)[mask] = getattr(short, name)[mask]
         self.long.score_var[mask] = (self.short_var - self._resume.var)[mask]
         self.long.clear_prior(mask)
@@ -144,7 +156,7 @@ class _Snapshot:
         rows = mask if override else mask & ~self.taken
         if not rows.any():
             return
-        for name in ("szz", "s", "gram", "noise", "n"):
+        for name in _DATA:
             getattr(self.data, name)[rows] = getattr(data, name)[rows]
         self.var[rows] = var[rows]
         self.taken |= rows

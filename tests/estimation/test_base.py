@@ -201,7 +201,9 @@ def test_a_loaded_state_gives_the_learnt_mass_at_once(
     resumed.load_state_dict(state)
     np.testing.assert_array_equal(resumed.mass, first.mass)
     np.testing.assert_array_equal(resumed.damping, first.damping)
-    np.testing.assert_array_equal(resumed.mass_std, first.mass_std)
+    # PCE-ML publishes the 1-sigma of its last check (every 2 s) beside the estimate refreshed
+    # every 0.1 s; a loaded state is judged afresh at that estimate.
+    np.testing.assert_allclose(resumed.mass_std, first.mass_std, rtol=1e-3)
     assert resumed.state_dict() == state
     # It learns on from a fresh filter.
     _feed(resumed, zu[3000:], zs[3000:])
