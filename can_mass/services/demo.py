@@ -266,13 +266,14 @@ def write_traces(path: Path, view: GatewayView) -> None:
         w.writerow(CSV_HEADER)
         for c, name in enumerate(CORNERS):
             tr = view.traces[c]
-            for t, m, s, st in zip(tr.times, tr.mass, tr.std, tr.status, strict=True):
+            rows = zip(tr.times, tr.mass, tr.damping, tr.std, tr.status, strict=True)
+            for t, m, d, s, st in rows:
                 w.writerow(
                     [
                         f"{t:.3f}",
                         name,
                         "" if m is None else f"{m:.1f}",
-                        "",
+                        "" if d is None else f"{d:.0f}",
                         "" if s is None else f"{s:.1f}",
                         st,
                     ]

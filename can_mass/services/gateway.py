@@ -71,6 +71,7 @@ class CornerTrace:
 
     times: list[float] = field(default_factory=list)
     mass: list[float | None] = field(default_factory=list)
+    damping: list[float | None] = field(default_factory=list)
     std: list[float | None] = field(default_factory=list)
     status: list[str] = field(default_factory=list)
     frames: int = 0
@@ -119,6 +120,7 @@ class GatewayView(can.Listener):
             self.corners[corner] = values
             trace.times.append(t)
             trace.mass.append(values.get("SprungMass"))
+            trace.damping.append(values.get("Damping"))
             trace.std.append(values.get("MassStd"))
             trace.status.append(status_name(values.get("EstStatus")))
         elif res.frame_id == VEHICLE_MASS_ID:

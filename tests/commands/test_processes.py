@@ -175,4 +175,7 @@ def test_demo_runs_end_to_end(tmp_path):
     assert (tmp_path / "convergence.png").stat().st_size > 10_000
     rows = (tmp_path / "estimates.csv").read_text().splitlines()
     assert rows[0] == "time_s,corner,mass_kg,damping_Nspm,mass_std_kg,status"
-    assert np.isfinite(float(rows[-1].split(",")[2]))
+    # Every estimate has a mass and a damping; once the drive ends the sensors fall silent and
+    # the corners go to FAULT (no values) until the demo stops the daemon.
+    last = [r.split(",") for r in rows[1:] if not r.endswith(",FAULT")][-1]
+    assert np.isfinite(float(last[2])) and float(last[3]) > 0, last
