@@ -99,7 +99,9 @@ class PceMlConfig(EstimatorConfig):
     change_rel : float
         Relative mass difference between the windows that can be a load change.
     change_z : float
-        ... and the z-score it must also exceed.
+        ... and the z-score it must also exceed. 5 and 3 checks: with 4 and 2, one corner of 80
+        300 s drives at 1.5 m/s took noise in its 10 s window for a change; a 350 kg load change
+        is still detected within about 10 s of driving on.
     change_confirm : int
         Consecutive checks (every ``CHECK_S``, 2 s) the change must hold for.
     min_excitation : float
@@ -141,13 +143,13 @@ class PceMlConfig(EstimatorConfig):
     noise_std_prior: float = 0.54
     change_window_s: float = 10.0
     change_rel: float = 0.04
-    change_z: float = 4.0
-    change_confirm: int = 2
+    change_z: float = 5.0
+    change_confirm: int = 3
     min_excitation: float = 2.0
     stop_s: float = 2.0
     warmup_s: float = 3.0
     score_lags_s: float = 3.0
-    model_floor: float = 0.002
+    model_floor: float = 0.0015
     converged_rel_std: float = 0.02
     min_samples_s: float = 5.0
     damper_group: int = 4
