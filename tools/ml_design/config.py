@@ -1,7 +1,7 @@
 """How big each measurement is: one frozen configuration per experiment, ``FULL`` and ``QUICK``.
 
 Sizes are plain numbers so that the page can print them beside the tables. ``FULL`` writes
-docs/ml_design.md (26 minutes with ``--jobs 2`` on a 2-core machine at load 9-11); ``QUICK``
+docs/ml_design.md (11 minutes with ``--jobs 2`` on a 2-core machine at load 8-9); ``QUICK``
 is the test's run (about 10 s of CPU).
 """
 
