@@ -18,8 +18,10 @@ and the output at any ``xi`` is the chaos expansion through those nodes,
 ``zs''_hat(xi, t) = sum_q L_q(xi) y_q(t)``, with ``L_q`` the tensor Lagrange polynomials of the
 nodes (the same polynomial as the Legendre chaos series whose coefficients Gauss quadrature
 projects from the nodes). Damping is expanded in its logarithm: the response has poles at
-imaginary damping, which ``log b`` moves far from the real interval, so 4 nodes per branch
-reach the accuracy that 8 linear ones do (measured: tools/compare_ml_methods.py).
+imaginary damping, which ``log b`` moves far from the real interval: with 4 nodes per branch
+the mass bias on noise-free drives is about half that of 4 linear ones (-0.10 % against -0.20 %
+on average, docs/ml_design.md, from ``python -m tools.compare_ml_methods``), although linear
+nodes interpolate the output itself slightly better.
 
 Everything here is pure numerics and shared by every estimator of one configuration.
 """

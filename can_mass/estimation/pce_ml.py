@@ -83,7 +83,9 @@ class PceMlConfig(EstimatorConfig):
         (extension) and 10 571 (compression) and a linear 7 000.
     nodes : (int, int, int)
         Gauss-Legendre collocation nodes of ``1/m``, ``log b_ext`` and ``log b_cmp`` (chaos
-        orders one less). (7, 4, 4) leaves < 0.1 % of mass bias on noise-free drives.
+        orders one less). (7, 4, 4): a noise-free mass bias of -0.10 % on average, -0.25 % at worst,
+        over 1.5-12 m/s and an ISO road; (7, 3, 3) is 0.8x the cost and worse under noise,
+        (7, 5, 5) 1.5x for no gain under noise (docs/ml_design.md).
     domain_margin : float
         The interpolation domain extends the mass prior by this fraction on both sides, so that
         estimates at the prior's edges are interpolated, not extrapolated, and a mass beyond the
@@ -208,7 +210,7 @@ class PceMlConfig(EstimatorConfig):
             pmap = ParameterMap.of(self.mass_domain, self.damping_range)
             bank = NodeBank(axes, pmap, self.spring_stiffness, self.sample_time)
             self._derived["bank"] = bank
-        return bank  # type: ignore[no-any-return]
+        return bank
 
 
 def _twin_noise() -> FloatArray:
@@ -420,8 +422,8 @@ class PceMlEstimator(BatchEstimator):
         for arr in (self._tail_n, self._still, self._confirm, self.changes):
             arr[sel] = 0
         self._k_reset[sel] = self._k
-        for arr in (self._d4_sum, self._d4_n, self._excitation):
-            arr[sel] = 0.0
+        for sums in (self._d4_sum, self._d4_n, self._excitation):
+            sums[sel] = 0.0
         for flag in (self.excited, self.verifying):
             flag[sel] = False
         self._publish(sel)
