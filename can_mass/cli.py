@@ -17,13 +17,13 @@ import logging  # noqa: E402
 import signal  # noqa: E402
 import sys  # noqa: E402
 import threading  # noqa: E402
-from collections.abc import Iterator, Sequence  # noqa: E402
+from collections.abc import Iterator, Mapping, Sequence  # noqa: E402
 from contextlib import contextmanager  # noqa: E402
 from types import FrameType  # noqa: E402
 
 from can_mass import __version__  # noqa: E402
 from can_mass.commands import SUBCOMMAND_MODULES  # noqa: E402
-from can_mass.errors import CanMassError  # noqa: E402
+from can_mass.errors import CanMassError, ConfigError  # noqa: E402
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,27 +43,66 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--debug", action="store_true", help="show a traceback instead of a one-line error"
     )
+    _add_logging_options(parser, LOG_DEFAULTS)
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for module_name in SUBCOMMAND_MODULES:
         importlib.import_module(module_name).add_subparser(subparsers)
+    for subparser in subparsers.choices.values():
+        # Also after the subcommand; unset there, so the value given before it stands.
+        _add_logging_options(subparser, dict.fromkeys(LOG_DEFAULTS, argparse.SUPPRESS))
     return parser
 
 
-@contextmanager
-def _warnings_on_stderr(command: str) -> Iterator[None]:
-    """The services' warnings as ``can-mass <command>: warning: ...`` lines on stderr.
+#: Defaults of the logging options.
+LOG_DEFAULTS = {"log_level": "INFO", "log_file": None}
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
-    Only until the command line configures logging itself (issue 10's ``--log-level``).
+
+def _add_logging_options(parser: argparse.ArgumentParser, defaults: Mapping[str, object]) -> None:
+    g = parser.add_argument_group("logging")
+    g.add_argument(
+        "--log-level",
+        type=str.upper,
+        choices=LOG_LEVELS,
+        default=defaults["log_level"],
+        help="least severe log messages shown (default INFO: a status line a minute from "
+        "the daemon, warnings, start and stop)",
+    )
+    g.add_argument(
+        "--log-file",
+        metavar="FILE",
+        default=defaults["log_file"],
+        help="append the log to FILE, with timestamps, instead of showing it on stderr",
+    )
+
+
+@contextmanager
+def _logging_configured(args: argparse.Namespace) -> Iterator[None]:
+    """The ``can_mass`` loggers to stderr (``can-mass <command>: ...``) or to a file.
+
+    Configured here once for every command, and undone at the end, so that tests can
+    call :func:`main` in-process again and again.
     """
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter(f"can-mass {command}: %(message)s"))
-    handler.setLevel(logging.WARNING)
+    handler: logging.Handler
+    if args.log_file is None:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter(f"can-mass {args.command}: %(message)s"))
+    else:
+        try:
+            handler = logging.FileHandler(args.log_file, encoding="utf-8")
+        except OSError as err:
+            raise ConfigError(f"cannot write log file {args.log_file}: {err.strerror}") from err
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
     logger = logging.getLogger("can_mass")
+    previous = logger.level
+    logger.setLevel(args.log_level)
     logger.addHandler(handler)
     try:
         yield
     finally:
         logger.removeHandler(handler)
+        logger.setLevel(previous)
+        handler.close()
 
 
 @contextmanager
@@ -92,8 +131,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             parser = build_parser()
             args = parser.parse_args(argv)
-            with _warnings_on_stderr(args.command):
-                return _run(args)
+            try:
+                with _logging_configured(args):
+                    return _run(args)
+            except ConfigError as err:  # the log file itself
+                print(f"error: {err}", file=sys.stderr)
+                return 1
         except KeyboardInterrupt:
             return 0
 

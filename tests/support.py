@@ -36,9 +36,14 @@ def accel_frame(encoder: Encoder, index: int) -> can.Message:
     )
 
 
-def can_mass(*args: str, **kw: object) -> subprocess.Popen[str]:
-    """Start ``can-mass ARGS`` as a real separate process (text pipes)."""
-    env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(Path(__file__).parents[1]))
+def can_mass(*args: str, env: dict[str, str] | None = None, **kw: object) -> subprocess.Popen[str]:
+    """Start ``can-mass ARGS`` as a real separate process (text pipes), in ``env``
+    (default: this one's) with this checkout on PYTHONPATH."""
+    env = dict(
+        os.environ if env is None else env,
+        PYTHONUNBUFFERED="1",
+        PYTHONPATH=str(Path(__file__).parents[1]),
+    )
     return subprocess.Popen(  # type: ignore[call-overload]
         [sys.executable, "-m", "can_mass", *args],
         stdout=subprocess.PIPE,

@@ -11,11 +11,18 @@ atomically every few seconds and on SIGINT/SIGTERM, and restored at start when i
 matches the configuration, so a restart, even after ``kill -9``, keeps a converged
 mass; every corner then re-settles for 2 s before it adapts again. A state file that is
 corrupt or of another configuration is reported and moved aside.
+
+While it runs it logs one INFO line a minute (frame rates, faults, the estimates), can
+serve Prometheus metrics and a health check (``--metrics-port``, the ``metrics``
+extra), and speaks systemd's notify protocol when started by a ``Type=notify`` unit
+(tools/systemd/can-mass-estimate.service): READY once the bus is open and the state is
+loaded, WATCHDOG from its receive loop.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 from collections.abc import Iterable
@@ -34,7 +41,8 @@ from can_mass.core.state import StateStore
 from can_mass.errors import ConfigError
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.signals import graceful_stop
-from can_mass.wire.bus import close_bus
+from can_mass.services.systemd import SystemdNotifier
+from can_mass.wire.bus import LOOPBACK_HOST, close_bus
 
 EXAMPLES = """\
 examples:
@@ -42,6 +50,7 @@ examples:
   can-mass estimate -i socketcan -c vcan0 --state /var/lib/can-mass/state.json
   can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --order 5
   CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ can-mass estimate --no-state
+  can-mass estimate -i socketcan -c can0 --metrics-port 9640   # curl 127.0.0.1:9640/health
 """
 
 
@@ -88,6 +97,21 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help="gather frames for MS between wake-ups: less CPU, at most MS more latency "
         "(default 20; estimate frames go out every 100 ms)",
     )
+    g = p.add_argument_group("monitoring (the metrics extra: pip install 'can-mass[metrics]')")
+    g.add_argument(
+        "--metrics-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="serve Prometheus metrics on /metrics and a health check on /health "
+        "(200 while frames are fresh, else 503); 0 picks a free port",
+    )
+    g.add_argument(
+        "--metrics-host",
+        default=LOOPBACK_HOST,
+        metavar="ADDR",
+        help=f"address the metrics server listens on (default {LOOPBACK_HOST})",
+    )
     add_bus_options(p)
     p.set_defaults(func=_do_estimate)
 
@@ -97,17 +121,25 @@ def _do_estimate(args: argparse.Namespace) -> int:
         raise ConfigError(f"save interval {args.save_every} s must be > 0")
     if not 0 <= args.poll_ms <= 50:
         raise ConfigError(f"poll interval {args.poll_ms} ms must be in [0, 50]")
+    if args.metrics_port is not None and not 0 <= args.metrics_port <= 65535:
+        raise ConfigError(f"metrics port {args.metrics_port} is not in [0, 65535]")
     config = pipeline_config_from_args(args)
     node = EstimatorNode(config, keep_published=False)
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args)
     daemon = EstimatorDaemon(bus, node, store, args.save_every, args.poll_ms / 1000.0)
-    try:
-        say("estimate", daemon.resume())
-        with graceful_stop() as stop:
-            report = daemon.run(stop, args.duration)
-    finally:
-        close_bus(bus)
+    with SystemdNotifier() as systemd, contextlib.ExitStack() as serving:
+        try:
+            resumed = daemon.resume()
+            say("estimate", resumed)
+            _monitor(daemon, args, systemd, serving)
+            systemd.ready(resumed)
+            with graceful_stop() as stop:
+                report = daemon.run(stop, args.duration)
+        finally:
+            systemd.stopping()
+            serving.close()
+            close_bus(bus)
     if report.send_errors:
         say("estimate", f"{report.send_errors} frames could not be sent")
     counts = ", ".join(f"{k} {v}" for k, v in node.diag_counters().items())
@@ -116,6 +148,24 @@ def _do_estimate(args: argparse.Namespace) -> int:
     if store is not None:
         say("estimate", f"state saved to {store.path}")
     return 0
+
+
+def _monitor(
+    daemon: EstimatorDaemon,
+    args: argparse.Namespace,
+    systemd: SystemdNotifier,
+    serving: contextlib.ExitStack,
+) -> None:
+    """The minute's status line, the metrics server and the systemd watchdog, as asked."""
+    daemon.watch(also=systemd.status if systemd.enabled else None)
+    if systemd.watchdog_s is not None:
+        daemon.loop.every(systemd.watchdog_s / 2, systemd.watchdog)
+    if args.metrics_port is not None:
+        from can_mass.services.metrics import MetricsExporter  # noqa: PLC0415  (optional extra)
+
+        exporter = MetricsExporter(daemon, args.metrics_host, args.metrics_port)
+        exporter.attach()
+        serving.enter_context(exporter)  # logs where it listens
 
 
 def _latency_line(latencies: Iterable[float]) -> str:

@@ -12,6 +12,7 @@ import logging
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import can
@@ -21,9 +22,21 @@ from can_mass.core.state import StateStore
 from can_mass.errors import StateFileError
 from can_mass.services.receive import ReceiveLoop
 from can_mass.wire.bus import BUS_FAULTS
-from can_mass.wire.dbc import SAMPLE_PERIOD_S
+from can_mass.wire.codec import decode_reference, rounded_values
+from can_mass.wire.dbc import (
+    CORNERS,
+    MASS_EST_IDS,
+    MESSAGE_IDS,
+    SAMPLE_PERIOD_S,
+    VEHICLE_MASS_ID,
+    EstStatus,
+)
 
 log = logging.getLogger(__name__)
+
+_NAME_OF_ID = {fid: name for name, fid in MESSAGE_IDS.items()}
+#: Seconds between two INFO lines of :meth:`EstimatorDaemon.log_status`.
+STATUS_EVERY_S = 60.0
 
 
 @dataclass
@@ -32,8 +45,87 @@ class DaemonReport:
     sent: int = 0
     # The most recent latencies only: a daemon runs for months.
     latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=100_000))
+    latency_count: int = 0  # every latency ever appended (a reader takes the new ones)
     resumed: bool = False
     send_errors: int = 0
+
+
+@dataclass(frozen=True)
+class Published:
+    """An estimate as the daemon last sent it, decoded from its frame (None: not available)."""
+
+    status: str
+    mass: float | None
+    std: float | None
+
+
+@dataclass(frozen=True)
+class DaemonStatus:
+    """What a running daemon has done, at one instant (for the log line and metrics).
+
+    Counts are cumulative; :func:`rates` turns two snapshots into frames per second.
+    """
+
+    at_s: float  # time.monotonic()
+    frames_in: int
+    frames_out: int
+    rx_by_message: dict[str, int]
+    counters: dict[str, int]  # the EstimatorDiag counters
+    corners: tuple[Published | None, ...]  # FL, FR, RL, RR; None before the first frame
+    vehicle: Published | None
+    last_frame_age_s: float | None  # None before the first frame
+
+
+def rates(before: DaemonStatus, after: DaemonStatus) -> tuple[float, float]:
+    """Frames per second received and sent between two snapshots."""
+    dt = after.at_s - before.at_s
+    if dt <= 0:
+        return 0.0, 0.0
+    return (
+        (after.frames_in - before.frames_in) / dt,
+        (after.frames_out - before.frames_out) / dt,
+    )
+
+
+def status_line(before: DaemonStatus, after: DaemonStatus) -> str:
+    """One line for people: rates, the fault counters that are not 0, the estimates."""
+    rx, tx = rates(before, after)
+    faults = {k: v for k, v in after.counters.items() if k not in ("RxFrames", "Overruns") and v}
+    faults["Overruns"] = after.counters.get("Overruns", 0)
+    parts = [f"{rx:.0f} frames/s in, {tx:.0f}/s out"]
+    parts.append("faults " + (", ".join(f"{k} {v}" for k, v in faults.items())))
+    estimates = []
+    for name, pub in zip(CORNERS, after.corners, strict=True):
+        estimates.append(f"{name} {_shown(pub)}")
+    estimates.append(f"total {_shown(after.vehicle)}")
+    parts.append("; ".join(estimates))
+    return " | ".join(parts)
+
+
+def _shown(pub: Published | None) -> str:
+    if pub is None:
+        return "-"
+    mass = "n/a" if pub.mass is None else f"{pub.mass:.1f}"
+    std = "" if pub.std is None else f" +/- {pub.std:.1f}"
+    return f"{mass}{std} kg {pub.status}"
+
+
+def _published(frame: can.Message | None, mass: str, std: str) -> Published | None:
+    if frame is None:
+        return None
+    values = rounded_values(
+        frame.arbitration_id, decode_reference(frame.arbitration_id, frame.data)
+    )
+    status = values.get("EstStatus")
+    return Published(
+        status=EstStatus(status).name if isinstance(status, int) else str(status),
+        mass=_number(values.get(mass)),
+        std=_number(values.get(std)),
+    )
+
+
+def _number(value: object) -> float | None:
+    return float(value) if isinstance(value, int | float) else None
 
 
 class EstimatorDaemon(can.Listener):
@@ -63,10 +155,14 @@ class EstimatorDaemon(can.Listener):
         self.report = DaemonReport()
         self._send_errors_in_row = 0
         self._last_read_at = 0.0
+        #: The last frame sent of each ID (the estimates as they went out).
+        self.last_sent: dict[int, can.Message] = {}
         self._receive = node.receive
         self.loop = ReceiveLoop(bus, [self], gather_s=poll_s)
         self.loop.every(0.0, self._tick)
         self.loop.every(save_every_s, lambda now: self.save())
+        self._status_before: DaemonStatus | None = None
+        self._also: Callable[[str], object] | None = None
 
     def resume(self) -> str:
         """Restore the saved state if there is a usable one; returns what happened."""
@@ -102,6 +198,55 @@ class EstimatorDaemon(can.Listener):
         else:
             self.save_failed = False
 
+    @property
+    def last_frame_at(self) -> float | None:
+        """:func:`time.monotonic` of the last frame received; None before the first."""
+        return self._last_read_at or None
+
+    def status(self, now: float | None = None) -> DaemonStatus:
+        """A snapshot of the counts and the estimates as last sent (see DaemonStatus).
+
+        Call it from the thread that runs :meth:`run` (a periodic callback of
+        :attr:`loop`): the node is not locked.
+        """
+        now = time.monotonic() if now is None else now
+        checker = self.node.checker
+        last = self.last_frame_at
+        return DaemonStatus(
+            at_s=now,
+            frames_in=self.loop.stats.frames,
+            frames_out=self.report.sent,
+            rx_by_message={
+                _NAME_OF_ID[fid]: checker.stats(fid).received for fid in checker.frame_ids
+            },
+            counters=self.node.diag_counters(),
+            corners=tuple(
+                _published(self.last_sent.get(fid), "SprungMass", "MassStd") for fid in MASS_EST_IDS
+            ),
+            vehicle=_published(self.last_sent.get(VEHICLE_MASS_ID), "TotalMass", "TotalMassStd"),
+            last_frame_age_s=None if last is None else now - last,
+        )
+
+    def log_status(self, now: float | None = None) -> str:
+        """Log one INFO line (rates since the last one, faults, estimates); returns it."""
+        after = self.status(now)
+        before = self._status_before or after
+        self._status_before = after
+        line = status_line(before, after)
+        log.info("%s", line)
+        if self._also is not None:
+            self._also(line)
+        return line
+
+    def watch(
+        self, every_s: float = STATUS_EVERY_S, also: Callable[[str], object] | None = None
+    ) -> None:
+        """:meth:`log_status` every ``every_s`` of the run, each line also to ``also``
+        (systemd's STATUS, say); the first line's rates count from now."""
+        self._status_before = self.status()
+        self._also = also
+        self.loop.every(every_s, self.log_status)
+
     def run(self, stop: threading.Event, duration_s: float | None = None) -> DaemonReport:
         """Serve until ``stop`` is set (or ``duration_s`` passes); saves state at the end.
 
@@ -128,6 +273,7 @@ class EstimatorDaemon(can.Listener):
             report.sent += len(out)
             done = time.monotonic()
             report.latencies_s.append(_latency(msg, now, done))
+            report.latency_count += 1
         else:
             done = time.monotonic()
         if done - now > SAMPLE_PERIOD_S:
@@ -145,6 +291,7 @@ class EstimatorDaemon(can.Listener):
         """Send one frame; a transient failure (a full TX queue) is counted, not fatal."""
         try:
             self.bus.send(frame)
+            self.last_sent[frame.arbitration_id] = frame
         except BUS_FAULTS:
             self.report.send_errors += 1
             self._send_errors_in_row += 1

@@ -8,8 +8,10 @@ and its state is loaded, ``WATCHDOG=1`` from its receive loop at half the interv
 loop that hangs is restarted by systemd), ``STATUS=...`` lines for ``systemctl status``,
 and ``STOPPING=1`` on its way out. Without ``NOTIFY_SOCKET`` every call does nothing.
 
-Sending never raises: a notify socket that has gone away is logged once, and the daemon
-estimates on (systemd itself then decides what to do about a missing watchdog).
+Sending never raises and never blocks: a notify socket that has gone away, or whose
+queue is full because nobody reads it, is logged once and the message dropped, and the
+daemon estimates on (systemd itself then decides what to do about a missing watchdog).
+A blocking send to a full queue would stop the receive loop, SIGTERM included.
 """
 
 from __future__ import annotations
@@ -90,7 +92,9 @@ class SystemdNotifier:
         payload = "\n".join(assignments).encode()
         try:
             if self._sock is None:
-                self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+                self._sock = socket.socket(
+                    socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC | socket.SOCK_NONBLOCK
+                )
             self._sock.sendto(payload, self.address)
         except OSError as err:
             if not self._failed:

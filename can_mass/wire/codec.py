@@ -804,3 +804,23 @@ def decode_reference(frame_id: int, data: bytes | bytearray) -> dict[str, Value]
         else:
             out[key] = value
     return out
+
+
+def decimals_of(scale: float) -> int:
+    """Decimal places a signal of resolution ``scale`` needs (0.1 -> 1, 0.005 -> 3, 2 -> 0)."""
+    text = f"{scale:.10f}".rstrip("0")
+    return len(text.split(".")[1]) if "." in text else 0
+
+
+def rounded_values(frame_id: int, values: Mapping[str, Value]) -> dict[str, Value]:
+    """``values`` of a frame with each scaled signal rounded to its DBC resolution.
+
+    For output meant for people and tools (JSON, metrics, logs): 838.9, not the
+    838.9000000000001 that raw x 0.1 gives. Integers and None pass unchanged.
+    """
+    msg = load_database().get_message_by_frame_id(frame_id)
+    out: dict[str, Value] = {}
+    for name, value in values.items():
+        scale = msg.get_signal_by_name(name).scale
+        out[name] = round(value, decimals_of(scale)) if isinstance(value, float) else value
+    return out

@@ -70,6 +70,14 @@ def test_a_vanished_socket_is_logged_once_and_never_raises(tmp_path, caplog):
     assert "cannot notify systemd" in caplog.records[0].getMessage()
 
 
+def test_a_full_queue_drops_the_message_instead_of_blocking(notify_socket):
+    path, sock = notify_socket
+    notifier = SystemdNotifier({"NOTIFY_SOCKET": path})
+    sent = [notifier.watchdog() for _ in range(5000)]  # nobody reads: the queue fills
+    notifier.close()
+    assert sent[0] and not sent[-1]  # dropped, and the call came back
+
+
 def test_an_unsupported_address_form_is_ignored_with_a_warning(caplog):
     with caplog.at_level("WARNING", logger="can_mass.services.systemd"):
         assert notify_address("vsock:2:1234") is None

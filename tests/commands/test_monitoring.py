@@ -1,0 +1,145 @@
+"""A real daemon process watched as systemd and Prometheus would: the notify socket, /metrics,
+/health, and the log options."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import tempfile
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+from prometheus_client.parser import text_string_to_metric_families
+
+from can_mass.cli import main
+from tests.support import BusProcess, can_mass, free_port, stop
+
+
+def _get(url: str) -> tuple[int, str]:
+    try:
+        with urllib.request.urlopen(url, timeout=5) as resp:
+            return resp.status, resp.read().decode()
+    except urllib.error.HTTPError as err:
+        return err.code, err.read().decode()
+
+
+def _wait_get(url: str, timeout: float = 30.0) -> tuple[int, str]:
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return _get(url)
+        except OSError:  # not listening yet
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+
+
+def _datagrams(sock: socket.socket, until: str, timeout: float) -> list[str]:
+    got: list[str] = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        sock.settimeout(max(0.01, deadline - time.monotonic()))
+        try:
+            got.append(sock.recv(4096).decode())
+        except TimeoutError:
+            break
+        if until in got[-1]:
+            break
+    return got
+
+
+@pytest.mark.slow
+def test_a_daemon_under_systemd_and_prometheus():
+    with tempfile.TemporaryDirectory(prefix="cm-") as tmp:  # a short AF_UNIX path
+        path = os.path.join(tmp, "notify")
+        notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        notify.bind(path)
+        try:
+            _run_watched_daemon(notify, path)
+        finally:
+            notify.close()
+
+
+def _run_watched_daemon(notify: socket.socket, path: str) -> None:
+    port = free_port()
+    env = dict(os.environ, NOTIFY_SOCKET=path, WATCHDOG_USEC="1000000")
+    with BusProcess() as bus:
+        remote = ["--interface", "remote", "--channel", bus.url]
+        est = can_mass("estimate", *remote, "--no-state", "--metrics-port", str(port), env=env)
+        sim = None
+        try:
+            ready = _datagrams(notify, "READY=1", 30.0)
+            assert ready[-1].startswith("READY=1\nSTATUS=no state file"), ready
+            pings = _datagrams(notify, "never", 1.6)
+            assert pings.count("WATCHDOG=1") >= 2  # every 0.5 s: half of WATCHDOG_USEC
+            base = f"http://127.0.0.1:{port}"
+            status, body = _wait_get(base + "/health")
+            assert status == 503 and json.loads(body)["status"] == "no frame received yet"
+            sim = can_mass("simulate", *remote, "--duration", "10", "--speedup", "2")
+            deadline = time.monotonic() + 30
+            while _get(base + "/health")[0] != 200:
+                assert time.monotonic() < deadline, "health never turned 200"
+                _datagrams(notify, "never", 0.2)  # as systemd would, read the pings
+            time.sleep(2.0)  # past a few metric updates, during the run
+            status, text = _get(base + "/metrics")
+            assert status == 200
+            samples = {
+                (s.name, tuple(sorted(s.labels.items()))): s.value
+                for f in text_string_to_metric_families(text)
+                for s in f.samples
+            }
+            rx = samples[("can_mass_frames_per_second", (("direction", "received"),))]
+            assert (
+                200 < rx <= 1700
+            )  # at most the simulator's 4 x 200 Hz at 2x (a busy machine lags)
+            assert samples[("can_mass_diag_rx_frames", ())] > 1000
+            assert samples[("can_mass_diag_crc_errors", ())] == 0
+            assert 100 < samples[("can_mass_corner_mass_kg", (("corner", "RL"),))] < 3000
+            assert samples[("can_mass_latency_seconds_count", ())] > 10
+            sim.wait(30)
+            time.sleep(1.5)  # the frames stop
+            status, body = _get(base + "/health")
+            assert status == 503 and json.loads(body)["status"] == "frames stale"
+            _datagrams(notify, "never", 0.1)
+        finally:
+            code, _, err = stop(est)
+            if sim is not None:
+                stop(sim)
+    assert code == 0, err
+    assert "STOPPING=1" in _datagrams(notify, "STOPPING=1", 5.0)
+
+
+def test_log_file_and_level_are_configured_once_and_undone(tmp_path):
+    log = tmp_path / "est.log"
+    argv = ["estimate", "-i", "virtual", "-c", "log-test", "--no-state", "--duration", "0.2"]
+    assert main([*argv, "--metrics-port", "0", "--log-file", str(log)]) == 0
+    text = log.read_text()
+    assert " INFO can_mass.services.metrics: metrics on http://127.0.0.1:" in text
+    assert text[:4].isdigit()  # a timestamp first
+    assert main([*argv, "--metrics-port", "0", "--log-file", str(log), "--log-level", "error"]) == 0
+    assert log.read_text() == text  # nothing below ERROR was added
+    import logging  # noqa: PLC0415
+
+    assert not logging.getLogger("can_mass").handlers  # undone after each run
+
+
+def test_a_log_file_that_cannot_be_written_is_one_error_line(tmp_path, capsys):
+    bad = tmp_path / "no" / "such" / "dir.log"
+    assert main(["gateway", "-i", "virtual", "--duration", "0.1", "--log-file", str(bad)]) == 1
+    assert capsys.readouterr().err == (
+        f"error: cannot write log file {bad}: No such file or directory\n"
+    )
+
+
+def test_the_log_options_go_before_or_after_the_subcommand():
+    from can_mass.cli import build_parser  # noqa: PLC0415
+
+    parser = build_parser()
+    assert parser.parse_args(["--log-level", "debug", "gateway"]).log_level == "DEBUG"
+    assert parser.parse_args(["gateway", "--log-level", "warning"]).log_level == "WARNING"
+    assert parser.parse_args(["gateway"]).log_level == "INFO"
+    assert Path(parser.parse_args(["bus", "--log-file", "x.log"]).log_file) == Path("x.log")

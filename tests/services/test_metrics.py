@@ -1,0 +1,122 @@
+"""The daemon's status line and its Prometheus metrics and /health, in-process."""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+import urllib.error
+import urllib.request
+
+import can
+import pytest
+from prometheus_client.parser import text_string_to_metric_families
+
+from can_mass.core.node import EstimatorNode
+from can_mass.errors import ConfigError
+from can_mass.services.daemon import EstimatorDaemon, status_line
+from can_mass.services.metrics import MetricsExporter
+from can_mass.wire.codec import decode_reference
+from can_mass.wire.dbc import CORNERS, DIAG_COUNTERS, MASS_EST_IDS, EstStatus
+
+
+@pytest.fixture
+def fed_daemon(frames):
+    """A daemon (not running) that has taken the first 30 s of the drive, frame by frame."""
+    bus = can.Bus(interface="virtual", channel="test-metrics")
+    daemon = EstimatorDaemon(bus, EstimatorNode(keep_published=False))
+    try:
+        for msg in frames[: 30 * 800]:
+            daemon.on_message_received(msg)
+        daemon.loop.stats.frames = 30 * 800  # what the loop would have counted
+        yield daemon
+    finally:
+        bus.shutdown()
+
+
+def _get(url: str) -> tuple[int, str]:
+    try:
+        with urllib.request.urlopen(url, timeout=5) as resp:
+            return resp.status, resp.read().decode()
+    except urllib.error.HTTPError as err:
+        return err.code, err.read().decode()
+
+
+def _samples(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+    return {
+        (s.name, tuple(sorted(s.labels.items()))): s.value
+        for family in text_string_to_metric_families(text)
+        for s in family.samples
+    }
+
+
+def test_the_status_line_has_rates_faults_and_the_estimates_as_sent(fed_daemon, caplog):
+    before = fed_daemon.status(now=100.0)
+    after = fed_daemon.status(now=110.0)
+    assert after.frames_in == 24000 and after.rx_by_message["SuspAccel_RL"] == 6000
+    expected_fl = decode_reference(MASS_EST_IDS[0], fed_daemon.last_sent[MASS_EST_IDS[0]].data)
+    assert after.corners[0].mass == pytest.approx(expected_fl["SprungMass"], abs=1e-9)
+    assert after.corners[0].status == EstStatus(expected_fl["EstStatus"]).name
+    line = status_line(before, after)  # the same counts 10 s apart
+    assert line.startswith("0 frames/s in") and "faults Overruns" in line
+    for name in CORNERS:
+        assert f"{name} {after.corners[CORNERS.index(name)].mass:.1f} +/- " in line
+    with caplog.at_level(logging.INFO, logger="can_mass.services.daemon"):
+        fed_daemon.log_status()
+    assert [r.getMessage() for r in caplog.records][-1].endswith(line.split(" | ", 2)[2])
+
+
+def test_a_scrape_serves_what_the_daemon_did(fed_daemon):
+    exporter = MetricsExporter(fed_daemon, port=0)
+    exporter.update(now=time.monotonic())
+    with exporter:
+        status, text = _get(f"http://127.0.0.1:{exporter.port}/metrics")
+    assert status == 200
+    got = _samples(text)
+    st = fed_daemon.status()
+    for c, name in enumerate(CORNERS):
+        assert got[("can_mass_corner_mass_kg", (("corner", name),))] == st.corners[c].mass
+        assert got[("can_mass_corner_mass_std_kg", (("corner", name),))] == st.corners[c].std
+        state = (("can_mass_corner_status", st.corners[c].status), ("corner", name))
+        assert got[("can_mass_corner_status", state)] == 1.0
+    counters = fed_daemon.node.diag_counters()
+    assert set(counters) == set(DIAG_COUNTERS)
+    for name, value in counters.items():
+        metric = "can_mass_diag_" + "".join(
+            "_" + ch.lower() if ch.isupper() else ch for ch in name
+        ).lstrip("_")
+        assert got[(metric, ())] == value, name
+    assert got[("can_mass_diag_rx_frames", ())] == 24000
+    report = fed_daemon.report
+    assert got[("can_mass_latency_seconds_count", ())] == report.latency_count == 300
+    assert got[("can_mass_vehicle_mass_kg", ())] == st.vehicle.mass
+
+
+def test_health_is_200_while_frames_are_fresh_and_503_when_they_stop(fed_daemon):
+    exporter = MetricsExporter(fed_daemon, port=0, stale_after_s=0.3)
+    with exporter:
+        url = f"http://127.0.0.1:{exporter.port}/health"
+        fed_daemon.on_message_received(
+            can.Message(arbitration_id=0x0F0, data=bytes(8), is_extended_id=False)
+        )
+        status, body = _get(url)
+        assert status == 200 and json.loads(body)["status"] == "ok"
+        time.sleep(0.4)
+        status, body = _get(url)
+        assert status == 503 and json.loads(body)["status"] == "frames stale"
+    exporter.stop()  # twice is fine
+
+
+def test_no_frame_yet_is_503_and_a_busy_port_is_a_config_error():
+    bus = can.Bus(interface="virtual", channel="test-metrics-empty")
+    try:
+        daemon = EstimatorDaemon(bus, EstimatorNode(keep_published=False))
+        with MetricsExporter(daemon, port=0) as first:
+            status, body = _get(f"http://127.0.0.1:{first.port}/health")
+            assert status == 503 and json.loads(body)["last_frame_age_s"] is None
+            with pytest.raises(
+                ConfigError, match=rf"cannot serve metrics on 127.0.0.1:{first.port}"
+            ):
+                MetricsExporter(daemon, port=first.port).start()
+    finally:
+        bus.shutdown()
