@@ -1,0 +1,766 @@
+"""PCE maximum likelihood: the global, gainless sprung-mass estimate over the whole prior.
+
+The paper's estimator (Section II) walks ``xi`` down the gradient of ``e^2 / 2`` with a constant
+gain (the MIT rule): it never settles, and what it reaches depends on how hard the road shakes the
+car. This estimator keeps the paper's model and its polynomial chaos, and replaces the gradient walk
+by the exact minimum of the summed squared output error over the prior, the maximum-likelihood
+estimate under white output noise (Pence, Fathy & Stein's follow-up, recursive maximum likelihood
+through polynomial chaos, ACC 2010 / Automatica 2011):
+
+1. **Model**: the base-excitation quarter car, paper Eqs. (1)-(2), with the damper's two branches
+   ``b_ext`` and ``b_cmp`` as unknowns beside ``mu = 1 / m_s``; its output is expanded on a 3-D
+   chaos basis by collocation (:mod:`.collocation`), each node simulated exactly per branch.
+2. **Likelihood**: per sample, every node is advanced with the measured ``zu''`` and the running
+   sums of :class:`~.likelihood.Sums` are updated; ``J(xi)`` is then an exact quadratic form in
+   the chaos basis (:mod:`.likelihood`), bias-compensated for the sensor noise on ``zu''``.
+3. **Estimate**: every 0.1 s (the MassEst rate), the global minimum of ``J`` over the box, by the
+   node grid and projected Newton. No gain to tune.
+4. **Confidence**: ``mass_std`` from the curvature of ``J``, corrected for coloured residuals by a
+   Newey-West sandwich (an effective sample count), plus a small model floor.
+5. **Load changes**: a short window (exponential forgetting) is compared with the long one; a mass
+   that differs by more than ``change_rel`` with a z-score above ``change_z`` for
+   ``change_confirm`` checks restarts the long window. After a stop (no excitation) the short
+   window restarts, so cargo loaded at a stop is judged on post-stop data alone.
+6. **Standstill**: blocks whose unsprung acceleration power is within ``min_excitation`` times the
+   noise power carry no information; they are not accumulated (no drift) and flag ``excited``
+   False (the daemon's HOLD).
+
+Time is sample time: a block is 20 samples of the estimator's own count, so a streamed run, a
+replayed run and :meth:`PceMlEstimator.run` give identical numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from can_mass.errors import ConfigError, StateFileError
+
+from .base import (
+    BatchEstimator,
+    BoolArray,
+    EstimateRun,
+    EstimatorConfig,
+    FloatArray,
+    as_mask,
+    check_positive,
+    check_range,
+    state_field,
+)
+from .collocation import Axis, NodeBank, ParameterMap
+from .confidence import Judged, judge, pool_dampers
+from .likelihood import Fit, Sums, evaluate, global_minimum, newton_step
+from .windows import Windows
+
+#: Samples per estimate refresh: 0.1 s at 200 Hz, the MassEst period.
+REFRESH_S = 0.1
+#: Length of the fixed pseudo-random unit-noise sequence driving the noise twins (2^18 samples:
+#: 22 min at 200 Hz, so the twin's noise gain keeps averaging down over any drive).
+TWIN_NOISE_LENGTH = 1 << 18
+
+
+@dataclass(frozen=True)
+class PceMlConfig(EstimatorConfig):
+    """Configuration of the PCE maximum-likelihood estimator. Defaults: Table I's suspension.
+
+    Parameters
+    ----------
+    spring_stiffness : float
+        Known suspension spring rate ``k_s`` [N/m]. Paper Table I: 63 528.
+    sample_time : float
+        ``Ts`` [s]. Paper: 0.005.
+    mass_range : (float, float)
+        Prior range of the sprung mass per corner [kg]; ``mu = 1 / m_s`` uniform on it (paper
+        Section III.C: 700-1800 kg). Estimates are reported inside it; a mass beyond it is
+        reported at the edge and flagged ``out_of_prior``.
+    damping_range : (float, float)
+        Prior range [N*s/m] of each damper branch (log-uniform). Covers Table I's 3 428
+        (extension) and 10 571 (compression) and a linear 7 000.
+    nodes : (int, int, int)
+        Gauss-Legendre collocation nodes of ``1/m``, ``log b_ext`` and ``log b_cmp`` (chaos
+        orders one less). (7, 4, 4) leaves < 0.1 % of mass bias on noise-free drives.
+    domain_margin : float
+        The interpolation domain extends the mass prior by this fraction on both sides, so that
+        estimates at the prior's edges are interpolated, not extrapolated, and a mass beyond the
+        prior can be recognized.
+    input_noise_std : float or None
+        1-sigma white noise on the measured unsprung acceleration [m/s^2], for the
+        errors-in-variables compensation and the standstill test. None: estimated online from the
+        high-frequency floor of the sprung channel (the same sensors on both channels).
+    noise_std_prior : float
+        Noise 1-sigma assumed before the online estimate has data [m/s^2] (paper Section IV: 0.54).
+    change_window_s : float
+        Time constant [s] of the short window used to detect load changes.
+    change_rel : float
+        Relative mass difference between the windows that can be a load change.
+    change_z : float
+        ... and the z-score it must also exceed.
+    change_confirm : int
+        Consecutive 1 s checks the change must hold for.
+    min_excitation : float
+        A block is excited when the unsprung acceleration power exceeds this many times the noise
+        power; otherwise it is not accumulated.
+    stop_s : float
+        Unexcited time [s] after which resuming restarts the short window (a stop).
+    warmup_s : float
+        After a (re)start of the node filters, samples are not accumulated for this long [s]: the
+        nodes start from rest and must forget it.
+    score_lags_s : float
+        Newey-West lag window [s] of the coloured-residual correction.
+    model_floor : float
+        Relative 1-sigma added in quadrature to ``mass_std`` for the model's own error: the
+        discretization and collocation bias measured on noise-free 300 s drives, -0.06 % (3.2 m/s)
+        to -0.14 % (12 m/s) on average and -0.21 % at worst (tools/compare_ml_methods.py).
+    converged_rel_std : float
+        ``mass_std / mass`` at or below which an estimate counts as converged.
+    min_samples_s : float
+        Accumulated sample time [s] before an estimate counts as ready.
+    damper_group : int
+        Consecutive estimators of a batch that share a damper part (4: a vehicle's corners,
+        FL FR RL RR; 2: per axle; 1: none). Their damping information is pooled unless their
+        estimates disagree (see :func:`~.confidence.pool_dampers`).
+    crossing_correction : bool
+        Correct the steps in which a node's damper changes branch, as the simulator does. It
+        removes about a third of the model's bias at high speed (noise-free 300 s, 8 m/s: -0.075 %
+        against -0.115 % on average) for about 10 us more per four-corner step, which the
+        daemon's budget does not have; off by default.
+    """
+
+    spring_stiffness: float = 63528.0
+    sample_time: float = 0.005
+    mass_range: tuple[float, float] = (700.0, 1800.0)
+    damping_range: tuple[float, float] = (2000.0, 14000.0)
+    nodes: tuple[int, int, int] = (7, 4, 4)
+    domain_margin: float = 0.08
+    input_noise_std: float | None = None
+    noise_std_prior: float = 0.54
+    change_window_s: float = 10.0
+    change_rel: float = 0.04
+    change_z: float = 4.0
+    change_confirm: int = 2
+    min_excitation: float = 2.0
+    stop_s: float = 2.0
+    warmup_s: float = 3.0
+    score_lags_s: float = 3.0
+    model_floor: float = 0.002
+    converged_rel_std: float = 0.02
+    min_samples_s: float = 5.0
+    damper_group: int = 4
+    crossing_correction: bool = False
+    _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        check_positive("spring stiffness", self.spring_stiffness)
+        check_positive("sample time", self.sample_time)
+        check_range("mass range", self.mass_range)
+        check_range("damping range", self.damping_range)
+        if len(self.nodes) != 3 or not all(
+            isinstance(n, int) and not isinstance(n, bool) and 2 <= n <= 12 for n in self.nodes
+        ):
+            raise ConfigError(f"nodes {self.nodes!r} must be three integers in [2, 12]")
+        for name in ("domain_margin", "change_rel", "change_z", "min_excitation", "model_floor"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
+        for name in (
+            "noise_std_prior",
+            "change_window_s",
+            "stop_s",
+            "warmup_s",
+            "score_lags_s",
+            "converged_rel_std",
+            "min_samples_s",
+        ):
+            check_positive(name.replace("_", " "), getattr(self, name))
+        if self.input_noise_std is not None and not (
+            math.isfinite(self.input_noise_std) and self.input_noise_std >= 0
+        ):
+            raise ConfigError(f"input noise std {self.input_noise_std!r} must be >= 0 or None")
+        if not (isinstance(self.change_confirm, int) and self.change_confirm >= 1):
+            raise ConfigError(f"change confirm {self.change_confirm!r} must be an integer >= 1")
+        if not (isinstance(self.damper_group, int) and self.damper_group >= 1):
+            raise ConfigError(f"damper group {self.damper_group!r} must be an integer >= 1")
+        if round(REFRESH_S / self.sample_time) < 1:
+            raise ConfigError(f"sample time {self.sample_time} s exceeds the refresh period")
+
+    @property
+    def block(self) -> int:
+        """Samples per refresh (20 at 200 Hz)."""
+        return max(1, round(REFRESH_S / self.sample_time))
+
+    @property
+    def mass_domain(self) -> tuple[float, float]:
+        lo, hi = self.mass_range
+        return lo / (1.0 + self.domain_margin), hi * (1.0 + self.domain_margin)
+
+    def bank(self) -> NodeBank:
+        """The shared node matrices (built once per configuration)."""
+        bank = self._derived.get("bank")
+        if bank is None:
+            axes = tuple(Axis.gauss(n) for n in self.nodes)
+            pmap = ParameterMap.of(self.mass_domain, self.damping_range)
+            bank = NodeBank(axes, pmap, self.spring_stiffness, self.sample_time)
+            self._derived["bank"] = bank
+        return bank  # type: ignore[no-any-return]
+
+
+def _twin_noise() -> FloatArray:
+    """The fixed unit-variance sequence driving every noise twin (legacy RandomState: frozen)."""
+    return np.random.RandomState(20100630).standard_normal(TWIN_NOISE_LENGTH)
+
+
+#: A sample beyond this [m/s^2] (about 1000 g) is no suspension's: refused, never accumulated.
+ABSURD_ACCELERATION = 1.0e4
+#: Seconds between the global searches and the load-change checks.
+CHECK_S = 1.0
+#: The 4th difference of white noise has 70 times its variance (1 + 16 + 36 + 16 + 1).
+_D4_GAIN = 70.0
+
+
+class PceMlEstimator(BatchEstimator):
+    """``count`` independent PCE maximum-likelihood estimators, run as a batch.
+
+    Parameters
+    ----------
+    config : PceMlConfig
+    count : int
+        Number of independent estimators (corners, vehicles, Monte Carlo runs).
+
+    Attributes
+    ----------
+    mass, mass_std : ndarray, shape (count,)
+        Sprung-mass estimate and its 1-sigma [kg], refreshed every 0.1 s of sample time.
+    damping_ext, damping_cmp : ndarray, shape (count,)
+        Damper branches [N*s/m]; :attr:`damping` is their mean, the equivalent linear damping
+        (Table I's branches average the paper's b0 = 7 000).
+    ready, excited, out_of_prior, verifying : ndarray of bool, shape (count,)
+        Validity of each estimate: enough data; the road excites the suspension (False: HOLD,
+        nothing is learnt); the mass lies beyond the prior (reported at its edge); after a stop
+        (or a restart, or a load change while moving) the estimate is being verified against
+        fresh data.
+    changes : ndarray of int, shape (count,)
+        Load changes detected since the last reset.
+    """
+
+    _KIND = "PceMlEstimator"
+    _VERSION = 1
+
+    def __init__(self, config: PceMlConfig | None = None, count: int = 1) -> None:
+        cfg = config if config is not None else PceMlConfig()
+        super().__init__(cfg, count)
+        self.config: PceMlConfig = cfg
+        self._bank = bank = cfg.bank()
+        self._axes = bank.axes
+        self._q = bank.size
+        self._block = cfg.block
+        self._setup_node_layout(bank)
+        self._noise_seq = _twin_noise()
+        self._warmup = round(cfg.warmup_s / cfg.sample_time)
+        self._check_every = round(CHECK_S / REFRESH_S)
+        self._stop_blocks = round(cfg.stop_s / REFRESH_S)
+        lo, hi = cfg.mass_range
+        self._prior_std = (hi - lo) / math.sqrt(12.0)
+        self._centre = np.array(
+            [float(bank.pmap.xi_of_mass(2.0 / (1.0 / lo + 1.0 / hi))), 0.0, 0.0]
+        )
+        self._allocate()
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def _setup_node_layout(self, bank: NodeBank) -> None:
+        """Real nodes and their noise twins side by side, ``(count, 2Q)``: one pass advances both.
+
+        Both branches' steps ``[x, v]_new = P_b [x, v, u_prev, u]`` come from one contraction,
+        then the extension result is copied where the velocity is positive: measured 34 us for
+        four corners against 49 for a sign-weighted sum and 41 for a branch select of the eight
+        coefficient arrays.
+        """
+        q = bank.size
+        rows = bank.step.reshape(2, 2, 4, q)  # branch, state row, [x, v, u_prev, u], node
+        self._coef = np.ascontiguousarray(np.concatenate([rows, rows], axis=3))
+
+    def _allocate(self) -> None:
+        c, q, b = self.count, self._q, self._block
+        self._work = np.zeros((c, 4, 2 * q))  # [x, v, input before, input now] per column
+        self._ext = np.zeros((c, 1, 2 * q), dtype=bool)
+        self._both = np.empty((2, c, 2, 2 * q))
+        self._fresh = np.ones(c, dtype=bool)
+        self._any_fresh = True
+        self._k = 0  # samples since construction: indexes the twins' noise sequence
+        self._warm = np.zeros(c, dtype=np.int64)
+        self._any_warm = False
+        self._buf_state = np.zeros((c, b, 2, 2 * q))
+        self._buf = {name: np.ones((c, b)) for name in ("z", "u", "gate", "weight")}
+        self._gated = False  # some gate or weight of the current block is not 1
+        self._pos = 0
+        self._blocks = 0
+        self._z_tail = np.zeros((c, 4))
+        self._tail_n = np.zeros(c, dtype=np.int64)
+        self._d4_sum = np.zeros(c)
+        self._d4_n = np.zeros(c)
+        cfg = self.config
+        self._windows = Windows(
+            c,
+            q,
+            lags=max(1, round(cfg.score_lags_s / REFRESH_S)),
+            window_blocks=round(cfg.change_window_s / REFRESH_S),
+            snap_every=self._check_every,
+        )
+        self._long_fit = self._centre_fit(self._windows.long)
+        self._long_judged = self._judge(self._long_fit, self._windows.long)
+        self._short_sums = Sums.zeros(c, q)
+        self._short_fit = self._centre_fit(self._short_sums)
+        self._short_judged = self._judge(self._short_fit, self._short_sums)
+        self._pooled_shift = np.zeros(c)
+        self._pooled_std = np.full(c, -1.0)  # std ratio of the pooling; < 0: not pooled yet
+        self._excitation = np.zeros(c)
+        self._still = np.zeros(c, dtype=np.int64)
+        self._confirm = np.zeros(c, dtype=np.int64)
+        self._mass = np.zeros(c)
+        self._mass_std = np.zeros(c)
+        self.damping_ext = np.zeros(c)
+        self.damping_cmp = np.zeros(c)
+        self.changes = np.zeros(c, dtype=np.int64)
+        self._k_reset = np.zeros(c, dtype=np.int64)
+        self.ready = np.zeros(c, dtype=bool)
+        self.excited = np.zeros(c, dtype=bool)
+        self.out_of_prior = np.zeros(c, dtype=bool)
+        self.verifying = np.zeros(c, dtype=bool)
+
+    def _centre_fit(self, sums: Sums) -> Fit:
+        centre = np.tile(self._centre, (self.count, 1))
+        return evaluate(self._axes, sums, np.zeros(self.count), centre)
+
+    def _judge(self, fit: Fit, sums: Sums) -> Judged:
+        cfg = self.config
+        return judge(
+            fit,
+            sums,
+            self._bank.pmap,
+            min_samples=cfg.min_samples_s / cfg.sample_time,
+            model_floor=cfg.model_floor,
+            prior_std=self._prior_std,
+        )
+
+    # ------------------------------------------------------------------ estimates
+    @property
+    def mass(self) -> FloatArray:
+        """Sprung-mass estimate [kg], inside the prior, shape (count,)."""
+        return self._mass
+
+    @property
+    def mass_std(self) -> FloatArray:
+        """1-sigma of :attr:`mass` [kg], shape (count,)."""
+        return self._mass_std
+
+    @property
+    def damping(self) -> FloatArray:
+        """Equivalent linear damping [N*s/m]: the mean of the two branches."""
+        return np.asarray(0.5 * (self.damping_ext + self.damping_cmp))
+
+    @property
+    def converged(self) -> BoolArray:
+        """Ready, inside the prior, not being verified, ``mass_std / mass <= converged_rel_std``."""
+        rel = self._mass_std <= self.config.converged_rel_std * self._mass
+        return np.asarray(self.ready & ~self.out_of_prior & ~self.verifying & rel)
+
+    @property
+    def samples(self) -> np.ndarray:
+        """Samples taken since each estimator's last reset, shape (count,)."""
+        return np.asarray(self._k - self._k_reset)
+
+    @property
+    def noise_std(self) -> FloatArray:
+        """The sensor noise 1-sigma in use [m/s^2] (configured, or estimated online)."""
+        return np.sqrt(self._noise_var())
+
+    # ------------------------------------------------------------------ state
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Return all estimators, or those where ``mask`` is true, to the prior."""
+        sel = as_mask(mask, self.count)
+        self._flush()
+        self.restart_filter(sel)
+        self._windows.restart(sel)
+        self._short_sums.clear(sel)
+        for fit in (self._long_fit, self._short_fit):
+            _put_fit(fit, self._centre_fit(self._short_sums), sel)
+        self._long_judged = _merge_judged(
+            self._long_judged, self._judge(self._long_fit, self._windows.long), sel
+        )
+        self._short_judged = _merge_judged(
+            self._short_judged, self._judge(self._short_fit, self._short_sums), sel
+        )
+        self._pooled_std[sel] = -1.0
+        for arr in (self._tail_n, self._still, self._confirm, self.changes):
+            arr[sel] = 0
+        self._k_reset[sel] = self._k
+        for arr in (self._d4_sum, self._d4_n, self._excitation):
+            arr[sel] = 0.0
+        for flag in (self.excited, self.verifying):
+            flag[sel] = False
+        self._publish(sel)
+
+    def restart_filter(self, mask: ArrayLike | None = None) -> None:
+        """Restart the node filters (from rest, at the next sample) but keep what was learnt.
+
+        For a stream that resumes after a gap too long to bridge; the next ``warmup_s`` of samples
+        are not accumulated while the nodes forget their start from rest.
+        """
+        sel = as_mask(mask, self.count)
+        self._work[sel, :2] = 0.0
+        self._fresh[sel] = True
+        self._any_fresh = bool(self._fresh.any())
+        self._warm[sel] = self._warmup
+        self._any_warm = bool(self._warm.any())
+
+    # ------------------------------------------------------------------ samples
+    def _step(self, zu: FloatArray, zs: FloatArray, gate: BoolArray | None) -> None:
+        if not float(zu @ zu + zs @ zs) < ABSURD_ACCELERATION**2:
+            self._refuse()
+        q, pos, work = self._q, self._pos, self._work
+        work[:, 2] = work[:, 3]
+        work[:, 3, :q] = zu[:, None]
+        work[:, 3, q:] = self._noise_seq[self._k % TWIN_NOISE_LENGTH]
+        if self._any_fresh:
+            # A (re)started node holds its first input over the step before it.
+            fresh = self._fresh
+            work[fresh, 2] = work[fresh, 3]
+            fresh[:] = False
+            self._any_fresh = False
+        self._advance_nodes()
+        self._buf_state[:, pos] = work[:, :2]
+        buf = self._buf
+        buf["z"][:, pos] = zs
+        buf["u"][:, pos] = zu
+        # Gates and weights are 1 unless told otherwise (the buffers are refilled with ones
+        # after a block that used them): two writes less per sample in the common case.
+        if gate is not None:
+            buf["gate"][:, pos] = gate
+            buf["weight"][:, pos] = gate
+            self._gated = True
+        if self._any_warm:
+            buf["weight"][:, pos] *= self._warm <= 0
+            np.subtract(self._warm, 1, out=self._warm, where=self._warm > 0)
+            self._any_warm = bool(self._warm.any())
+            self._gated = True
+        self._pos = pos + 1
+        self._k += 1
+        if self._pos == self._block:
+            self._end_block()
+
+    def _advance_nodes(self) -> None:
+        """One exact per-branch step of every node and its twin (paper Eq. 2, per damper branch).
+
+        The branch of a step is the sign of the node's suspension velocity at its start; the twin
+        follows its node's branch, so it measures the noise gain along the node's own switching.
+        A step in which a node's velocity changes sign is corrected as the simulator does
+        (can_mass/sim/model.py): the crossing is placed by linear interpolation and the other
+        branch's impulse after it is added.
+        """
+        q, work, ext, both = self._q, self._work, self._ext, self._both
+        np.greater(work[:, 1, :q], 0.0, out=ext[:, 0, :q])
+        ext[:, 0, q:] = ext[:, 0, :q]
+        if self.config.crossing_correction:
+            v0 = work[:, 1, :q].copy()
+        np.einsum("bjkq,ckq->bcjq", self._coef, work, out=both)
+        np.copyto(work[:, :2], both[1])
+        np.copyto(work[:, :2], both[0], where=ext)
+        if self.config.crossing_correction:
+            self._correct_crossings(v0, ext[:, 0, :q])
+
+    def _correct_crossings(self, v0: FloatArray, ext: BoolArray) -> None:
+        q, work, bank = self._q, self._work, self._bank
+        v1 = work[:, 1, :q]
+        crossed = (v1 > 0.0) != ext
+        if not crossed.any():
+            return
+        rows, cols = np.nonzero(crossed)
+        before, after = v0[rows, cols], v1[rows, cols]
+        rest = after / (after - before) * self.config.sample_time  # time after the crossing
+        jump = bank.b_cmp[cols] - bank.b_ext[cols]
+        jump = np.where(ext[rows, cols], jump, -jump)
+        dv = -bank.mu[cols] * jump * after * rest * 0.5
+        work[rows, 1, cols] += dv
+        work[rows, 0, cols] += dv * rest / 3.0
+
+    def _outputs(self, states: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Model outputs ``zs''_hat = -mu (k_s x + F(v))`` of the nodes and twins, (count, B, Q)."""
+        q, bank = self._q, self._bank
+        x, v = states[:, :, 0], states[:, :, 1]
+        damping = np.where(v[:, :, :q] > 0.0, bank.b_ext, bank.b_cmp)
+        y = -bank.mu * (bank.ks * x[:, :, :q] + damping * v[:, :, :q])
+        y_twin = -bank.mu * (bank.ks * x[:, :, q:] + damping * v[:, :, q:])
+        return y, y_twin
+
+    def _snapshot(self) -> FloatArray:
+        return np.stack(
+            (self._mass, self.damping, self._mass_std, self.damping_ext, self.damping_cmp)
+        )
+
+    def _estimates(self, history: FloatArray) -> EstimateRun:
+        mass, damping, std, ext, cmp_ = (history[:, i] for i in range(5))
+        return EstimateRun(
+            mass=mass, damping=damping, mass_std=std, damping_ext=ext, damping_cmp=cmp_
+        )
+
+    # ------------------------------------------------------------------ blocks
+    def _flush(self) -> None:
+        """Process a partial block now (before a reset changes what the buffer means)."""
+        if self._pos:
+            self._end_block()
+
+    def _end_block(self) -> None:
+        """Fold a block into the windows, refresh the estimates (every 0.1 s of sample time)."""
+        n, buf = self._pos, self._buf
+        y, y_twin = self._outputs(self._buf_state[:, :n])
+        z, gate = buf["z"][:, :n], buf["gate"][:, :n]
+        self._update_noise(z, gate)
+        noise_var = self._noise_var()
+        excited = self._update_excitation(buf["u"][:, :n], noise_var)
+        weight = buf["weight"][:, :n] * excited[:, None]
+        twin = np.einsum("cb,cbq->cq", weight, y_twin * y_twin)
+        self._after_stop(excited)
+        scores = _scores(y, z, weight, twin, (self._long_fit, self._short_fit), noise_var)
+        self._windows.add_block(y, z, weight, twin, scores, self._blocks + 1)
+        learnt = weight.sum(axis=1) > 0
+        self._pos = 0
+        self._blocks += 1
+        if self._gated:
+            buf["gate"][:] = 1.0
+            buf["weight"][:] = 1.0
+            self._gated = False
+        self._refresh(noise_var, learnt)
+
+    def _update_noise(self, z: FloatArray, gate: FloatArray) -> None:
+        """Accumulate the fourth difference of ``zs''``: its variance is 70 sigma^2 for white noise.
+
+        Above ~60 Hz the body passes under 2 % of the road's power (measured on the simulator at
+        1.5-8 m/s), so the sprung channel's high-frequency floor is its sensor noise.
+        """
+        full = np.concatenate((self._z_tail, z), axis=1)
+        d4 = np.diff(full, n=4, axis=1)
+        if gate.all() and self._tail_n.min() >= 4:
+            self._d4_sum += np.einsum("cb,cb->c", d4, d4)
+            self._d4_n += z.shape[1]
+        else:
+            gates = np.concatenate((np.ones((self.count, 4)), gate), axis=1)
+            window = np.lib.stride_tricks.sliding_window_view(gates, 5, axis=1)
+            valid = window.prod(axis=2)
+            valid *= np.arange(z.shape[1])[None, :] + self._tail_n[:, None] >= 4
+            self._d4_sum += np.einsum("cb,cb->c", valid, d4 * d4)
+            self._d4_n += valid.sum(axis=1)
+        self._z_tail = full[:, -4:]
+        self._tail_n += z.shape[1]
+
+    def _noise_var(self) -> FloatArray:
+        cfg = self.config
+        if cfg.input_noise_std is not None:
+            return np.full(self.count, cfg.input_noise_std**2)
+        prior_n = 1.0 / cfg.sample_time  # one second's worth of the prior
+        est = self._d4_sum / _D4_GAIN
+        return np.asarray((prior_n * cfg.noise_std_prior**2 + est) / (prior_n + self._d4_n))
+
+    def _update_excitation(self, u: FloatArray, noise_var: FloatArray) -> BoolArray:
+        """Smoothed power of ``zu''`` (0.5 s) against the noise power: is the road exciting?
+
+        Every sample counts, learnt from or not: a held or re-settling corner still moves.
+        """
+        power = np.einsum("cb,cb->c", u, u) / u.shape[1]
+        self._excitation += min(1.0, REFRESH_S / 0.5) * (power - self._excitation)
+        self.excited = self._excitation > self.config.min_excitation * noise_var
+        return self.excited
+
+    def _after_stop(self, excited: BoolArray) -> None:
+        """Driving on after a stop: the short window starts afresh (cargo is loaded at stops),
+        and the estimate is verified against it."""
+        resumed = excited & (self._still >= self._stop_blocks)
+        self._still = np.where(excited, 0, self._still + 1)
+        if resumed.any():
+            self._windows.resume(resumed)
+            _put_fit(self._short_fit, self._long_fit, resumed)
+            self.verifying |= resumed & self.ready
+            self._confirm[resumed] = 0
+
+    # ------------------------------------------------------------------ refresh
+    def _refresh(self, noise_var: FloatArray, learnt: BoolArray) -> None:
+        """Warm Newton on the long window every block; the global search of both windows and the
+        change test every second. An estimator that learnt nothing in the block keeps its fit."""
+        axes, nodes, long = self._axes, self._bank.xi, self._windows.long
+        check = self._blocks % self._check_every == 0
+        if check:
+            fit = global_minimum(axes, long, noise_var, nodes, self._long_fit.xi)
+            self._long_fit = _merged_fit(self._long_fit, fit, learnt)
+            # The short window changes even without new data (its start moves on), so its fit is
+            # always refreshed.
+            self._short_sums = self._windows.short()
+            self._short_fit = global_minimum(
+                axes, self._short_sums, noise_var, nodes, self._short_fit.xi
+            )
+            self._short_judged = self._judge(self._short_fit, self._short_sums)
+        else:
+            # One Newton step from the last minimum (a block moves it very little). The curvature
+            # and basis stay those of the point the step started from: the next block evaluates
+            # where it landed.
+            start = evaluate(axes, long, noise_var, self._long_fit.xi)
+            xi = newton_step(axes, long, noise_var, start)
+            self._long_fit = _merged_fit(self._long_fit, dataclasses.replace(start, xi=xi), learnt)
+        self._long_judged = self._judge(self._long_fit, long)
+        if check:
+            self._detect_change()
+        # What an estimator that learnt nothing reports stays as it was (HOLD, bridged gaps),
+        # even where its neighbours' damping information moved on.
+        self._publish(learnt, pool=check)
+
+    def _detect_change(self) -> None:
+        """Compare the short window with the long one; on a load change, the long window takes the
+        short one's data (a change at a stop: the short window began at the resume) or restarts
+        (a change while moving)."""
+        cfg, long, short = self.config, self._long_judged, self._short_judged
+        diff = np.abs(short.mass - long.mass)
+        z = diff / np.sqrt(long.std**2 + short.std**2)
+        # No decision while parked: a window that is not being filled brings no new evidence.
+        evidence = short.ready & self.excited
+        candidate = evidence & (diff > cfg.change_rel * long.mass) & (z > cfg.change_z)
+        self._confirm = np.where(candidate, self._confirm + 1, 0)
+        fire = self._confirm >= cfg.change_confirm
+        if fire.any():
+            at_stop = self._windows.since_resume(fire)
+            self._windows.take_short(at_stop)
+            _put_fit(self._long_fit, self._short_fit, at_stop)
+            self._windows.restart(fire & ~at_stop)
+            self.changes[fire] += 1
+            self._confirm[fire] = 0
+            self._long_judged = self._judge(self._long_fit, self._windows.long)
+        # Verification (after a stop, a restart or a change) ends when both windows are ready and
+        # agree.
+        settled = short.ready & ~candidate & self._long_judged.ready
+        self.verifying = (self.verifying | fire) & ~(settled & ~fire)
+
+    def _publish(self, sel: BoolArray, pool: bool = True) -> None:
+        """The reported values. Damper pooling is recomputed every second (``pool``); in between,
+        its last shift and std ratio are applied to the refreshed estimate."""
+        cfg, pmap = self.config, self._bank.pmap
+        xi, judged = self._long_fit.xi, self._long_judged
+        if pool or (self._pooled_std < 0).any():
+            pooled_mass, pooled_std = pool_dampers(
+                xi,
+                judged,
+                cfg.damper_group,
+                pmap,
+                model_floor=cfg.model_floor,
+                prior_std=self._prior_std,
+            )
+            self._pooled_shift = pooled_mass - judged.mass
+            self._pooled_std = pooled_std / judged.std
+        raw = judged.mass + self._pooled_shift
+        std = np.minimum(judged.std * self._pooled_std, self._prior_std)
+        lo, hi = cfg.mass_range
+        edge = np.abs(xi[:, 0]) >= 0.999
+        beyond = (raw < lo - 2.0 * std) | (raw > hi + 2.0 * std) | edge
+        self._mass[sel] = np.clip(raw, lo, hi)[sel]
+        self._mass_std[sel] = std[sel]
+        self.ready[sel] = judged.ready[sel]
+        self.out_of_prior[sel] = (beyond & judged.ready)[sel]
+        self.damping_ext[sel] = pmap.damping(xi[:, 1])[sel]
+        self.damping_cmp[sel] = pmap.damping(xi[:, 2])[sel]
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict[str, Any]:
+        """What was learnt: the long window's estimate, its curvature and score variance, the
+        accumulated sample count, the noise statistics and the change count (JSON-friendly).
+
+        Not the node filters, the short window or the block buffer: a loaded estimator carries the
+        learnt curvature as a quadratic prior (:class:`~.likelihood.Sums`), restarts its filters,
+        and verifies the estimate against fresh data as after a stop (the load may have changed
+        while it was down). Samples of a block not yet complete (under 0.1 s) are not in it: saving
+        must not change what the estimator does next.
+        """
+        long = self._windows.long
+        return {
+            **self._state_header(),
+            "xi": self._long_fit.xi.tolist(),
+            "hessian": self._long_fit.hess.tolist(),
+            "score_var": long.score_var.tolist(),
+            "samples": long.n.tolist(),
+            "noise_sum": self._d4_sum.tolist(),
+            "noise_count": self._d4_n.tolist(),
+            "changes": self.changes.tolist(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Resume from :meth:`state_dict`; StateFileError (naming field, value and bound) if it
+        does not fit, and then nothing changes."""
+        self._check_state_header(state)
+        c = self.count
+        xi = state_field(state, "xi", (c, 3), float, (-1.0, 1.0))
+        hess = state_field(state, "hessian", (c, 3, 3), float, (-1e15, 1e15))
+        score_var = state_field(state, "score_var", (c, 3, 3), float, (-1e15, 1e15))
+        samples = state_field(state, "samples", (c,), float, (0.0, 1e13))
+        noise_sum = state_field(state, "noise_sum", (c,), float, (0.0, 1e15))
+        noise_count = state_field(state, "noise_count", (c,), float, (0.0, 1e13))
+        changes = state_field(state, "changes", (c,), int, (0, 10**9))
+        for name, matrix in (("hessian", hess), ("score_var", score_var)):
+            if not np.allclose(matrix, matrix.transpose(0, 2, 1)):
+                raise StateFileError(f"state field {name!r} is not symmetric")
+            if np.linalg.eigvalsh(matrix).min() < (0.0 if name == "score_var" else 1e-300):
+                raise StateFileError(f"state field {name!r} is not positive definite")
+        self.reset()
+        everyone = np.ones(c, dtype=bool)
+        long = self._windows.long
+        long.add_prior(xi, hess, everyone)
+        long.score_var[:] = score_var
+        long.n[:] = samples
+        self._long_fit = evaluate(self._axes, long, self._noise_var(), xi)
+        self._long_judged = self._judge(self._long_fit, long)
+        self._d4_sum[:], self._d4_n[:] = noise_sum, noise_count
+        self.changes[:] = changes
+        # As after a stop: the next excited data restart the short window and verify.
+        self._still[:] = self._stop_blocks
+        self._publish(everyone)
+        self.verifying[:] = self.ready
+
+
+def _merged_fit(old: Fit, new: Fit, take: BoolArray) -> Fit:
+    """``new`` where ``take``, else ``old`` (an estimator without new data keeps its fit)."""
+    if take.all():
+        return new
+    _put_fit(new, old, ~take)
+    return new
+
+
+def _put_fit(target: Fit, source: Fit, sel: BoolArray) -> None:
+    for name in ("xi", "value", "grad", "hess", "basis", "basis_grad"):
+        getattr(target, name)[sel] = getattr(source, name)[sel]
+
+
+def _merge_judged(base: Judged, other: Judged, sel: BoolArray) -> Judged:
+    """``other`` where ``sel``, else ``base``."""
+    return Judged(
+        mass=np.where(sel, other.mass, base.mass),
+        std=np.where(sel, other.std, base.std),
+        ready=np.where(sel, other.ready, base.ready),
+        cov=np.where(sel[:, None, None], other.cov, base.cov),
+    )
+
+
+def _scores(
+    y: FloatArray,
+    z: FloatArray,
+    weight: FloatArray,
+    twin: FloatArray,
+    fits: tuple[Fit, Fit],
+    noise_var: FloatArray,
+) -> FloatArray:
+    """``dJ_block / dxi`` at each window's current estimate, (2, count, 3): the block's scores."""
+    basis = np.stack([f.basis for f in fits])  # (2, count, Q)
+    grads = np.stack([f.basis_grad for f in fits])  # (2, count, 3, Q)
+    resid = weight * (z - np.einsum("cbq,wcq->wcb", y, basis))
+    sens = np.einsum("cbq,wciq->wcbi", y, grads)
+    data = -2.0 * np.einsum("wcb,wcbi->wci", resid, sens)
+    return np.asarray(data - noise_var[:, None] * np.einsum("wciq,cq->wci", grads, twin))
