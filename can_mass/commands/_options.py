@@ -20,11 +20,13 @@ from typing import Any
 import can
 import can.cli
 
+from can_mass.core.j1939 import J1939Config, J1939Publisher
 from can_mass.core.pipeline import PipelineConfig
 from can_mass.errors import ConfigError
 from can_mass.estimation import DEFAULT_METHOD, METHODS, PceConfig, PceMlConfig
-from can_mass.wire.bus import DEFAULT_REMOTE_URL, open_bus
+from can_mass.wire.bus import DEFAULT_REMOTE_URL, CanFilter, narrowed_filters, open_bus
 from can_mass.wire.dbc import signal_range
+from can_mass.wire.j1939 import DEFAULT_SOURCE_ADDRESS
 
 #: The options :func:`can.cli.add_bus_arguments` adds, by ``dest``, as
 #: :func:`can.cli.create_bus_from_namespace` reads them.
@@ -113,16 +115,24 @@ def bus_config_from_args(args: argparse.Namespace) -> dict[str, Any]:
     return given
 
 
-def open_bus_from_args(args: argparse.Namespace, **kwargs: Any) -> can.BusABC:
+def open_bus_from_args(
+    args: argparse.Namespace, consumes: list[CanFilter] | None = None, **kwargs: Any
+) -> can.BusABC:
     """Open the bus of :func:`add_bus_options`, layered with the environment and files.
 
     Not :func:`can.cli.create_bus_from_namespace`: that one cannot read ``--bus-config``
     (it calls :class:`can.Bus`, which reads only the default config files) and turns
     every error into an ``ArgumentError`` that dumps the whole namespace;
     :func:`~can_mass.wire.bus.open_bus` says in one line what is wrong, with a hint.
-    ``kwargs`` are the program's own options for the bus (they win).
+    ``consumes``: the frames the process takes, as python-can filters; they go to the
+    bus (the kernel's, on SocketCAN), narrowed by a ``--filter``
+    (:func:`~can_mass.wire.bus.narrowed_filters`). ``kwargs`` are the program's own
+    options for the bus (they win).
     """
-    return open_bus(config_file=args.bus_config, **{**bus_config_from_args(args), **kwargs})
+    config = bus_config_from_args(args)
+    if consumes is not None:
+        config["can_filters"] = narrowed_filters(consumes, config.get("can_filters"))
+    return open_bus(config_file=args.bus_config, **{**config, **kwargs})
 
 
 # ---------------------------------------------------------------------- estimator
@@ -255,3 +265,75 @@ def pipeline_config_from_args(args: argparse.Namespace) -> PipelineConfig:
         if bound > hi:
             raise ConfigError(f"{what} {bound:g} exceeds the wire's {signal_name} maximum {hi:g}")
     return PipelineConfig(estimator=estimator)
+
+
+# ---------------------------------------------------------------------- J1939
+def address(text: str) -> int:
+    """A J1939 address as given: decimal (252) or hexadecimal (0xFC)."""
+    return int(text, 0)
+
+
+def add_j1939_options(parser: argparse.ArgumentParser, sending: bool = True) -> None:
+    """``--j1939`` and its settings (``estimate``, ``replay``); a receiver (``gateway``)
+    takes only the address it decodes from."""
+    g = parser.add_argument_group(
+        "J1939 weight messages (PGN 65258 VW per axle, PGN 65136 CVW; dbc/j1939_weight.dbc)"
+    )
+    if sending:
+        g.add_argument(
+            "--j1939",
+            action="store_true",
+            help="also send VW (front and rear axle) and CVW, 29-bit, priority 6, and answer "
+            "a PGN 59904 Request for them",
+        )
+    g.add_argument(
+        "--j1939-source-address",
+        type=address,
+        default=DEFAULT_SOURCE_ADDRESS,
+        metavar="SA",
+        help=f"{'the sender address' if sending else 'decode the J1939 weights sent from'} "
+        f"(default 0x{DEFAULT_SOURCE_ADDRESS:02X} = {DEFAULT_SOURCE_ADDRESS}, J1939's "
+        "'Reserved for Experimental Use': no production ECU's address; on a vehicle "
+        "network choose one free there)",
+    )
+    if not sending:
+        return
+    cfg = J1939Config()
+    g.add_argument(
+        "--j1939-unsprung-mass",
+        type=float,
+        default=cfg.unsprung_mass_kg,
+        metavar="KG",
+        help="unsprung mass per wheel [kg] added to the sprung sums (default 0: the weights "
+        "are the estimated sprung masses only, less than a scale under the tires reads)",
+    )
+    g.add_argument(
+        "--j1939-trailer-mass",
+        type=float,
+        default=cfg.trailer_mass_kg,
+        metavar="KG",
+        help="mass of towed vehicles on their own axles [kg], added for the gross "
+        "combination weight (default 0: a solo vehicle)",
+    )
+    g.add_argument(
+        "--j1939-period",
+        type=float,
+        default=cfg.period_s,
+        metavar="S",
+        help="sample time [s] between broadcasts (default 1; 0: only when requested, "
+        "J1939-71's rate for both)",
+    )
+
+
+def j1939_from_args(args: argparse.Namespace) -> J1939Publisher | None:
+    """The publisher of :func:`add_j1939_options`, None without ``--j1939``."""
+    if not args.j1939:
+        return None
+    return J1939Publisher(
+        J1939Config(
+            source_address=args.j1939_source_address,
+            unsprung_mass_kg=args.j1939_unsprung_mass,
+            trailer_mass_kg=args.j1939_trailer_mass,
+            period_s=args.j1939_period,
+        )
+    )

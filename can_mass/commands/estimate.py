@@ -32,6 +32,8 @@ from can_mass.commands._options import (
     add_bus_options,
     add_command_parser,
     add_estimator_options,
+    add_j1939_options,
+    j1939_from_args,
     open_bus_from_args,
     pipeline_config_from_args,
 )
@@ -51,6 +53,7 @@ examples:
   can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --order 5
   CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ can-mass estimate --no-state
   can-mass estimate -i socketcan -c can0 --metrics-port 9640   # curl 127.0.0.1:9640/health
+  can-mass estimate -i socketcan -c can0 --j1939 --j1939-unsprung-mass 98
 """
 
 
@@ -70,6 +73,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         EXAMPLES,
     )
     add_estimator_options(p)
+    add_j1939_options(p)
     g = p.add_argument_group("state")
     g.add_argument(
         "--state", metavar="FILE", default=None, help=f"state file (default {default_state_path()})"
@@ -124,9 +128,9 @@ def _do_estimate(args: argparse.Namespace) -> int:
     if args.metrics_port is not None and not 0 <= args.metrics_port <= 65535:
         raise ConfigError(f"metrics port {args.metrics_port} is not in [0, 65535]")
     config = pipeline_config_from_args(args)
-    node = EstimatorNode(config, keep_published=False)
+    node = EstimatorNode(config, keep_published=False, j1939=j1939_from_args(args))
     store = None if args.no_state else StateStore(args.state or default_state_path())
-    bus = open_bus_from_args(args)
+    bus = open_bus_from_args(args, consumes=node.can_filters())
     daemon = EstimatorDaemon(bus, node, store, args.save_every, args.poll_ms / 1000.0)
     with SystemdNotifier() as systemd, contextlib.ExitStack() as serving:
         try:

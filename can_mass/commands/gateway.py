@@ -1,9 +1,11 @@
 """``can-mass gateway``: decode the estimate and diagnostic frames, as a gateway would.
 
 Every frame is checked like any receiver checks it (E2E CRC and counter, length,
-range); only accepted frames are shown. Output: a live table on a terminal, or one JSON
-object per frame (``--format json``), or CSV rows of the corner estimates with the same
-columns as ``can-mass replay --out`` (``--format csv``).
+range); only accepted frames are shown, and the J1939 weights (VW, CVW) of one source
+address. Output: a live table on a terminal, or one JSON object per frame (``--format
+json``: statuses by name, values to their DBC resolution), or CSV rows of the corner
+estimates with the same columns as ``can-mass replay --out`` (``--format csv``).
+The bus delivers only those frames (kernel filters on SocketCAN; ``--filter`` narrows).
 """
 
 from __future__ import annotations
@@ -15,7 +17,12 @@ from typing import IO
 
 import can
 
-from can_mass.commands._options import add_bus_options, add_command_parser, open_bus_from_args
+from can_mass.commands._options import (
+    add_bus_options,
+    add_command_parser,
+    add_j1939_options,
+    open_bus_from_args,
+)
 from can_mass.commands._output import open_output
 from can_mass.errors import ConfigError
 from can_mass.services.gateway import GatewayView, RecordWriter
@@ -60,6 +67,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help="table refresh period [s] (default 0.5)",
     )
+    add_j1939_options(p, sending=False)
     add_bus_options(p)
     p.set_defaults(func=_do_gateway)
 
@@ -69,10 +77,11 @@ def _do_gateway(args: argparse.Namespace) -> int:
         raise ConfigError(f"refresh period {args.refresh} s must be > 0")
     out: IO[str] = open_output(args.out) if args.out else sys.stdout
     try:
-        bus = open_bus_from_args(args)
+        view = GatewayView(args.j1939_source_address)
+        bus = open_bus_from_args(args, consumes=view.can_filters())
         try:
             with graceful_stop() as stop:
-                _serve(bus, out, args, stop)
+                _serve(bus, view, out, args, stop)
         finally:
             close_bus(bus)
     finally:
@@ -81,9 +90,14 @@ def _do_gateway(args: argparse.Namespace) -> int:
     return 0
 
 
-def _serve(bus: can.BusABC, out: IO[str], args: argparse.Namespace, stop: threading.Event) -> None:
+def _serve(
+    bus: can.BusABC,
+    view: GatewayView,
+    out: IO[str],
+    args: argparse.Namespace,
+    stop: threading.Event,
+) -> None:
     """Receive until stopped, writing in ``args.format``; the table at the end too."""
-    view = GatewayView()
     live = args.format == "table" and out is sys.stdout and sys.stdout.isatty()
     if args.format == "table":
         loop = ReceiveLoop(bus, [view])

@@ -17,6 +17,8 @@ from typing import IO
 from can_mass.commands._options import (
     add_command_parser,
     add_estimator_options,
+    add_j1939_options,
+    j1939_from_args,
     pipeline_config_from_args,
 )
 from can_mass.commands._output import open_output, say
@@ -31,6 +33,7 @@ examples:
   can-mass replay drive.log
   can-mass replay day1.blf day2.blf --out est.csv --log-out est.log
   can-mass replay drive.asc --order 5 --gains 0.05 0.05 --out est.csv
+  can-mass replay drive.log --j1939 --log-out est.log   # + VW and CVW, every 1 s
 """
 
 
@@ -56,11 +59,12 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help="write every frame the daemon would have sent to a log",
     )
     add_estimator_options(p)
+    add_j1939_options(p)
     p.set_defaults(func=_do_replay)
 
 
 def _do_replay(args: argparse.Namespace) -> int:
-    node = EstimatorNode(pipeline_config_from_args(args))
+    node = EstimatorNode(pipeline_config_from_args(args), j1939=j1939_from_args(args))
     log_out = open_log_writer(args.log_out) if args.log_out else None
     out_csv: IO[str] | None = None
     try:

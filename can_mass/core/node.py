@@ -3,7 +3,9 @@
     can.Message -> FrameChecker (E2E, counter, DLC, range, status)
                 -> EstimatorPipeline (align, bridge, PCE step, status)
                 -> Encoder -> MassEst_* + VehicleMass (every 100 ms of sample time)
-                              EstimatorDiag (every 1 s of sample time)
+                              DamperEst, EstimatorDiag (every 1 s of sample time)
+                -> with J1939 (optional): VW front/rear + CVW (every 1 s of sample
+                   time, and in answer to a PGN 59904 Request; core/j1939.py)
 
 The node has no bus and no clock of its own: the caller hands it each frame with the
 time it arrived (``now``, seconds on any monotonic clock) and calls :meth:`tick` now
@@ -20,9 +22,11 @@ from typing import Any
 import can
 
 from can_mass.core.estimates import EstimateBatch
+from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.pipeline import EstimatorPipeline, PipelineConfig
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import StateFileError, reading_state
+from can_mass.wire.bus import CanFilter, exact_filters
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, diag_counters
 from can_mass.wire.dbc import (
     DAMPER_EST_NAME,
@@ -36,6 +40,7 @@ from can_mass.wire.dbc import (
     cycle_time_s,
 )
 from can_mass.wire.e2e import COUNTER_MAX, COUNTER_MODULUS
+from can_mass.wire.j1939 import request_filters
 
 #: Sensor silence [s] after which the node re-publishes its estimates as stale.
 IDLE_AFTER_S = 0.1
@@ -59,10 +64,20 @@ class EstimatorNode:
     Parameters
     ----------
     config : PipelineConfig, optional
+    keep_published : bool
+        Keep what is published in :attr:`published` (replay, tests).
+    j1939 : J1939Publisher, optional
+        Also send the J1939 weight messages (``--j1939``).
     """
 
-    def __init__(self, config: PipelineConfig | None = None, keep_published: bool = True) -> None:
+    def __init__(
+        self,
+        config: PipelineConfig | None = None,
+        keep_published: bool = True,
+        j1939: J1939Publisher | None = None,
+    ) -> None:
         self.pipeline = EstimatorPipeline(config)
+        self.j1939 = j1939
         # Replay and tests read what was published; the daemon only sends it.
         self.keep_published = keep_published
         self.checker = FrameChecker(ids=(*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
@@ -81,6 +96,14 @@ class EstimatorNode:
             for fid, name in zip(SUSP_ACCEL_IDS, SUSP_ACCEL_NAMES, strict=True)
         }
         self._batches = 0
+
+    def can_filters(self) -> list[CanFilter]:
+        """python-can filters for exactly the frames the node takes (the kernel's, on
+        SocketCAN): SuspAccel_*, EstimatorCmd, and with J1939 the Requests to it."""
+        filters = exact_filters(self.checker.frame_ids)
+        if self.j1939 is not None:
+            filters += request_filters(self.j1939.config.source_address)
+        return filters
 
     # ------------------------------------------------------------------ input
     def receive(self, msg: can.Message, now: float) -> list[can.Message]:
@@ -119,6 +142,8 @@ class EstimatorNode:
                 int(res.values["Command"]),  # type: ignore[arg-type]
                 int(res.values["CornerMask"]),  # type: ignore[arg-type]
             )
+        elif self.j1939 is not None and msg.is_extended_id:
+            return self.j1939.answer(msg, now)  # a Request for the weights, or nothing
         return []
 
     def tick(self, now: float) -> list[can.Message]:
@@ -139,6 +164,8 @@ class EstimatorNode:
             batch = self.pipeline.idle(now - (self._started_at if last is None else last))
             if batch is not None:
                 frames = self._estimate_frames(batch, now)
+                if self.j1939 is not None:
+                    frames.extend(self.j1939.on_batch(batch, now))
                 if self.keep_published:
                     self.published.append(Published(batch, tuple(frames)))
         quiet_since = (
@@ -160,6 +187,8 @@ class EstimatorNode:
             if self._batches % DIAG_EVERY == 0:
                 frames.extend(self._damper_frames(batch, now))
                 frames.extend(self.diag_frames(now))
+            if self.j1939 is not None:
+                frames.extend(self.j1939.on_batch(batch, now))
             if self.keep_published:
                 self.published.append(Published(batch, tuple(frames)))
             out.extend(frames)

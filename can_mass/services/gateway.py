@@ -1,10 +1,12 @@
 """The gateway: decode the estimate, damper and diagnostic frames, as a gateway ECU would.
 
 Every frame is checked like any receiver checks it (E2E CRC and counter, length,
-range); only accepted frames are taken in. :class:`GatewayView` keeps the latest values
-and each corner's history (a live table, the demo's plot); :class:`RecordWriter` writes
-each accepted frame as one JSON object or as CSV rows with the same columns as
-``can-mass replay --out``. Both are listeners (:class:`can.Listener`) of the receive loop.
+range); only accepted frames are taken in. The J1939 weight messages (VW, CVW; from one
+source address) are decoded too, through cantools from ``dbc/j1939_weight.dbc``.
+:class:`GatewayView` keeps the latest values and each corner's history (a live table,
+the demo's plot); :class:`RecordWriter` writes each accepted frame as one JSON object or
+as CSV rows with the same columns as ``can-mass replay --out``. Both are listeners
+(:class:`can.Listener`) of the receive loop.
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ from typing import IO, Any
 
 import can
 
-from can_mass.wire.codec import FrameChecker, FrameClass
+from can_mass.wire.bus import CanFilter, exact_filters
+from can_mass.wire.codec import FrameChecker, FrameClass, readable_values
 from can_mass.wire.dbc import (
     CORNERS,
     DAMPER_EST_ID,
@@ -28,6 +31,15 @@ from can_mass.wire.dbc import (
     VEHICLE_MASS_ID,
     EstStatus,
     cycle_time_s,
+)
+from can_mass.wire.j1939 import (
+    AXLE_NAMES,
+    DEFAULT_SOURCE_ADDRESS,
+    FRONT_AXLE,
+    Indicator,
+    J1939Decoder,
+    J1939Record,
+    weight_filters,
 )
 
 CSV_HEADER = ("time_s", "corner", "mass_kg", "damping_Nspm", "mass_std_kg", "status")
@@ -84,10 +96,14 @@ class GatewayView(can.Listener):
     time, and the gateway's own clock would run at the simulator's speed-up.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, j1939_source_address: int | None = DEFAULT_SOURCE_ADDRESS) -> None:
         self.checker = FrameChecker(
             ids=(*MASS_EST_IDS, DAMPER_EST_ID, VEHICLE_MASS_ID, ESTIMATOR_DIAG_ID)
         )
+        #: Decodes the J1939 weights from that source address (None: from any).
+        self.j1939 = J1939Decoder(j1939_source_address)
+        #: The latest J1939 weights: "front", "rear" (VW), "powered", "gross" (CVW).
+        self.weights: dict[str, float | str | None] = {}
         self._corner_of = {fid: i for i, fid in enumerate(MASS_EST_IDS)}
         self.corners: list[dict[str, Any] | None] = [None] * len(CORNERS)
         #: The latest DamperEst of each corner (ICD v1.1; None before one arrives).
@@ -104,8 +120,22 @@ class GatewayView(can.Listener):
         """Sample time [s] of the newest estimate frame of the corner furthest on."""
         return max((tr.frames for tr in self.traces), default=0) * ESTIMATE_PERIOD_S
 
+    def can_filters(self) -> list[CanFilter]:
+        """python-can filters for exactly the frames the gateway decodes."""
+        filters = exact_filters(self.checker.frame_ids)
+        if self.j1939.source_address is not None:
+            filters += weight_filters(self.j1939.source_address)
+        return filters
+
     def receive(self, msg: can.Message) -> tuple[str, dict[str, Any], float | None] | None:
-        """Check and take in one frame; returns (message, values, sample time) if accepted."""
+        """Check and take in one frame; returns (message, values, sample time) if accepted.
+
+        Values are the decoded ones (None: not available), J1939 indicators as ``None``
+        (not available) or ``"ERROR"``, the axle location as its name.
+        """
+        if msg.is_extended_id:
+            rec = self.j1939.decode(msg)
+            return None if rec is None else (rec.name, self._take_j1939(rec), None)
         res = self.checker.check(msg)
         if res.values is None or res.name is None:
             return None
@@ -133,6 +163,20 @@ class GatewayView(can.Listener):
                         self.diag[name] = int(values[name])  # type: ignore[arg-type]
         return res.name, values, t
 
+    def _take_j1939(self, rec: J1939Record) -> dict[str, Any]:
+        values: dict[str, Any] = {
+            k: _indicated(v) for k, v in rec.values.items() if k != "AxleLocation"
+        }
+        if rec.name == "VW":
+            location = int(rec.values["AxleLocation"])  # type: ignore[arg-type]
+            values = {"AxleLocation": AXLE_NAMES.get(location, location), **values}
+            if location in AXLE_NAMES:
+                self.weights["front" if location == FRONT_AXLE else "rear"] = values["AxleWeight"]
+        else:
+            self.weights["powered"] = values["PoweredVehicleWeight"]
+            self.weights["gross"] = values["GrossCombinationVehicleWeight"]
+        return values
+
     def render(self) -> str:
         """The live table."""
         num = format_value
@@ -159,6 +203,10 @@ class GatewayView(can.Listener):
             )
         if self.diag:
             lines.append("diag: " + ", ".join(f"{k} {v}" for k, v in self.diag.items()))
+        if self.weights:
+            sa = self.j1939.source_address
+            shown = ", ".join(f"{k} {_weight_text(v)}" for k, v in self.weights.items())
+            lines.append(f"J1939{'' if sa is None else f' (SA 0x{sa:02X})'}: {shown}")
         stats = self.checker.total
         # Frames of other IDs (the sensors' SuspAccel, say) are not the gateway's business.
         rejected = stats.rejected - stats[FrameClass.UNKNOWN_ID]
@@ -169,12 +217,28 @@ class GatewayView(can.Listener):
         return "\n".join(lines)
 
 
+def _indicated(value: float | Indicator) -> float | str | None:
+    if value is Indicator.NOT_AVAILABLE:
+        return None
+    if value is Indicator.ERROR:
+        return "ERROR"
+    return float(value)
+
+
+def _weight_text(value: float | str | None) -> str:
+    if value is None:
+        return "n/a"
+    return value if isinstance(value, str) else f"{value:.1f} kg"
+
+
 class RecordWriter(can.Listener):
     """Feeds a :class:`GatewayView` and writes every accepted frame to ``out``.
 
     ``fmt`` "json": one object per frame, ``time_s`` [s] on this process's clock from
-    the writer's creation; "csv": the MassEst frames as rows of :data:`CSV_HEADER`
-    (header first), in the corner's sample time.
+    the writer's creation, each value rounded to its DBC resolution and named where the
+    DBC's value table names it (``"EstStatus": "CONVERGED"``, as the CSV has it);
+    "csv": the MassEst frames as rows of :data:`CSV_HEADER` (header first), in the
+    corner's sample time.
     """
 
     def __init__(self, view: GatewayView, out: IO[str], fmt: str) -> None:
@@ -196,12 +260,11 @@ class RecordWriter(can.Listener):
         if self._writer is None:
             rec: dict[str, Any] = {"time_s": round(time.monotonic() - self._start, 4)}
             rec["message"] = name
-            rec.update(
-                {
-                    k: (v if v is None or isinstance(v, int | float) else str(v))
-                    for k, v in values.items()
-                }
-            )
+            if msg.is_extended_id:  # J1939: already rounded by the decoder
+                rec["source_address"] = msg.arbitration_id & 0xFF
+                rec.update(values)
+            else:
+                rec.update(readable_values(msg.arbitration_id, values))
             self.out.write(json.dumps(rec) + "\n")
         elif t is not None:
             corner = MASS_EST_IDS.index(msg.arbitration_id)

@@ -26,12 +26,13 @@ from __future__ import annotations
 import errno
 import http.client
 import logging
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import can
 
-from can_mass.errors import BusError
+from can_mass.errors import BusError, ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +71,63 @@ _OPEN_FAULTS: tuple[type[BaseException], ...] = (
 # Shutting down a remote bus whose server died can also raise ValueError
 # (select() on a socket can_remote has already closed).
 _CLOSE_FAULTS: tuple[type[BaseException], ...] = (*BUS_FAULTS, ValueError)
+
+
+#: python-can's filter: ``{"can_id": ..., "can_mask": ..., "extended": ...}``.
+CanFilter = dict[str, Any]
+#: The flag python-can's ``--filter ID~MASK`` sets in ``can_id`` (SocketCAN's CAN_INV_FILTER).
+CAN_INV_FILTER = 0x2000_0000
+
+
+def exact_filters(ids: Iterable[int], extended: bool = False) -> list[CanFilter]:
+    """python-can filters that pass exactly ``ids`` (11-bit unless ``extended``)."""
+    mask = 0x1FFF_FFFF if extended else 0x7FF
+    return [{"can_id": fid, "can_mask": mask, "extended": extended} for fid in ids]
+
+
+def narrowed_filters(own: list[CanFilter], user: list[CanFilter] | None) -> list[CanFilter]:
+    """The filters that pass a frame only when one of ``own`` and one of ``user`` pass it.
+
+    ``own`` are the IDs a process consumes; ``user`` is a person's ``--filter``, which
+    narrows them (none: ``own`` as they are). Each pair intersects to one mask filter
+    or to nothing; ConfigError when nothing is left, or for an inverted (``~``) filter,
+    whose intersection no mask filter expresses.
+    """
+    if not user:
+        return list(own)
+    out: list[CanFilter] = []
+    for u in user:
+        if u["can_id"] & CAN_INV_FILTER:
+            raise ConfigError(
+                "--filter with ~ (an inverted filter) cannot narrow the IDs can-mass takes; "
+                "give <can_id>:<can_mask> filters"
+            )
+        for o in own:
+            both = _intersection(o, u)
+            if both is not None and both not in out:
+                out.append(both)
+    if not out:
+        given = " ".join(f"{f['can_id']:X}:{f['can_mask']:X}" for f in user)
+        wanted = ", ".join(f"0x{f['can_id']:X}" for f in own)
+        raise ConfigError(f"--filter {given} passes none of the frames taken here ({wanted})")
+    return out
+
+
+def _intersection(a: CanFilter, b: CanFilter) -> CanFilter | None:
+    ext_a, ext_b = a.get("extended"), b.get("extended")
+    if ext_a is not None and ext_b is not None and ext_a != ext_b:
+        return None
+    common = a["can_mask"] & b["can_mask"]
+    if (a["can_id"] ^ b["can_id"]) & common:
+        return None
+    both: CanFilter = {
+        "can_id": (a["can_id"] & a["can_mask"]) | (b["can_id"] & b["can_mask"]),
+        "can_mask": a["can_mask"] | b["can_mask"],
+    }
+    extended = ext_a if ext_a is not None else ext_b
+    if extended is not None:
+        both["extended"] = extended
+    return both
 
 
 def one_line(err: BaseException) -> str:

@@ -824,3 +824,18 @@ def rounded_values(frame_id: int, values: Mapping[str, Value]) -> dict[str, Valu
         scale = msg.get_signal_by_name(name).scale
         out[name] = round(value, decimals_of(scale)) if isinstance(value, float) else value
     return out
+
+
+def readable_values(frame_id: int, values: Mapping[str, Value]) -> dict[str, Value | str]:
+    """:func:`rounded_values`, and the name of each value that the DBC's value table names.
+
+    ``{"EstStatus": "CONVERGED", "SprungMass": 838.9, ...}`` for JSON and people; a value
+    the table does not name (an out-of-table status is not accepted anyway) stays a number.
+    """
+    msg = load_database().get_message_by_frame_id(frame_id)
+    out: dict[str, Value | str] = {}
+    for name, value in rounded_values(frame_id, values).items():
+        choices = msg.get_signal_by_name(name).choices
+        named = choices.get(value) if choices and isinstance(value, int) else None
+        out[name] = value if named is None else str(named)
+    return out

@@ -71,7 +71,7 @@ def test_a_vanished_socket_is_logged_once_and_never_raises(tmp_path, caplog):
 
 
 def test_a_full_queue_drops_the_message_instead_of_blocking(notify_socket):
-    path, sock = notify_socket
+    path, _sock = notify_socket
     notifier = SystemdNotifier({"NOTIFY_SOCKET": path})
     sent = [notifier.watchdog() for _ in range(5000)]  # nobody reads: the queue fills
     notifier.close()
