@@ -13,7 +13,7 @@ import argparse
 from can_mass.commands._options import add_bus_options, add_command_parser, open_bus_from_args
 from can_mass.commands._output import say
 from can_mass.services.command_sender import command_frame, send_command
-from can_mass.wire.bus import close_bus
+from can_mass.wire.bus import NO_FRAMES, close_bus
 from can_mass.wire.dbc import CORNERS, Command, corner_mask
 
 EXAMPLES = """\
@@ -59,7 +59,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 def _do_command(args: argparse.Namespace) -> int:
     command = Command[args.action.upper()]
     frame = command_frame(command, corner_mask(args.corners), args.counter)
-    bus = open_bus_from_args(args)
+    bus = open_bus_from_args(args, consumes=NO_FRAMES)  # it only sends
     try:
         send_command(bus, frame)
     finally:

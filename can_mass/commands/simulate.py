@@ -19,7 +19,7 @@ from can_mass.errors import ConfigError
 from can_mass.services.signals import graceful_stop
 from can_mass.services.simulator import send_paced, write_scenario_log
 from can_mass.sim import CORNERS, TS, LoadChange, Scenario, SensorFault
-from can_mass.wire.bus import close_bus
+from can_mass.wire.bus import NO_FRAMES, close_bus
 
 EXAMPLES = """\
 examples:
@@ -225,7 +225,7 @@ def _do_simulate(args: argparse.Namespace) -> int:
             f"to {args.log} in {time.perf_counter() - t0:.1f} s",
         )
         return 0
-    bus = open_bus_from_args(args)
+    bus = open_bus_from_args(args, consumes=NO_FRAMES)  # it only sends
     masses = " ".join(f"{m:g}" for m in scenario.masses)
     say("simulate", f"{scenario.duration:g} s at {args.speedup:g}x real time, masses {masses} kg")
     with graceful_stop() as stop:

@@ -77,6 +77,10 @@ _CLOSE_FAULTS: tuple[type[BaseException], ...] = (*BUS_FAULTS, ValueError)
 CanFilter = dict[str, Any]
 #: The flag python-can's ``--filter ID~MASK`` sets in ``can_id`` (SocketCAN's CAN_INV_FILTER).
 CAN_INV_FILTER = 0x2000_0000
+#: A filter no frame passes, for a process that only sends (``simulate``, ``command``):
+#: no 11-bit ID has bit 11 set. python-can takes an empty list as "every frame", and on
+#: SocketCAN a socket that is never read would still fill with every frame on the bus.
+NO_FRAMES: list[CanFilter] = [{"can_id": 0x800, "can_mask": 0x800, "extended": False}]
 
 
 def exact_filters(ids: Iterable[int], extended: bool = False) -> list[CanFilter]:
@@ -93,7 +97,7 @@ def narrowed_filters(own: list[CanFilter], user: list[CanFilter] | None) -> list
     or to nothing; ConfigError when nothing is left, or for an inverted (``~``) filter,
     whose intersection no mask filter expresses.
     """
-    if not user:
+    if not user or own == NO_FRAMES:
         return list(own)
     out: list[CanFilter] = []
     for u in user:

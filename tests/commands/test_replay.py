@@ -3,9 +3,12 @@
 import csv
 
 import can
+import cantools
+import pytest
 
 from can_mass.cli import main
-from can_mass.wire.dbc import MASS_EST_IDS
+from can_mass.wire.dbc import DBC_PATH, MASS_EST_IDS, EstStatus
+from can_mass.wire.j1939 import J1939_DBC_PATH
 from tests.support import MASSES
 
 
@@ -37,3 +40,47 @@ def test_replay_of_a_missing_or_unknown_file_is_one_error_line(tmp_path, capsys)
     bad.write_text("x")
     assert main(["replay", str(bad)]) == 1
     assert "drive.txt" in capsys.readouterr().err
+
+
+def test_replay_with_j1939_sends_vw_and_cvw_that_cantools_decodes_as_the_corner_sums(
+    drive_log, tmp_path, capsys
+):
+    out_log = tmp_path / "est.log"
+    args = ["replay", str(drive_log), "--log-out", str(out_log), "--j1939"]
+    assert main([*args, "--j1939-source-address", "0x2A", "--j1939-trailer-mass", "5000"]) == 0
+    capsys.readouterr()
+    db = cantools.database.load_file(J1939_DBC_PATH, frame_id_mask=0x3FFFF00)  # by PGN
+    estimates = cantools.database.load_file(DBC_PATH)
+    corners: dict[int, float] = {}
+    checked = {"VW": 0, "CVW": 0}
+    for msg in can.LogReader(out_log):
+        if msg.arbitration_id in MASS_EST_IDS:
+            est = estimates.decode_message(msg.arbitration_id, msg.data, decode_choices=False)
+            if est["EstStatus"] in (EstStatus.CONVERGED, EstStatus.HOLD):
+                corners[MASS_EST_IDS.index(msg.arbitration_id)] = est["SprungMass"]
+            else:
+                corners.pop(MASS_EST_IDS.index(msg.arbitration_id), None)
+            continue
+        if not msg.is_extended_id:
+            continue
+        assert msg.arbitration_id & 0xFF == 0x2A and msg.arbitration_id >> 26 == 6
+        assert not msg.is_rx
+        spec = db.get_message_by_frame_id(msg.arbitration_id)
+        name, values = spec.name, spec.decode(msg.data, decode_choices=False)
+        if len(corners) < 4:  # a corner not learned yet: "not available"
+            key = "AxleWeight" if name == "VW" else "PoweredVehicleWeight"
+            assert values[key] == 0xFFFF * spec.get_signal_by_name(key).scale
+            continue
+        # MassEst carries 0.1 kg steps, VW 0.5 kg, CVW 10 kg: the sums agree to half of
+        # the receiver's resolution plus the MassEst rounding of each corner summed.
+        if name == "VW":
+            pair = (0, 1) if values["AxleLocation"] == 0x0F else (2, 3)
+            assert values["AxleLocation"] in (0x0F, 0x1F)
+            assert values["AxleWeight"] == pytest.approx(sum(corners[c] for c in pair), abs=0.35)
+        else:
+            total = sum(corners.values())
+            assert values["PoweredVehicleWeight"] == pytest.approx(total, abs=5.2)
+            assert values["GrossCombinationVehicleWeight"] == pytest.approx(total + 5000, abs=5.2)
+        checked[name] += 1
+    # Every 1 s of the 125 s drive, once every corner has converged.
+    assert checked["VW"] >= 2 * 40 and checked["CVW"] >= 40, checked

@@ -3,10 +3,12 @@
 import can
 import numpy as np
 
+from can_mass.core.j1939 import J1939Config, J1939Publisher
 from can_mass.core.node import EstimatorNode
 from can_mass.wire.codec import Encoder
-from can_mass.wire.dbc import ESTIMATOR_CMD_ID, MASS_EST_IDS, Command, EstStatus
+from can_mass.wire.dbc import ESTIMATOR_CMD_ID, MASS_EST_IDS, SUSP_ACCEL_IDS, Command, EstStatus
 from can_mass.wire.e2e import e2e_crc
+from can_mass.wire.j1939 import PGN_VEHICLE_WEIGHT, request_frame
 
 
 def _cmd(encoder, command, mask):
@@ -125,3 +127,30 @@ def test_a_silence_longer_than_the_counter_cycle_does_not_drop_the_next_frame(fr
     stats = node.checker.stats(0x110)
     assert stats.counts[3] == 0  # REPEATED: none
     assert stats.accepted == 101
+
+
+def test_its_filters_pass_the_sensors_commands_and_requests_to_it_and_nothing_else():
+    node = EstimatorNode(j1939=J1939Publisher(J1939Config(source_address=0x2A)))
+    frames = [
+        (SUSP_ACCEL_IDS[0], False),
+        (SUSP_ACCEL_IDS[3], False),
+        (ESTIMATOR_CMD_ID, False),
+        (MASS_EST_IDS[0], False),  # what it sends itself
+        (request_frame(PGN_VEHICLE_WEIGHT, 0x2A, 0x10).arbitration_id, True),
+        (request_frame(PGN_VEHICLE_WEIGHT, 0xFF, 0x11).arbitration_id, True),
+        (request_frame(PGN_VEHICLE_WEIGHT, 0x2B, 0x10).arbitration_id, True),  # to another
+        (SUSP_ACCEL_IDS[0], True),  # a 29-bit ID of the same value
+    ]
+    rx = can.Bus(interface="virtual", channel="node-filters", can_filters=node.can_filters())
+    tx = can.Bus(interface="virtual", channel="node-filters")
+    try:
+        for fid, ext in frames:
+            tx.send(can.Message(arbitration_id=fid, is_extended_id=ext, data=bytes(8)))
+        got = [(m.arbitration_id, m.is_extended_id) for m in iter(lambda: rx.recv(0.05), None)]
+    finally:
+        rx.shutdown()
+        tx.shutdown()
+    assert got == [frames[i] for i in (0, 1, 2, 4, 5)]
+    answer = node.receive(request_frame(PGN_VEHICLE_WEIGHT, 0x2A, 0x10), 0.0)
+    assert [m.arbitration_id for m in answer] == [0x18FEEA2A, 0x18FEEA2A]  # front, rear
+    assert EstimatorNode().can_filters() == node.can_filters()[:5]  # no J1939: no Requests

@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
+import can
 import pytest
 
-from can_mass.errors import BusError
-from can_mass.wire.bus import DEFAULT_REMOTE_URL, close_bus, open_bus, resolve_bus_config
+from can_mass.errors import BusError, ConfigError
+from can_mass.wire.bus import (
+    CAN_INV_FILTER,
+    DEFAULT_REMOTE_URL,
+    NO_FRAMES,
+    close_bus,
+    exact_filters,
+    narrowed_filters,
+    open_bus,
+    resolve_bus_config,
+)
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass
 from tests.support import accel_frame, free_port
 
@@ -88,3 +98,39 @@ def test_refused_remote_connection_names_interface_and_channel():
         r"is `can-mass bus` running",
     ):
         open_bus("remote", url)
+
+
+def _passes(filters, frames, channel):
+    """The frames a virtual bus with ``filters`` delivers (python-can's own matching)."""
+    rx = can.Bus(interface="virtual", channel=channel, can_filters=filters)
+    tx = can.Bus(interface="virtual", channel=channel)
+    try:
+        for fid, ext in frames:
+            tx.send(can.Message(arbitration_id=fid, is_extended_id=ext, data=bytes(8)))
+        return [(m.arbitration_id, m.is_extended_id) for m in iter(lambda: rx.recv(0.05), None)]
+    finally:
+        rx.shutdown()
+        tx.shutdown()
+
+
+def test_a_users_filter_narrows_the_ids_a_process_takes():
+    own = exact_filters([0x100, 0x101, 0x200]) + exact_filters([0x18EAFC00], extended=True)
+    frames = [(0x100, False), (0x101, False), (0x200, False), (0x102, False), (0x18EAFC00, True)]
+    assert _passes(own, frames, "own") == [frames[0], frames[1], frames[2], frames[4]]
+    narrowed = narrowed_filters(own, [{"can_id": 0x100, "can_mask": 0x7FE}])
+    assert _passes(narrowed, frames, "narrowed") == [(0x100, False), (0x101, False)]
+    assert narrowed_filters(own, None) == own
+
+
+def test_a_filter_that_leaves_nothing_or_is_inverted_is_a_config_error():
+    own = exact_filters([0x100, 0x200])
+    with pytest.raises(ConfigError, match=r"--filter 300:7FF passes none of .*0x100, 0x200"):
+        narrowed_filters(own, [{"can_id": 0x300, "can_mask": 0x7FF}])
+    with pytest.raises(ConfigError, match="inverted"):
+        narrowed_filters(own, [{"can_id": 0x100 | CAN_INV_FILTER, "can_mask": 0x7FF}])
+
+
+def test_a_sender_takes_no_frames_whatever_its_filter():
+    frames = [(0x000, False), (0x7FF, False), (0x800, True), (0x1FFFFFFF, True)]
+    assert _passes(NO_FRAMES, frames, "nothing") == []
+    assert narrowed_filters(NO_FRAMES, [{"can_id": 0x100, "can_mask": 0x7FF}]) == NO_FRAMES

@@ -1,0 +1,81 @@
+"""The gateway's view and records: JSON by name and resolution, J1939 decoded, its filters."""
+
+import io
+import json
+
+import can
+
+from can_mass.services.gateway import GatewayView, RecordWriter
+from can_mass.wire.codec import Encoder
+from can_mass.wire.dbc import MASS_EST_NAMES, SUSP_ACCEL_IDS, EstStatus
+from can_mass.wire.j1939 import FRONT_AXLE, REAR_AXLE, Indicator, J1939Encoder
+
+
+def _mass_est(encoder, mass):
+    values = {"EstStatus": EstStatus.CONVERGED, "SprungMass": mass, "Damping": 3500, "MassStd": 4.2}
+    return encoder.encode(MASS_EST_NAMES[0], values)
+
+
+def _records(frames, view=None):
+    out = io.StringIO()
+    writer = RecordWriter(view or GatewayView(), out, "json")
+    for frame in frames:
+        writer.on_message_received(frame)
+    return [json.loads(line) for line in out.getvalue().splitlines()]
+
+
+def test_json_names_the_status_and_rounds_values_to_their_dbc_resolution():
+    (rec,) = _records([_mass_est(Encoder(), 838.9)])
+    assert rec["message"] == "MassEst_FL"
+    # 838.9 kg on the wire is 8389 x 0.1 kg: 838.9000000000001 as a float product.
+    assert rec["SprungMass"] == 838.9 and rec["MassStd"] == 4.2
+    assert rec["EstStatus"] == "CONVERGED"
+
+
+def test_j1939_weights_of_its_source_address_are_decoded_others_ignored():
+    ours, theirs = J1939Encoder(0x2A), J1939Encoder(0x2B)
+    frames = [
+        ours.vehicle_weight(FRONT_AXLE, 1683.4),
+        ours.vehicle_weight(REAR_AXLE, Indicator.NOT_AVAILABLE),
+        ours.combination_weight(4051.0, Indicator.ERROR),
+        theirs.vehicle_weight(FRONT_AXLE, 99.0),
+    ]
+    view = GatewayView(j1939_source_address=0x2A)
+    recs = _records(frames, view)
+    assert [r["message"] for r in recs] == ["VW", "VW", "CVW"]
+    assert recs[0]["source_address"] == 0x2A
+    assert recs[0]["AxleLocation"] == "FRONT_AXLE" and recs[0]["AxleWeight"] == 1683.5
+    assert recs[1]["AxleWeight"] is None and recs[1]["TrailerWeight"] is None
+    assert recs[2] == {**recs[2], "PoweredVehicleWeight": 4050.0}
+    assert recs[2]["GrossCombinationVehicleWeight"] == "ERROR"
+    assert view.weights == {"front": 1683.5, "rear": None, "powered": 4050.0, "gross": "ERROR"}
+    assert "J1939 (SA 0x2A): front 1683.5 kg, rear n/a, powered 4050.0 kg, gross ERROR" in (
+        view.render()
+    )
+
+
+def test_its_filters_pass_exactly_what_it_decodes():
+    view = GatewayView(j1939_source_address=0x2A)
+    sender = can.Bus(interface="virtual", channel="gw-filters")
+    gateway = can.Bus(interface="virtual", channel="gw-filters", can_filters=view.can_filters())
+    try:
+        wanted = [
+            _mass_est(Encoder(), 900.0),
+            J1939Encoder(0x2A).vehicle_weight(FRONT_AXLE, 1000.0),
+            J1939Encoder(0x2A).combination_weight(2000.0, 2000.0),
+        ]
+        unwanted = [
+            can.Message(arbitration_id=SUSP_ACCEL_IDS[0], is_extended_id=False, data=bytes(8)),
+            J1939Encoder(0x2B).vehicle_weight(FRONT_AXLE, 1000.0),
+            # The same 11-bit value as a 29-bit ID: not MassEst_FL.
+            can.Message(arbitration_id=wanted[0].arbitration_id, is_extended_id=True),
+        ]
+        for frame in unwanted[:1] + wanted[:1] + unwanted[1:] + wanted[1:]:
+            sender.send(frame)
+        got = []
+        while (msg := gateway.recv(timeout=0.1)) is not None:
+            got.append((msg.arbitration_id, msg.is_extended_id))
+        assert got == [(m.arbitration_id, m.is_extended_id) for m in wanted]
+    finally:
+        sender.shutdown()
+        gateway.shutdown()
