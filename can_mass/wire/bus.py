@@ -238,12 +238,23 @@ def open_bus(
 def _open_hint(config: dict[str, Any], err: BaseException) -> str:
     if config["interface"] == "remote":
         return " (is `can-mass bus` running there?)"
-    if isinstance(err, OSError) and err.errno == errno.EAFNOSUPPORT:
+    if config["interface"] != "socketcan" or not isinstance(err, OSError):
+        return ""
+    channel = str(config.get("channel") or "vcan0")
+    create = (
+        f"sudo modprobe vcan; sudo ip link add dev {channel} type vcan; "
+        f"sudo ip link set up {channel} (tools/vcan-up.sh {channel} does it)"
+    )
+    if err.errno == errno.EAFNOSUPPORT:
         return (
-            " (this kernel has no SocketCAN: load the can and vcan modules, see "
-            "tools/vcan-up.sh, or use the loopback remote bus: `can-mass bus` and "
+            f" (this kernel has no SocketCAN; on Linux with the vcan module: {create}; "
+            "without kernel CAN use the loopback remote bus: `can-mass bus` and "
             "--interface remote)"
         )
+    if err.errno == errno.ENODEV:
+        if channel.startswith("vcan"):
+            return f" (no such interface; create it: {create})"
+        return " (no such interface; `ip link` lists them)"
     return ""
 
 

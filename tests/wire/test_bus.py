@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import errno
+import os
+
 import can
 import pytest
 
@@ -134,3 +137,26 @@ def test_a_sender_takes_no_frames_whatever_its_filter():
     frames = [(0x000, False), (0x7FF, False), (0x800, True), (0x1FFFFFFF, True)]
     assert _passes(NO_FRAMES, frames, "nothing") == []
     assert narrowed_filters(NO_FRAMES, [{"can_id": 0x100, "can_mask": 0x7FF}]) == NO_FRAMES
+
+
+@pytest.mark.parametrize(
+    ("code", "channel", "hint"),
+    [
+        (errno.EAFNOSUPPORT, "vcan0", "this kernel has no SocketCAN; on Linux with the vcan"),
+        (errno.ENODEV, "vcan1", "no such interface; create it: sudo modprobe vcan; "),
+        (errno.ENODEV, "can0", "no such interface; `ip link` lists them"),
+    ],
+)
+def test_socketcan_errors_say_how_to_get_the_interface(code, channel, hint, monkeypatch):
+    def refuse(**config):
+        raise OSError(code, os.strerror(code))
+
+    monkeypatch.setattr(can, "Bus", refuse)
+    with pytest.raises(BusError, match=rf"\[Errno {code}\] ") as raised:
+        open_bus("socketcan", channel)
+    assert hint in str(raised.value)
+    if channel.startswith("vcan"):
+        assert (
+            f"sudo modprobe vcan; sudo ip link add dev {channel} type vcan; "
+            f"sudo ip link set up {channel}"
+        ) in str(raised.value)
