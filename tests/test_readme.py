@@ -23,3 +23,10 @@ def test_ci_runs_the_readme_test_command():
     ci = (ROOT / ".ci" / "run").read_text()
     test_command = _quick_start_commands()[1]
     assert test_command in ci.splitlines()
+
+
+def test_the_plugin_example_is_the_test_file_that_runs():
+    text = (ROOT / "README.md").read_text()
+    section = text.split("**Testing with the pytest plugin.**", 1)[1]
+    example = re.search(r"```python\n(.*?)```", section, flags=re.DOTALL).group(1)
+    assert example == (ROOT / "tests" / "test_plugin_example.py").read_text()
