@@ -13,7 +13,6 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-from prometheus_client.parser import text_string_to_metric_families
 
 from can_mass.cli import main
 from tests.support import BusProcess, can_mass, free_port, stop
@@ -65,6 +64,7 @@ def test_a_daemon_under_systemd_and_prometheus():
 
 
 def _run_watched_daemon(notify: socket.socket, path: str) -> None:
+    parser = pytest.importorskip("prometheus_client.parser")  # the metrics extra
     port = free_port()
     env = dict(os.environ, NOTIFY_SOCKET=path, WATCHDOG_USEC="1000000")
     with BusProcess() as bus:
@@ -89,7 +89,7 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
             assert status == 200
             samples = {
                 (s.name, tuple(sorted(s.labels.items()))): s.value
-                for f in text_string_to_metric_families(text)
+                for f in parser.text_string_to_metric_families(text)
                 for s in f.samples
             }
             rx = samples[("can_mass_frames_per_second", (("direction", "received"),))]

@@ -10,7 +10,6 @@ import urllib.request
 
 import can
 import pytest
-from prometheus_client.parser import text_string_to_metric_families
 
 from can_mass.core.node import EstimatorNode
 from can_mass.errors import ConfigError
@@ -45,7 +44,9 @@ def _get(url: str) -> tuple[int, str]:
 def _samples(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
     return {
         (s.name, tuple(sorted(s.labels.items()))): s.value
-        for family in text_string_to_metric_families(text)
+        for family in pytest.importorskip(
+            "prometheus_client.parser"
+        ).text_string_to_metric_families(text)
         for s in family.samples
     }
 
@@ -67,6 +68,7 @@ def test_the_status_line_has_rates_faults_and_the_estimates_as_sent(fed_daemon, 
 
 
 def test_a_scrape_serves_what_the_daemon_did(fed_daemon):
+    pytest.importorskip("prometheus_client")  # the metrics extra (CI installs it with dev)
     exporter = MetricsExporter(fed_daemon, port=0)
     exporter.update(now=time.monotonic())
     with exporter:
@@ -93,6 +95,7 @@ def test_a_scrape_serves_what_the_daemon_did(fed_daemon):
 
 
 def test_health_is_200_while_frames_are_fresh_and_503_when_they_stop(fed_daemon):
+    pytest.importorskip("prometheus_client")  # the metrics extra (CI installs it with dev)
     exporter = MetricsExporter(fed_daemon, port=0, stale_after_s=0.3)
     with exporter:
         url = f"http://127.0.0.1:{exporter.port}/health"
@@ -108,6 +111,7 @@ def test_health_is_200_while_frames_are_fresh_and_503_when_they_stop(fed_daemon)
 
 
 def test_no_frame_yet_is_503_and_a_busy_port_is_a_config_error():
+    pytest.importorskip("prometheus_client")  # the metrics extra (CI installs it with dev)
     bus = can.Bus(interface="virtual", channel="test-metrics-empty")
     try:
         daemon = EstimatorDaemon(bus, EstimatorNode(keep_published=False))
