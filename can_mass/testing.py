@@ -59,10 +59,9 @@ class CanMassBus:
         self.channel = channel
         #: The latest estimates, per-corner traces, diagnostics and J1939 weights read.
         self.view: GatewayView = GatewayView()
-        # Only what the view decodes: not the simulator's 800 frames/s.
-        self.bus: can.BusABC = can.Bus(
-            interface="virtual", channel=channel, can_filters=self.view.can_filters()
-        )
+        # No can_filters: python-can's software filters stop recv(timeout=0) at the first
+        # frame they drop (wire/bus.py, open_bus); the view drops the sensors' frames.
+        self.bus: can.BusABC = can.Bus(interface="virtual", channel=channel)
 
     def read(self, timeout_s: float = 0.0) -> int:
         """Take in every frame queued, waiting up to ``timeout_s`` [s] for the first;

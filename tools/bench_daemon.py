@@ -7,10 +7,13 @@ figures of one run with each other, as ratios):
    (each the best of ``--repeats`` runs, alternated), and their ratio (issue 10: at most 3);
 2. the estimator daemon's CPU on python-can's ``virtual`` bus, in this process: its
    thread's user + system time (from /proc) over the wall time, at four corners x 200 Hz
-   real time from a simulator thread; then with 2000 frames/s of other traffic on the bus
-   (a busy vehicle bus), with the daemon's filters (``EstimatorNode.can_filters``) and
-   without them. On ``virtual`` the filters are python-can's software filters in ``recv``;
-   on SocketCAN the kernel drops the other frames and the daemon never sees them.
+   real time from a simulator thread, and the share of the sensor frames sent that it
+   handled; then with 2000 frames/s of other IDs on the bus (a busy vehicle bus), as
+   ``can-mass estimate`` opens it (no ``can_filters`` off SocketCAN: the frame checker
+   drops them), and with the daemon's filters as python-can's software filters, which
+   show why they are not given there: ``recv(timeout=0)`` returns None at the first
+   frame they drop, so each wake-up stops early and the daemon falls behind. On
+   SocketCAN the kernel drops the other frames and the daemon never sees them.
 
 The daemon on the remote bus (separate processes) is ``python tools/bench_services.py``.
 """
@@ -38,9 +41,11 @@ from can_mass.core.node import EstimatorNode  # noqa: E402
 from can_mass.services.daemon import EstimatorDaemon  # noqa: E402
 from can_mass.services.simulator import send_paced  # noqa: E402
 from can_mass.sim import Scenario  # noqa: E402
+from can_mass.wire.dbc import SUSP_ACCEL_IDS  # noqa: E402
 
 TICKS = os.sysconf("SC_CLK_TCK")
 OTHER_TRAFFIC_HZ = 2000
+SENSOR_HZ = 4 * 200
 
 
 def _wall_s(argv: list[str]) -> float:
@@ -96,9 +101,9 @@ def virtual_cpu(seconds: float, other_traffic: bool, filters: bool) -> None:
         noise.start()
     try:
         time.sleep(5.0)  # past start-up and the first estimates
-        c0, t0 = _thread_cpu_s(worker), time.monotonic()
+        c0, t0, n0 = _thread_cpu_s(worker), time.monotonic(), _sensor_frames(node)
         time.sleep(seconds)
-        c1, t1 = _thread_cpu_s(worker), time.monotonic()
+        c1, t1, n1 = _thread_cpu_s(worker), time.monotonic(), _sensor_frames(node)
     finally:
         stop_traffic.set()
         sender.join()
@@ -108,23 +113,31 @@ def virtual_cpu(seconds: float, other_traffic: bool, filters: bool) -> None:
         worker.join()
         for bus in (daemon_bus, sensors, traffic):
             bus.shutdown()
-    what = (f"+ {OTHER_TRAFFIC_HZ} frames/s of other IDs, "
-            f"{'with' if filters else 'without'} the daemon's filters" if other_traffic
-            else "sensors only, with the daemon's filters")
+    what = "sensors only" if not other_traffic else (
+        f"+ {OTHER_TRAFFIC_HZ} frames/s of other IDs, "
+        + ("python-can software filters" if filters else "as can-mass estimate opens it"))
+    handled = (n1 - n0) / (SENSOR_HZ * (t1 - t0))
     print(f"daemon on the virtual bus, 4 corners x 200 Hz real time ({seconds:g} s), {what}: "
-          f"CPU {100 * (c1 - c0) / (t1 - t0):.1f} % of one core")
+          f"CPU {100 * (c1 - c0) / (t1 - t0):.1f} % of one core, "
+          f"{100 * handled:.0f} % of the sensor frames handled")
+
+
+def _sensor_frames(node: EstimatorNode) -> int:
+    return sum(node.checker.stats(fid).received for fid in SUSP_ACCEL_IDS)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5, help="start-up runs of each")
+    parser.add_argument("--no-startup", action="store_true", help="only the daemon's CPU")
     parser.add_argument("--seconds", type=float, default=20.0, help="length of a CPU run [s]")
     args = parser.parse_args()
-    startup_ratio(args.repeats)
-    virtual_cpu(args.seconds, other_traffic=False, filters=True)
-    virtual_cpu(args.seconds, other_traffic=True, filters=True)
+    if not args.no_startup:
+        startup_ratio(args.repeats)
+    virtual_cpu(args.seconds, other_traffic=False, filters=False)
     virtual_cpu(args.seconds, other_traffic=True, filters=False)
+    virtual_cpu(args.seconds, other_traffic=True, filters=True)
     return 0
 
 

@@ -24,7 +24,7 @@ from can_mass.core.j1939 import J1939Config, J1939Publisher
 from can_mass.core.pipeline import PipelineConfig
 from can_mass.errors import ConfigError
 from can_mass.estimation import DEFAULT_METHOD, METHODS, PceConfig, PceMlConfig
-from can_mass.wire.bus import DEFAULT_REMOTE_URL, CanFilter, narrowed_filters, open_bus
+from can_mass.wire.bus import DEFAULT_REMOTE_URL, CanFilter, open_bus
 from can_mass.wire.dbc import signal_range
 from can_mass.wire.j1939 import DEFAULT_SOURCE_ADDRESS
 
@@ -124,15 +124,13 @@ def open_bus_from_args(
     (it calls :class:`can.Bus`, which reads only the default config files) and turns
     every error into an ``ArgumentError`` that dumps the whole namespace;
     :func:`~can_mass.wire.bus.open_bus` says in one line what is wrong, with a hint.
-    ``consumes``: the frames the process takes, as python-can filters; they go to the
-    bus (the kernel's, on SocketCAN), narrowed by a ``--filter``
-    (:func:`~can_mass.wire.bus.narrowed_filters`). ``kwargs`` are the program's own
-    options for the bus (they win).
+    ``consumes``: the frames the process takes, as python-can filters, narrowed by a
+    ``--filter`` (:func:`~can_mass.wire.bus.narrowed_filters`); they go to the kernel
+    on SocketCAN (:func:`~can_mass.wire.bus.open_bus` says why not elsewhere).
+    ``kwargs`` are the program's own options for the bus (they win).
     """
     config = bus_config_from_args(args)
-    if consumes is not None:
-        config["can_filters"] = narrowed_filters(consumes, config.get("can_filters"))
-    return open_bus(config_file=args.bus_config, **{**config, **kwargs})
+    return open_bus(config_file=args.bus_config, consumes=consumes, **{**config, **kwargs})
 
 
 # ---------------------------------------------------------------------- estimator

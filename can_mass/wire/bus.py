@@ -189,12 +189,18 @@ def resolve_bus_config(
     return config
 
 
+#: Interfaces whose ``can_filters`` the kernel applies, so that a process never sees
+#: the frames it does not take.
+KERNEL_FILTERED = frozenset({"socketcan"})
+
+
 def open_bus(
     interface: str | None = None,
     channel: object = None,
     *,
     config_file: str | None = None,
     context: str | None = None,
+    consumes: list[CanFilter] | None = None,
     **kwargs: Any,
 ) -> can.BusABC:
     """Open a CAN bus with python-can's configuration layering.
@@ -207,6 +213,14 @@ def open_bus(
         A python-can config file to read instead of the default locations.
     context
         Section of the config file (python-can's ``config_context``).
+    consumes
+        The frames the process takes (python-can filters), narrowed by the configured
+        ``can_filters`` (a ``--filter``; :func:`narrowed_filters`). Given to the bus on
+        :data:`KERNEL_FILTERED` interfaces only: elsewhere python-can filters in Python,
+        in ``recv``, and its ``recv(timeout=0)`` then returns None at the first frame it
+        drops, with frames still queued behind it, so a receive loop that drains the
+        queue would stop at every foreign frame and fall behind on a busy bus (``python
+        tools/bench_daemon.py``); there the frame checker drops foreign IDs instead.
     **kwargs
         Interface options (``bitrate``, ``receive_own_messages``, ...); None values
         are dropped so CLI defaults do not override the configuration.
@@ -226,6 +240,10 @@ def open_bus(
     config = resolve_bus_config(
         interface, channel, config_file=config_file, context=context, **kwargs
     )
+    if consumes is not None:
+        wanted = narrowed_filters(consumes, config.get("can_filters"))
+        if config["interface"] in KERNEL_FILTERED:
+            config["can_filters"] = wanted
     where = describe_bus(config.get("interface"), config.get("channel"))
     try:
         return can.Bus(ignore_config=True, **config)

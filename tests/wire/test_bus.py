@@ -160,3 +160,21 @@ def test_socketcan_errors_say_how_to_get_the_interface(code, channel, hint, monk
             f"sudo modprobe vcan; sudo ip link add dev {channel} type vcan; "
             f"sudo ip link set up {channel}"
         ) in str(raised.value)
+
+
+def test_what_a_process_takes_goes_to_the_kernel_only(monkeypatch):
+    own = exact_filters([0x110, 0x111])
+    bus = open_bus("virtual", "consumes", consumes=own)
+    try:  # python-can would filter in Python, stopping recv(timeout=0) at a foreign frame
+        assert bus.filters is None
+    finally:
+        close_bus(bus)
+    user = [{"can_id": 0x110, "can_mask": 0x7FF}]
+    with pytest.raises(ConfigError, match="passes none"):  # checked on every interface
+        open_bus(
+            "virtual", "consumes", consumes=own, can_filters=[{"can_id": 1, "can_mask": 0x7FF}]
+        )
+    opened = {}
+    monkeypatch.setattr(can, "Bus", lambda **config: opened.update(config))
+    open_bus("socketcan", "can0", consumes=own, can_filters=user)
+    assert opened["can_filters"] == [{"can_id": 0x110, "can_mask": 0x7FF, "extended": False}]
