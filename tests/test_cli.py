@@ -17,3 +17,15 @@ def test_unknown_subcommand_is_one_error_line(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1
+
+
+def test_version_is_the_packages(capsys):
+    from importlib.metadata import version  # noqa: PLC0415
+
+    from can_mass import __version__  # noqa: PLC0415
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out == f"can-mass {__version__}\n"
+    assert __version__ == version("can-mass")  # the installed metadata says the same
