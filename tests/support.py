@@ -6,6 +6,12 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Self
 
@@ -91,3 +97,39 @@ def free_port() -> int:
         sock.bind(("127.0.0.1", 0))
         port: int = sock.getsockname()[1]
         return port
+
+
+def http_get(url: str) -> tuple[int, str]:
+    """Status and body of a GET, an HTTP error's too."""
+    try:
+        with urllib.request.urlopen(url, timeout=5) as resp:
+            return resp.status, resp.read().decode()
+    except urllib.error.HTTPError as err:
+        return err.code, err.read().decode()
+
+
+@contextmanager
+def notify_socket() -> Iterator[tuple[str, socket.socket]]:
+    """The datagram socket systemd listens on (``NOTIFY_SOCKET``): (its path, the socket),
+    in a temporary directory of its own with a short path (AF_UNIX allows 108 bytes)."""
+    with tempfile.TemporaryDirectory(prefix="cm-") as tmp:
+        path = os.path.join(tmp, "notify")
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        sock.bind(path)
+        try:
+            yield path, sock
+        finally:
+            sock.close()
+
+
+def datagrams(sock: socket.socket, until: str, timeout: float) -> list[str]:
+    """The notify messages that arrive until one contains ``until`` or ``timeout`` [s]."""
+    got: list[str] = []
+    deadline = time.monotonic() + timeout
+    while not any(until in g for g in got) and time.monotonic() < deadline:
+        sock.settimeout(max(0.01, deadline - time.monotonic()))
+        try:
+            got.append(sock.recv(4096).decode())
+        except TimeoutError:
+            break
+    return got

@@ -11,4 +11,3 @@ def test_the_daemon_learns_each_corners_mass(can_mass_daemon, can_mass_simulator
     can_mass_bus.wait_for(lambda view: all(t.status[-1:] == ["CONVERGED"] for t in view.traces))
     for estimate, truth in zip(can_mass_bus.view.corners, MASSES, strict=True):
         assert abs(estimate["SprungMass"] / truth - 1) < 0.10
-

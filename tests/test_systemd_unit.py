@@ -7,7 +7,6 @@ import os
 import re
 import shlex
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -16,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.support import BusProcess, free_port, stop
+from tests.support import BusProcess, datagrams, free_port, notify_socket, stop
 
 UNIT = Path(__file__).parents[1] / "tools" / "systemd" / "can-mass-estimate.service"
 
@@ -67,18 +66,6 @@ def test_the_unit_is_a_notify_service_with_a_watchdog_restarted_on_failure():
     assert _unit()["Install"]["WantedBy"] == ["multi-user.target"]
 
 
-def _datagrams(sock: socket.socket, until: str, timeout: float) -> list[str]:
-    got: list[str] = []
-    deadline = time.monotonic() + timeout
-    while not any(until in g for g in got) and time.monotonic() < deadline:
-        sock.settimeout(max(0.01, deadline - time.monotonic()))
-        try:
-            got.append(sock.recv(4096).decode())
-        except TimeoutError:
-            break
-    return got
-
-
 def _start(
     overrides: dict[str, str], notify_path: str, state_dir: str
 ) -> tuple[subprocess.Popen[str], float, float]:
@@ -106,35 +93,28 @@ def _start(
 
 @pytest.mark.slow
 def test_ready_watchdog_and_a_clean_stop_as_systemd_sees_them():
-    with tempfile.TemporaryDirectory(prefix="cm-") as tmp:  # a short AF_UNIX path
-        notify_path = os.path.join(tmp, "notify")
-        notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        notify.bind(notify_path)
+    with notify_socket() as (notify_path, notify), BusProcess() as bus:
+        state_dir = os.path.dirname(notify_path)
+        overrides = {"CAN_INTERFACE": "remote", "CAN_CHANNEL": bus.url}
+        proc, watchdog_s, stop_s = _start(overrides, notify_path, state_dir)
         try:
-            with BusProcess() as bus:
-                overrides = {"CAN_INTERFACE": "remote", "CAN_CHANNEL": bus.url}
-                proc, watchdog_s, stop_s = _start(overrides, notify_path, tmp)
-                try:
-                    ready = _datagrams(notify, "READY=1", 60.0)  # TimeoutStartSec
-                    assert ready and ready[-1].startswith("READY=1"), (ready, proc.poll())
-                    # systemd restarts a unit silent for WatchdogSec: a ping within it.
-                    t0 = time.monotonic()
-                    pings = [
-                        g for g in _datagrams(notify, "WATCHDOG=1", watchdog_s) if g == "WATCHDOG=1"
-                    ]
-                    assert len(pings) >= 1 and time.monotonic() - t0 <= watchdog_s + 0.5
-                    proc.send_signal(signal.SIGTERM)  # systemctl stop
-                    t0 = time.monotonic()
-                    code, _, err = stop(proc, timeout=stop_s)
-                    stopped_s = time.monotonic() - t0
-                finally:
-                    if proc.poll() is None:
-                        stop(proc)
+            ready = datagrams(notify, "READY=1", 60.0)  # TimeoutStartSec
+            assert ready and ready[-1].startswith("READY=1"), (ready, proc.poll())
+            # systemd restarts a unit silent for WatchdogSec: a ping within it.
+            t0 = time.monotonic()
+            pings = [g for g in datagrams(notify, "WATCHDOG=1", watchdog_s) if g == "WATCHDOG=1"]
+            assert len(pings) >= 1 and time.monotonic() - t0 <= watchdog_s + 0.5
+            proc.send_signal(signal.SIGTERM)  # systemctl stop
+            t0 = time.monotonic()
+            code, _, err = stop(proc, timeout=stop_s)
+            stopped_s = time.monotonic() - t0
         finally:
-            notify.close()
-        state = Path(tmp) / "estimator-state.json"
-        assert code == 0 and stopped_s < stop_s, err  # exit 0: Restart=on-failure leaves it
-        assert state.is_file()  # in the StateDirectory, for the next start
+            if proc.poll() is None:
+                stop(proc)
+        assert "STOPPING=1" in datagrams(notify, "STOPPING=1", 1.0)
+        # In the StateDirectory, for the next start.
+        assert (Path(state_dir) / "estimator-state.json").is_file()
+    assert code == 0 and stopped_s < stop_s, err  # exit 0: Restart=on-failure leaves it
 
 
 def test_a_bus_that_is_not_there_fails_so_systemd_restarts_it():

@@ -6,61 +6,30 @@ from __future__ import annotations
 import json
 import os
 import socket
-import tempfile
 import time
-import urllib.error
-import urllib.request
 from pathlib import Path
 
 import pytest
 
 from can_mass.cli import main
-from tests.support import BusProcess, can_mass, free_port, stop
-
-
-def _get(url: str) -> tuple[int, str]:
-    try:
-        with urllib.request.urlopen(url, timeout=5) as resp:
-            return resp.status, resp.read().decode()
-    except urllib.error.HTTPError as err:
-        return err.code, err.read().decode()
+from tests.support import BusProcess, can_mass, datagrams, free_port, http_get, notify_socket, stop
 
 
 def _wait_get(url: str, timeout: float = 30.0) -> tuple[int, str]:
     deadline = time.monotonic() + timeout
     while True:
         try:
-            return _get(url)
+            return http_get(url)
         except OSError:  # not listening yet
             if time.monotonic() > deadline:
                 raise
             time.sleep(0.1)
 
 
-def _datagrams(sock: socket.socket, until: str, timeout: float) -> list[str]:
-    got: list[str] = []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        sock.settimeout(max(0.01, deadline - time.monotonic()))
-        try:
-            got.append(sock.recv(4096).decode())
-        except TimeoutError:
-            break
-        if until in got[-1]:
-            break
-    return got
-
-
 @pytest.mark.slow
 def test_a_daemon_under_systemd_and_prometheus():
-    with tempfile.TemporaryDirectory(prefix="cm-") as tmp:  # a short AF_UNIX path
-        path = os.path.join(tmp, "notify")
-        notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        notify.bind(path)
-        try:
-            _run_watched_daemon(notify, path)
-        finally:
-            notify.close()
+    with notify_socket() as (path, notify):
+        _run_watched_daemon(notify, path)
 
 
 def _run_watched_daemon(notify: socket.socket, path: str) -> None:
@@ -72,20 +41,20 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
         est = can_mass("estimate", *remote, "--no-state", "--metrics-port", str(port), env=env)
         sim = None
         try:
-            ready = _datagrams(notify, "READY=1", 30.0)
+            ready = datagrams(notify, "READY=1", 30.0)
             assert ready[-1].startswith("READY=1\nSTATUS=no state file"), ready
-            pings = _datagrams(notify, "never", 1.6)
+            pings = datagrams(notify, "never", 1.6)
             assert pings.count("WATCHDOG=1") >= 2  # every 0.5 s: half of WATCHDOG_USEC
             base = f"http://127.0.0.1:{port}"
             status, body = _wait_get(base + "/health")
             assert status == 503 and json.loads(body)["status"] == "no frame received yet"
             sim = can_mass("simulate", *remote, "--duration", "10", "--speedup", "2")
             deadline = time.monotonic() + 30
-            while _get(base + "/health")[0] != 200:
+            while http_get(base + "/health")[0] != 200:
                 assert time.monotonic() < deadline, "health never turned 200"
-                _datagrams(notify, "never", 0.2)  # as systemd would, read the pings
+                datagrams(notify, "never", 0.2)  # as systemd would, read the pings
             time.sleep(2.0)  # past a few metric updates, during the run
-            status, text = _get(base + "/metrics")
+            status, text = http_get(base + "/metrics")
             assert status == 200
             samples = {
                 (s.name, tuple(sorted(s.labels.items()))): s.value
@@ -102,15 +71,15 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
             assert samples[("can_mass_latency_seconds_count", ())] > 10
             sim.wait(30)
             time.sleep(1.5)  # the frames stop
-            status, body = _get(base + "/health")
+            status, body = http_get(base + "/health")
             assert status == 503 and json.loads(body)["status"] == "frames stale"
-            _datagrams(notify, "never", 0.1)
+            datagrams(notify, "never", 0.1)
         finally:
             code, _, err = stop(est)
             if sim is not None:
                 stop(sim)
     assert code == 0, err
-    assert "STOPPING=1" in _datagrams(notify, "STOPPING=1", 5.0)
+    assert "STOPPING=1" in datagrams(notify, "STOPPING=1", 5.0)
 
 
 def test_log_file_and_level_are_configured_once_and_undone(tmp_path):

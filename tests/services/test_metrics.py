@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import logging
 import time
-import urllib.error
-import urllib.request
 
 import can
 import pytest
@@ -17,6 +15,7 @@ from can_mass.services.daemon import EstimatorDaemon, status_line
 from can_mass.services.metrics import MetricsExporter
 from can_mass.wire.codec import decode_reference
 from can_mass.wire.dbc import CORNERS, DIAG_COUNTERS, MASS_EST_IDS, EstStatus
+from tests.support import http_get
 
 
 @pytest.fixture
@@ -31,14 +30,6 @@ def fed_daemon(frames):
         yield daemon
     finally:
         bus.shutdown()
-
-
-def _get(url: str) -> tuple[int, str]:
-    try:
-        with urllib.request.urlopen(url, timeout=5) as resp:
-            return resp.status, resp.read().decode()
-    except urllib.error.HTTPError as err:
-        return err.code, err.read().decode()
 
 
 def _samples(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
@@ -72,7 +63,7 @@ def test_a_scrape_serves_what_the_daemon_did(fed_daemon):
     exporter = MetricsExporter(fed_daemon, port=0)
     exporter.update(now=time.monotonic())
     with exporter:
-        status, text = _get(f"http://127.0.0.1:{exporter.port}/metrics")
+        status, text = http_get(f"http://127.0.0.1:{exporter.port}/metrics")
     assert status == 200
     got = _samples(text)
     st = fed_daemon.status()
@@ -102,10 +93,10 @@ def test_health_is_200_while_frames_are_fresh_and_503_when_they_stop(fed_daemon)
         fed_daemon.on_message_received(
             can.Message(arbitration_id=0x0F0, data=bytes(8), is_extended_id=False)
         )
-        status, body = _get(url)
+        status, body = http_get(url)
         assert status == 200 and json.loads(body)["status"] == "ok"
         time.sleep(0.4)
-        status, body = _get(url)
+        status, body = http_get(url)
         assert status == 503 and json.loads(body)["status"] == "frames stale"
     exporter.stop()  # twice is fine
 
@@ -116,7 +107,7 @@ def test_no_frame_yet_is_503_and_a_busy_port_is_a_config_error():
     try:
         daemon = EstimatorDaemon(bus, EstimatorNode(keep_published=False))
         with MetricsExporter(daemon, port=0) as first:
-            status, body = _get(f"http://127.0.0.1:{first.port}/health")
+            status, body = http_get(f"http://127.0.0.1:{first.port}/health")
             assert status == 503 and json.loads(body)["last_frame_age_s"] is None
             with pytest.raises(
                 ConfigError, match=rf"cannot serve metrics on 127.0.0.1:{first.port}"
