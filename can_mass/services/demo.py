@@ -156,7 +156,8 @@ class DemoRig:
     def start_simulator(self) -> None:
         """The gateway's bus, then the simulator (so the view misses no frame)."""
         s = self.settings
-        self.bus = open_bus(self.interface, self.channel)
+        # What a gateway view decodes (kernel filters on vcan0).
+        self.bus = open_bus(self.interface, self.channel, consumes=GatewayView().can_filters())
         argv = [
             "simulate",
             *self._bus_args,
