@@ -131,19 +131,19 @@ def _do_estimate(args: argparse.Namespace) -> int:
     node = EstimatorNode(config, keep_published=False, j1939=j1939_from_args(args))
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args, consumes=node.can_filters())
-    daemon = EstimatorDaemon(bus, node, store, args.save_every, args.poll_ms / 1000.0)
-    with SystemdNotifier() as systemd, contextlib.ExitStack() as serving:
-        try:
-            resumed = daemon.resume()
-            say("estimate", resumed)
-            _monitor(daemon, args, systemd, serving)
-            systemd.ready(resumed)
-            with graceful_stop() as stop:
-                report = daemon.run(stop, args.duration)
-        finally:
-            systemd.stopping()
-            serving.close()
-            close_bus(bus)
+    # The stop flag from here on: a SIGTERM while the state loads or the servers start
+    # ends the run cleanly too, instead of a KeyboardInterrupt at any point of that.
+    with contextlib.ExitStack() as cleanup:
+        cleanup.callback(close_bus, bus)
+        stop = cleanup.enter_context(graceful_stop())
+        daemon = EstimatorDaemon(bus, node, store, args.save_every, args.poll_ms / 1000.0)
+        systemd = cleanup.enter_context(SystemdNotifier())
+        cleanup.callback(systemd.stopping)
+        resumed = daemon.resume()
+        say("estimate", resumed)
+        _monitor(daemon, args, systemd, cleanup)
+        systemd.ready(resumed)
+        report = daemon.run(stop, args.duration)
     if report.send_errors:
         say("estimate", f"{report.send_errors} frames could not be sent")
     counts = ", ".join(f"{k} {v}" for k, v in node.diag_counters().items())
