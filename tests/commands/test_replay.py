@@ -67,18 +67,21 @@ def test_replay_with_j1939_sends_vw_and_cvw_that_cantools_decodes_as_the_corner_
         assert not msg.is_rx
         spec = db.get_message_by_frame_id(msg.arbitration_id)
         name, values = spec.name, spec.decode(msg.data, decode_choices=False)
-        if len(corners) < 4:  # a corner not learned yet: "not available"
-            key = "AxleWeight" if name == "VW" else "PoweredVehicleWeight"
+        if name == "VW":
+            assert values["AxleLocation"] in (0x0F, 0x1F)
+            summed = (0, 1) if values["AxleLocation"] == 0x0F else (2, 3)
+            key = "AxleWeight"
+        else:
+            summed, key = (0, 1, 2, 3), "PoweredVehicleWeight"
+        if not all(c in corners for c in summed):  # a corner not learned yet: not available
             assert values[key] == 0xFFFF * spec.get_signal_by_name(key).scale
             continue
         # MassEst carries 0.1 kg steps, VW 0.5 kg, CVW 10 kg: the sums agree to half of
         # the receiver's resolution plus the MassEst rounding of each corner summed.
+        total = sum(corners[c] for c in summed)
         if name == "VW":
-            pair = (0, 1) if values["AxleLocation"] == 0x0F else (2, 3)
-            assert values["AxleLocation"] in (0x0F, 0x1F)
-            assert values["AxleWeight"] == pytest.approx(sum(corners[c] for c in pair), abs=0.35)
+            assert values["AxleWeight"] == pytest.approx(total, abs=0.35)
         else:
-            total = sum(corners.values())
             assert values["PoweredVehicleWeight"] == pytest.approx(total, abs=5.2)
             assert values["GrossCombinationVehicleWeight"] == pytest.approx(total + 5000, abs=5.2)
         checked[name] += 1
