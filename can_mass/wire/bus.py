@@ -26,12 +26,13 @@ from __future__ import annotations
 import errno
 import http.client
 import logging
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import can
 
-from can_mass.errors import BusError
+from can_mass.errors import BusError, ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +71,67 @@ _OPEN_FAULTS: tuple[type[BaseException], ...] = (
 # Shutting down a remote bus whose server died can also raise ValueError
 # (select() on a socket can_remote has already closed).
 _CLOSE_FAULTS: tuple[type[BaseException], ...] = (*BUS_FAULTS, ValueError)
+
+
+#: python-can's filter: ``{"can_id": ..., "can_mask": ..., "extended": ...}``.
+CanFilter = dict[str, Any]
+#: The flag python-can's ``--filter ID~MASK`` sets in ``can_id`` (SocketCAN's CAN_INV_FILTER).
+CAN_INV_FILTER = 0x2000_0000
+#: A filter no frame passes, for a process that only sends (``simulate``, ``command``):
+#: no 11-bit ID has bit 11 set. python-can takes an empty list as "every frame", and on
+#: SocketCAN a socket that is never read would still fill with every frame on the bus.
+NO_FRAMES: list[CanFilter] = [{"can_id": 0x800, "can_mask": 0x800, "extended": False}]
+
+
+def exact_filters(ids: Iterable[int], extended: bool = False) -> list[CanFilter]:
+    """python-can filters that pass exactly ``ids`` (11-bit unless ``extended``)."""
+    mask = 0x1FFF_FFFF if extended else 0x7FF
+    return [{"can_id": fid, "can_mask": mask, "extended": extended} for fid in ids]
+
+
+def narrowed_filters(own: list[CanFilter], user: list[CanFilter] | None) -> list[CanFilter]:
+    """The filters that pass a frame only when one of ``own`` and one of ``user`` pass it.
+
+    ``own`` are the IDs a process consumes; ``user`` is a person's ``--filter``, which
+    narrows them (none: ``own`` as they are). Each pair intersects to one mask filter
+    or to nothing; ConfigError when nothing is left, or for an inverted (``~``) filter,
+    whose intersection no mask filter expresses.
+    """
+    if not user or own == NO_FRAMES:
+        return list(own)
+    out: list[CanFilter] = []
+    for u in user:
+        if u["can_id"] & CAN_INV_FILTER:
+            raise ConfigError(
+                "--filter with ~ (an inverted filter) cannot narrow the IDs can-mass takes; "
+                "give <can_id>:<can_mask> filters"
+            )
+        for o in own:
+            both = _intersection(o, u)
+            if both is not None and both not in out:
+                out.append(both)
+    if not out:
+        given = " ".join(f"{f['can_id']:X}:{f['can_mask']:X}" for f in user)
+        wanted = ", ".join(f"0x{f['can_id']:X}" for f in own)
+        raise ConfigError(f"--filter {given} passes none of the frames taken here ({wanted})")
+    return out
+
+
+def _intersection(a: CanFilter, b: CanFilter) -> CanFilter | None:
+    ext_a, ext_b = a.get("extended"), b.get("extended")
+    if ext_a is not None and ext_b is not None and ext_a != ext_b:
+        return None
+    common = a["can_mask"] & b["can_mask"]
+    if (a["can_id"] ^ b["can_id"]) & common:
+        return None
+    both: CanFilter = {
+        "can_id": (a["can_id"] & a["can_mask"]) | (b["can_id"] & b["can_mask"]),
+        "can_mask": a["can_mask"] | b["can_mask"],
+    }
+    extended = ext_a if ext_a is not None else ext_b
+    if extended is not None:
+        both["extended"] = extended
+    return both
 
 
 def one_line(err: BaseException) -> str:
@@ -127,12 +189,18 @@ def resolve_bus_config(
     return config
 
 
+#: Interfaces whose ``can_filters`` the kernel applies, so that a process never sees
+#: the frames it does not take.
+KERNEL_FILTERED = frozenset({"socketcan"})
+
+
 def open_bus(
     interface: str | None = None,
     channel: object = None,
     *,
     config_file: str | None = None,
     context: str | None = None,
+    consumes: list[CanFilter] | None = None,
     **kwargs: Any,
 ) -> can.BusABC:
     """Open a CAN bus with python-can's configuration layering.
@@ -145,6 +213,14 @@ def open_bus(
         A python-can config file to read instead of the default locations.
     context
         Section of the config file (python-can's ``config_context``).
+    consumes
+        The frames the process takes (python-can filters), narrowed by the configured
+        ``can_filters`` (a ``--filter``; :func:`narrowed_filters`). Given to the bus on
+        :data:`KERNEL_FILTERED` interfaces only: elsewhere python-can filters in Python,
+        in ``recv``, and its ``recv(timeout=0)`` then returns None at the first frame it
+        drops, with frames still queued behind it, so a receive loop that drains the
+        queue would stop at every foreign frame and fall behind on a busy bus (``python
+        tools/bench_daemon.py``); there the frame checker drops foreign IDs instead.
     **kwargs
         Interface options (``bitrate``, ``receive_own_messages``, ...); None values
         are dropped so CLI defaults do not override the configuration.
@@ -164,6 +240,10 @@ def open_bus(
     config = resolve_bus_config(
         interface, channel, config_file=config_file, context=context, **kwargs
     )
+    if consumes is not None:
+        wanted = narrowed_filters(consumes, config.get("can_filters"))
+        if config["interface"] in KERNEL_FILTERED:
+            config["can_filters"] = wanted
     where = describe_bus(config.get("interface"), config.get("channel"))
     try:
         return can.Bus(ignore_config=True, **config)
@@ -176,12 +256,23 @@ def open_bus(
 def _open_hint(config: dict[str, Any], err: BaseException) -> str:
     if config["interface"] == "remote":
         return " (is `can-mass bus` running there?)"
-    if isinstance(err, OSError) and err.errno == errno.EAFNOSUPPORT:
+    if config["interface"] != "socketcan" or not isinstance(err, OSError):
+        return ""
+    channel = str(config.get("channel") or "vcan0")
+    create = (
+        f"sudo modprobe vcan; sudo ip link add dev {channel} type vcan; "
+        f"sudo ip link set up {channel} (tools/vcan-up.sh {channel} does it)"
+    )
+    if err.errno == errno.EAFNOSUPPORT:
         return (
-            " (this kernel has no SocketCAN: load the can and vcan modules, see "
-            "tools/vcan-up.sh, or use the loopback remote bus: `can-mass bus` and "
+            f" (this kernel has no SocketCAN; on Linux with the vcan module: {create}; "
+            "without kernel CAN use the loopback remote bus: `can-mass bus` and "
             "--interface remote)"
         )
+    if err.errno == errno.ENODEV:
+        if channel.startswith("vcan"):
+            return f" (no such interface; create it: {create})"
+        return " (no such interface; `ip link` lists them)"
     return ""
 
 
