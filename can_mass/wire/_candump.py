@@ -56,9 +56,7 @@ class _Parsed:
         self.data = np.zeros((n, 8), dtype=np.uint8)
 
 
-def read_candump_chunks(
-    file: Path, report: ReadReport, chunk_frames: int
-) -> Iterator[FrameArrays]:
+def read_candump_chunks(file: Path, report: ReadReport, chunk_frames: int) -> Iterator[FrameArrays]:
     """The frames of a candump ``.log`` (or ``.log.gz``) as :class:`FrameArrays`.
 
     Damaged lines, truncation and time going backwards go into ``report`` as
@@ -66,8 +64,11 @@ def read_candump_chunks(
     """
     report.where = "line"
     try:
-        stream: IO[bytes] = (
-            gzip.open(file, "rb") if file.suffix.lower() == ".gz" else open(file, "rb")
+        # Closed by the with below.
+        stream: IO[bytes] = (  # type: ignore[assignment]
+            gzip.open(file, "rb")  # noqa: SIM115
+            if file.suffix.lower() == ".gz"
+            else open(file, "rb")  # noqa: SIM115
         )
     except OSError as err:
         raise LogFileError(f"log file {file} cannot be read: {err}") from err
@@ -85,12 +86,10 @@ def read_candump_chunks(
                 report.went_backwards(int(back.size), int(arrays.line[back[0]]))
             last_t = float(t[-1])
             for start in range(0, n, chunk_frames):
-                yield FrameArrays(*(a[start : start + chunk_frames] for a in arrays))
+                yield arrays.part(start, start + chunk_frames)
 
 
-def _blocks(
-    stream: IO[bytes], file: Path, report: ReadReport
-) -> Iterator[tuple[int, list[bytes]]]:
+def _blocks(stream: IO[bytes], file: Path, report: ReadReport) -> Iterator[tuple[int, list[bytes]]]:
     """``(number of the first line, lines without their ends)`` block by block."""
     carry = b""
     line_no = 0
@@ -210,7 +209,8 @@ def _decode_layout(
         payload = (pairs[:, :, 0] * 16 + pairs[:, :, 1]).astype(np.uint8)
         payload[error[good]] = 0
         out.data[target, :n_bytes] = payload
-    return good
+    done: NDArray[np.bool_] = good
+    return done
 
 
 class _OneLine:

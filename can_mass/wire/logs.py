@@ -31,7 +31,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from struct import error as StructError
-from typing import IO, Any, NamedTuple
+from typing import IO, Any, NamedTuple, Self
 
 import can
 import numpy as np
@@ -206,9 +206,7 @@ def _reader(fmt: str, source: Any) -> MessageReader:
     try:
         return MESSAGE_READERS[fmt](source)
     except NotImplementedError as err:  # MF4Reader without asammdf
-        raise LogFileError(
-            "reading .mf4 needs asammdf: pip install 'can-mass[mf4]'"
-        ) from err
+        raise LogFileError("reading .mf4 needs asammdf: pip install 'can-mass[mf4]'") from err
 
 
 def _open_text(file: Path) -> IO[str]:
@@ -251,7 +249,9 @@ class _Lines:
         pass
 
 
-def _scan_text(file: Path, report: ReadReport) -> Iterator[tuple[int, can.Message]]:
+def _scan_text(  # noqa: C901  (one loop that restarts the reader where the last one failed)
+    file: Path, report: ReadReport
+) -> Iterator[tuple[int, can.Message]]:
     """The frames of a text log with their line numbers, reading past damaged lines.
 
     python-can's text readers stop at the first line they cannot parse. This one then
@@ -305,7 +305,7 @@ class _ReaderWarnings(logging.Handler):
         self.lines: _Lines | None = None
         self._logger = logging.getLogger("can.io.trc")
 
-    def __enter__(self) -> _ReaderWarnings:
+    def __enter__(self) -> Self:
         self._logger.addHandler(self)
         return self
 
@@ -375,6 +375,10 @@ class FrameArrays(NamedTuple):
     def __len__(self) -> int:  # type: ignore[override]
         return int(self.timestamp.shape[0])
 
+    def part(self, start: int, stop: int) -> FrameArrays:
+        """Frames ``start .. stop - 1`` (views)."""
+        return FrameArrays(*(a[start:stop] for a in self))
+
 
 #: Frames per chunk of :func:`read_chunks` (about 6 MB of arrays).
 CHUNK_FRAMES = 1 << 16
@@ -423,8 +427,10 @@ def frames_to_chunks(
             timestamp=np.array([m.timestamp for m in messages], dtype=np.float64),
             frame_id=np.array([m.arbitration_id for m in messages], dtype=np.uint32),
             special=np.array(
-                [m.is_extended_id or m.is_remote_frame or m.is_error_frame or m.is_fd
-                 for m in messages],
+                [
+                    m.is_extended_id or m.is_remote_frame or m.is_error_frame or m.is_fd
+                    for m in messages
+                ],
                 dtype=bool,
             ),
             dlc=dlc,
