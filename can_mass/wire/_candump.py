@@ -20,7 +20,7 @@ from __future__ import annotations
 import gzip
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, cast
 
 import numpy as np
 from can.io.canutils import CanutilsLogReader
@@ -64,12 +64,7 @@ def read_candump_chunks(file: Path, report: ReadReport, chunk_frames: int) -> It
     """
     report.where = "line"
     try:
-        # Closed by the with below.
-        stream: IO[bytes] = (  # type: ignore[assignment]
-            gzip.open(file, "rb")  # noqa: SIM115
-            if file.suffix.lower() == ".gz"
-            else open(file, "rb")  # noqa: SIM115
-        )
+        stream = _open_bytes(file)
     except OSError as err:
         raise LogFileError(f"log file {file} cannot be read: {err}") from err
     last_t = -np.inf
@@ -87,6 +82,13 @@ def read_candump_chunks(file: Path, report: ReadReport, chunk_frames: int) -> It
             last_t = float(t[-1])
             for start in range(0, n, chunk_frames):
                 yield arrays.part(start, start + chunk_frames)
+
+
+def _open_bytes(file: Path) -> IO[bytes]:
+    """The file's bytes, ungzipped for ``.gz`` (closed by the caller's ``with``)."""
+    if file.suffix.lower() == ".gz":
+        return cast("IO[bytes]", gzip.open(file, "rb"))
+    return open(file, "rb")
 
 
 def _blocks(stream: IO[bytes], file: Path, report: ReadReport) -> Iterator[tuple[int, list[bytes]]]:

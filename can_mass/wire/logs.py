@@ -377,7 +377,7 @@ class FrameArrays(NamedTuple):
 
     def part(self, start: int, stop: int) -> FrameArrays:
         """Frames ``start .. stop - 1`` (views)."""
-        return FrameArrays(*(a[start:stop] for a in self))
+        return FrameArrays(*(a[start:stop] for a in self))  # type: ignore[arg-type]
 
 
 #: Frames per chunk of :func:`read_chunks` (about 6 MB of arrays).
