@@ -355,7 +355,16 @@ def _generate_decoder(name: str, sigs: tuple[_Sig, ...]) -> tuple[str, dict[str,
 class _MessageSpec:
     """Everything the checker needs about one message, precompiled from the DBC."""
 
-    __slots__ = ("_decoders", "crc_register", "frame_id", "mux", "name", "sources", "status_signal")
+    __slots__ = (
+        "_decoders",
+        "crc_register",
+        "frame_id",
+        "mux",
+        "name",
+        "signals",
+        "sources",
+        "status_signal",
+    )
 
     def __init__(self, msg: Message) -> None:
         self.name: str = msg.name
@@ -376,6 +385,8 @@ class _MessageSpec:
                     pages.setdefault(int(page), []).append(compiled)
             else:
                 common.append(compiled)
+        #: The payload signals of a message without pages (the array checker decodes them).
+        self.signals: tuple[_Sig, ...] = tuple(common)
         #: Generated decoder source per page (key None: not multiplexed), for review.
         self.sources: dict[int | None, str] = {}
         self._decoders: dict[int | None, Any] = {}

@@ -372,7 +372,7 @@ class FrameArrays(NamedTuple):
     data: NDArray[np.uint8]
     line: NDArray[np.int64]
 
-    def __len__(self) -> int:  # type: ignore[override]
+    def __len__(self) -> int:
         return int(self.timestamp.shape[0])
 
     def part(self, start: int, stop: int) -> FrameArrays:

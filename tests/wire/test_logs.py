@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import subprocess
 import sys
 from pathlib import Path
@@ -13,7 +14,17 @@ import pytest
 from can_mass.errors import LogFileError
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass
 from can_mass.wire.dbc import CORNERS, EstStatus, SensorStatus
-from can_mass.wire.logs import LOG_SUFFIXES, open_log_writer, read_log, write_log
+from can_mass.wire.logs import (
+    LOG_SUFFIXES,
+    ReadReport,
+    frames_to_chunks,
+    open_log_writer,
+    read_chunks,
+    read_log,
+    scan_log,
+    scan_numbered,
+    write_log,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -41,6 +52,8 @@ def _frames(n_samples=25, seed=5):
 
 @pytest.mark.parametrize("suffix", LOG_SUFFIXES)
 def test_write_then_read_every_format(tmp_path, suffix):
+    if suffix == ".mf4":
+        pytest.importorskip("asammdf", reason="the mf4 extra")
     frames = _frames()
     path = tmp_path / f"drive{suffix}"
     assert write_log(path, frames) == len(frames)
@@ -48,10 +61,10 @@ def test_write_then_read_every_format(tmp_path, suffix):
     assert [(m.arbitration_id, bytes(m.data), m.is_extended_id) for m in back] == [
         (m.arbitration_id, bytes(m.data), False) for m in frames
     ]
-    # .asc and .blf store times relative to the file's start.
+    # .asc and .blf store times relative to the file's start; .trc in milliseconds.
     t0, s0 = back[0].timestamp, frames[0].timestamp
     assert [m.timestamp - t0 for m in back] == pytest.approx(
-        [m.timestamp - s0 for m in frames], abs=1e-5
+        [m.timestamp - s0 for m in frames], abs=1e-3 if ".trc" in suffix else 1e-5
     )
     checker = FrameChecker()
     assert all(checker.check(m).frame_class == FrameClass.OK for m in back)
@@ -191,13 +204,11 @@ def test_missing_file(tmp_path):
         read_log(tmp_path / "nope.log")
 
 
-@pytest.mark.parametrize("name", ["drive.csv", "drive"])
+@pytest.mark.parametrize("name", ["drive.txt", "drive", "drive.blf.gz"])
 def test_unknown_suffix(tmp_path, name):
     path = tmp_path / name
     path.write_text("x")
-    with pytest.raises(
-        LogFileError, match=r"unknown suffix .* expected one of \.log, \.asc, \.blf"
-    ):
+    with pytest.raises(LogFileError, match=r"unknown suffix .* expected one of \.log, \.asc, "):
         read_log(path)
     with pytest.raises(LogFileError, match=rf"log file .*{name}: unknown suffix"):
         write_log(path, [])
@@ -223,3 +234,93 @@ def test_messages_are_plain_python_can_messages(tmp_path):
     path = tmp_path / "one.asc"
     write_log(path, _frames(1))
     assert all(isinstance(m, can.Message) for m in read_log(path))
+
+
+def _damaged_copy(path, tmp_path):
+    """The log at ``path`` with a line in the middle cut in half and the last line cut."""
+    lines = path.read_text().splitlines(True)
+    middle = len(lines) // 2
+    lines[middle] = lines[middle][: len(lines[middle]) // 2] + "\n"
+    lines[-1] = lines[-1][:12]
+    out = tmp_path / ("damaged" + "".join(path.suffixes))
+    out.write_text("".join(lines))
+    return out, middle + 1, len(lines)
+
+
+@pytest.mark.parametrize("suffix", [".log", ".trc", ".csv"])
+def test_a_damaged_line_is_skipped_with_its_number_and_the_rest_is_read(tmp_path, suffix):
+    frames = _frames(10)
+    clean = tmp_path / f"clean{suffix}"
+    write_log(clean, frames)
+    damaged, bad_line, last_line = _damaged_copy(clean, tmp_path)
+    report = ReadReport(damaged)
+    back = list(scan_log(damaged, report))
+    assert len(back) == len(frames) - 2
+    assert report.damaged_at[0] == bad_line
+    assert report.truncated_at == last_line
+    problems = report.problems()
+    assert f"line {bad_line}" in problems[0] and f"truncated at line {last_line}" in problems
+    with pytest.raises(LogFileError, match=rf"damaged\..* cannot be read: .*line {bad_line}"):
+        list(read_log(damaged))
+
+
+def test_time_going_backwards_is_counted(tmp_path):
+    frames = _frames(4)
+    frames[5].timestamp, frames[9].timestamp = 1.0, 2.0
+    path = tmp_path / "shuffled.csv"
+    write_log(path, frames)
+    report = ReadReport(path)
+    assert len(list(scan_log(path, report))) == len(frames)
+    assert report.backwards == 2 and report.first_backwards_at == 7  # header + 6th frame
+    assert "time goes backwards 2 times (first at line 7)" in report.problems()
+
+
+def test_a_truncated_gzip_log_is_read_up_to_the_cut(tmp_path):
+    path = tmp_path / "drive.log.gz"
+    write_log(path, _frames(200))
+    cut = tmp_path / "cut.log.gz"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    report = ReadReport(cut)
+    back = list(scan_log(cut, report))
+    assert 0 < len(back) < 800 and report.truncated_at is not None
+
+
+def test_a_blf_cut_short_is_truncated(tmp_path):
+    path = tmp_path / "drive.blf"
+    write_log(path, _frames(2000))
+    cut = tmp_path / "cut.blf"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size * 2 // 3])
+    report = ReadReport(cut)
+    back = list(scan_log(cut, report))
+    assert 0 < len(back) < 8000
+    assert report.truncated_at is not None or report.failed_at is not None
+    assert report.problems()
+
+
+@pytest.mark.parametrize("suffix", [".log", ".log.gz"])
+def test_the_numpy_candump_reader_gives_python_cans_frames(tmp_path, suffix):
+    """Plain lines, other layouts (remote, extended, FD, error, spacing) and damage."""
+    path = tmp_path / f"mixed{suffix}"
+    write_log(path, _frames(30))
+    extra = [
+        "(1.5) can1 1FFFFFFF#0011223344556677 R",
+        "(1.6) vcan0 123#R",
+        "(1.7) vcan0 123##1112233",
+        "(1.8) vcan0 20000080#0000000000000000",
+        "(1.9)  vcan0  110#3100000057003100",
+        "not a candump line at all",
+        "(2.0) vcan0 110#31000000570031F",
+        "(2.1) vcan0 110#310000005700",
+        "",
+        "(123456789.123456) vcan0 110#0102030405060708 T",
+    ]
+    opener = gzip.open if suffix.endswith(".gz") else open
+    with opener(path, "at") as f:
+        f.write("\n".join(extra) + "\n")
+    report_numpy, report_can = ReadReport(path), ReadReport(path)
+    (fast,) = read_chunks(path, report_numpy)
+    (ref,) = frames_to_chunks(scan_numbered(path, report_can))
+    for a, b in zip(fast, ref, strict=True):
+        assert a.tolist() == b.tolist()
+    assert report_numpy.damaged_at == report_can.damaged_at != []
+    assert report_numpy.problems() == report_can.problems()
