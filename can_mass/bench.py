@@ -195,8 +195,9 @@ def print_input_kinds(rng: np.random.Generator, steps: int, repeats: int) -> Non
         cpu_per_step(est, zu[:200], zs[:200], 1)
         kinds = ("float", "list", "ndarray") if count == 1 else ("list", "ndarray")
         cost = {k: cpu_per_step(est, zu, zs, repeats, k) * 1e6 for k in kinds}
-        cells = " ".join(f"{cost[k]:>7.1f}" if k in cost else f"{'-':>7}" for k in (
-            "float", "list", "ndarray"))
+        cells = " ".join(
+            f"{cost[k]:>7.1f}" if k in cost else f"{'-':>7}" for k in ("float", "list", "ndarray")
+        )
         print(f"{'':>9}{count:>2} estimator{'s' if count > 1 else ' '}{'':>12} {cells}")
 
 

@@ -1,53 +1,82 @@
-"""``can-mass replay LOG...``: the daemon's pipeline, offline, over recorded logs.
+"""``can-mass replay FILE_OR_DIR...``: the daemon's pipeline, offline, over recorded logs.
 
-The frames of ``.log`` (candump -L), ``.asc`` and ``.blf`` files go through the same
-estimator node as on the bus, in file order and at full speed. The estimates are
-therefore identical to the live daemon's on the same frames. The log's own timestamps
-stand in for the daemon's clock (they only decide what is published while the sensors
-are silent).
+Every format python-can reads: candump -L ``.log``, Vector ``.asc`` and ``.blf``, PCAN
+``.trc``, python-can ``.csv``, the ``.gz`` of each text format, and ASAM MDF4 ``.mf4``
+(with the ``mf4`` extra). A directory stands for the log files in it.
+
+The files are one drive, replayed in the order given (the estimates carry from one file to
+the next), or with --per-file one drive each, which --jobs spreads over processes and --dask
+over a Dask cluster; the results are the same either way. The estimates are the live
+daemon's on the same frames: the frames go through the same pipeline, in file order, with
+sample time taken from SampleIndex (the log's timestamps only decide what is published while
+the sensors are silent). Without --out or --log-out the files are decoded as arrays (the fast
+path, same numbers); --streaming takes the frames one by one, as the daemon does.
+
+A damaged file is reported with its name and the line of each damaged line, which is skipped;
+a truncated file, time going backwards, or a file with no usable frame (unknown or extended
+IDs only) are reported too, and the other files go on.
+
+exit status: 0 when every file was read whole and had usable frames; 1 when any file failed
+(its rows in --summary say why in the "error" column), or on a usage error.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-import time
-from typing import IO
+from pathlib import Path
+from typing import IO, Any
 
-from can_mass.commands._options import (
-    add_command_parser,
-    add_estimator_options,
-    pipeline_config_from_args,
-)
-from can_mass.commands._output import open_output, say
-from can_mass.core.node import EstimatorNode
-from can_mass.services.gateway import CSV_HEADER, format_value
-from can_mass.services.replay import CsvSink, ReplayResult, replay
-from can_mass.wire.dbc import CORNERS, SAMPLE_PERIOD_S
-from can_mass.wire.logs import open_log_writer
+from can_mass.commands._options import add_command_parser, add_estimator_options
 
 EXAMPLES = """\
 examples:
   can-mass replay drive.log
   can-mass replay day1.blf day2.blf --out est.csv --log-out est.log
-  can-mass replay drive.asc --order 5 --gains 0.05 0.05 --out est.csv
+  can-mass replay fleet/ --per-file --jobs 2 --summary masses.csv
+  can-mass replay fleet/ --per-file --dask local --summary masses.jsonl
+  can-mass replay drive.asc --method paper --order 5 --gains 0.05 0.05
 """
+
+SUMMARY_HELP = (
+    "write one row per file and corner, CSV (or JSON lines for .jsonl): file, corner, "
+    "mass_kg, mass_std_kg, damping_Nspm, status, sample_time_s, frames, bad_frames, error. "
+    "The mass is the corner's last CONVERGED estimate (else its last one) with its status "
+    "and sample time; error is empty for a good file"
+)
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = add_command_parser(
         subparsers,
         "replay",
-        "run the estimator over .log/.asc/.blf files at full speed",
+        "run the estimator over recorded logs (any python-can format) at full speed",
         __doc__,
         EXAMPLES,
     )
-    p.add_argument("logs", nargs="+", metavar="LOG", help="log files, replayed in this order")
+    p.add_argument(
+        "logs", nargs="+", metavar="FILE_OR_DIR", help="log files or directories, in this order"
+    )
+    p.add_argument(
+        "--per-file", action="store_true", help="each file is its own drive, with its own state"
+    )
+    p.add_argument("--summary", metavar="PATH", default=None, help=SUMMARY_HELP)
+    p.add_argument(
+        "--jobs", type=int, default=1, metavar="N", help="with --per-file: N worker processes"
+    )
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        default=None,
+        help="with --per-file: run on dask.distributed, 'local' for a LocalCluster of --jobs "
+        "workers on 127.0.0.1, or a scheduler's address (needs the dask extra)",
+    )
     p.add_argument(
         "--out",
         metavar="CSV",
         default=None,
-        help="write every estimate frame as CSV (" + ",".join(CSV_HEADER) + ")",
+        help="write every estimate frame as CSV (time_s,corner,mass_kg,damping_Nspm,"
+        "mass_std_kg,status)",
     )
     p.add_argument(
         "--log-out",
@@ -55,21 +84,66 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="write every frame the daemon would have sent to a log",
     )
+    p.add_argument(
+        "--streaming",
+        action="store_true",
+        help="take the frames one by one through the daemon's node (as --out/--log-out do)",
+    )
     add_estimator_options(p)
     p.set_defaults(func=_do_replay)
 
 
 def _do_replay(args: argparse.Namespace) -> int:
-    node = EstimatorNode(pipeline_config_from_args(args))
+    # Imported here: `can-mass --help` needs none of it (issue 13, start-up time).
+    from can_mass.commands._options import pipeline_config_from_args  # noqa: PLC0415
+    from can_mass.commands._output import open_output, say  # noqa: PLC0415
+    from can_mass.errors import ConfigError  # noqa: PLC0415
+    from can_mass.services.replay import expand_paths, write_summary  # noqa: PLC0415
+
+    parallel = args.jobs != 1 or args.dask is not None
+    if parallel and not args.per_file:
+        raise ConfigError("--jobs and --dask need --per-file (one drive is one task)")
+    if parallel and (args.out or args.log_out):
+        raise ConfigError("--out and --log-out write one stream: not with --jobs or --dask")
+    config = pipeline_config_from_args(args)
+    files, skipped = expand_paths(args.logs)
+    if not files:
+        raise ConfigError(f"no log file in {' '.join(args.logs)}")
+    if skipped:
+        say("replay", f"skipped {len(skipped)} files that are not logs (first: {skipped[0]})")
+    progress = _progress(files)
+    try:
+        results = _run(args, config, files, progress)
+    finally:
+        progress.close()
+    if len(results) == 1 and results[0].frames == 0 and results[0].error:
+        raise ConfigError(results[0].error)  # nothing was read: one error line
+    if args.summary:
+        with open_output(args.summary) as out:
+            rows = write_summary(out, results, jsonl=args.summary.lower().endswith(".jsonl"))
+        say("replay", f"wrote {rows} summary rows to {args.summary}")
+    print(_report(results, args.per_file))
+    return 1 if any(r.failed for r in results) else 0
+
+
+def _run(args: argparse.Namespace, config: Any, files: list[str], progress: Any) -> list[Any]:
+    from can_mass.commands._output import open_output, say  # noqa: PLC0415
+    from can_mass.services.fleet import run_files  # noqa: PLC0415
+    from can_mass.services.replay import CsvSink, Outputs, replay_drive  # noqa: PLC0415
+    from can_mass.wire.logs import open_log_writer  # noqa: PLC0415
+
+    if args.per_file and not (args.out or args.log_out):
+        return run_files(files, config, args.jobs, args.dask, args.streaming, progress.done)
     log_out = open_log_writer(args.log_out) if args.log_out else None
     out_csv: IO[str] | None = None
     try:
         out_csv = open_output(args.out) if args.out else None
         sink = CsvSink(out_csv) if out_csv is not None else None
-        progress = _Progress(sys.stderr) if sys.stderr.isatty() else None
-        result = replay(args.logs, node, sink, log_out, progress)
-        if progress is not None:
-            progress.close()
+        outputs = Outputs(on_published=sink, log_out=log_out)
+        drives = [[f] for f in files] if args.per_file else [files]
+        results = []
+        for drive in drives:
+            results += replay_drive(drive, config, outputs, args.streaming, progress.done)
     finally:
         if out_csv is not None:
             out_csv.close()
@@ -77,59 +151,89 @@ def _do_replay(args: argparse.Namespace) -> int:
             log_out.stop()
     if sink is not None:
         say("replay", f"wrote {sink.rows} estimate rows to {args.out}")
-    print(summary(result))
-    return 0
+    return results
 
 
-class _Progress:
-    """A one-line progress indicator on a terminal, at most five times a second."""
+class _Plain:
+    """No progress bar (not a terminal, or no tqdm)."""
 
-    def __init__(self, stream: IO[str]) -> None:
-        self.stream = stream
-        self._last = 0.0
-
-    def __call__(self, frames: int, sample_s: float) -> None:
-        now = time.monotonic()
-        if now - self._last < 0.2:
-            return
-        self._last = now
-        self.stream.write(f"\rreplay: {frames} frames, {sample_s:8.1f} s of sample time")
-        self.stream.flush()
+    def done(self, result: Any) -> None:
+        pass
 
     def close(self) -> None:
-        self.stream.write("\n")
-        self.stream.flush()
+        pass
 
 
-def summary(result: ReplayResult) -> str:
-    """A per-corner summary, the frame counts and the speed."""
-    num = format_value
+class _Bar:
+    """A tqdm bar of the bytes of the files done, with a percentage (the progress extra)."""
 
-    lines = [
-        f"{'corner':<7}{'mass kg':>10}{'+/- kg':>9}{'damping':>9}  {'status':<11}first CONVERGED"
-    ]
-    last = result.last
-    for c, name in enumerate(CORNERS):
-        if last is None:
-            lines.append(f"{name:<7}{'-':>10}")
-            continue
-        ce = last.corners[c]
-        first = result.first_converged[c]
-        lines.append(
-            f"{name:<7}{num(ce.mass, '.1f'):>10}{num(ce.mass_std, '.1f'):>9}"
-            f"{num(ce.damping, '.0f'):>9}  {ce.status.name:<11}"
-            + ("never" if first is None else f"{first:.1f} s")
+    def __init__(self, files: list[str], tqdm: Any) -> None:
+        self._sizes = {f: _size(f) for f in files}
+        self._bar = tqdm(
+            total=sum(self._sizes.values()),
+            unit="B",
+            unit_scale=True,
+            desc="replay",
+            file=sys.stderr,
+            leave=False,
         )
-    if last is not None and last.vehicle.total_mass is not None:
+
+    def done(self, result: Any) -> None:
+        self._bar.update(self._sizes.get(result.file, 0))
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+def _size(path: str) -> int:
+    try:
+        return Path(path).stat().st_size
+    except OSError:
+        return 0
+
+
+def _progress(files: list[str]) -> _Plain | _Bar:
+    if not sys.stderr.isatty():
+        return _Plain()
+    try:
+        from tqdm import tqdm  # noqa: PLC0415
+    except ImportError:
+        return _Plain()
+    return _Bar(files, tqdm)
+
+
+def _report(results: list[Any], per_file: bool) -> str:
+    """What people read: each file's corners (or the drive's), counts, problems, speed."""
+    from can_mass.services.gateway import format_value as num  # noqa: PLC0415
+
+    lines = []
+    shown = results if per_file else results[-1:]
+    for result in shown:
+        head = result.file if per_file else "drive of " + ", ".join(r.file for r in results)
+        lines.append(head)
         lines.append(
-            f"{'total':<7}{last.vehicle.total_mass:>10.1f}"
-            f"{num(last.vehicle.total_std, '.1f'):>9}  {last.vehicle.status.name}"
+            f"  {'corner':<7}{'mass kg':>10}{'+/- kg':>9}{'damping':>9}  "
+            f"{'status':<11}{'at s':>9}  first CONVERGED"
         )
-    lines.append("frames: " + ", ".join(f"{k} {v}" for k, v in result.node.diag_counters().items()))
-    sim_s = result.sample_time_s + SAMPLE_PERIOD_S if last is not None else 0.0
-    speed = sim_s / result.wall_s if result.wall_s > 0 else float("inf")
+        for name, c in zip(("FL", "FR", "RL", "RR"), result.corners, strict=True):
+            status = "-" if c.status is None else c.status.name
+            first = "never" if c.first_converged_s is None else f"{c.first_converged_s:.1f} s"
+            at = "-" if c.sample_time_s is None else f"{c.sample_time_s:.1f}"
+            lines.append(
+                f"  {name:<7}{num(c.mass, '.1f'):>10}{num(c.mass_std, '.1f'):>9}"
+                f"{num(c.damping, '.0f'):>9}  {status:<11}{at:>9}  {first}"
+            )
+    for result in results:
+        counts = ", ".join(f"{k} {v}" for k, v in result.counters.items() if v)
+        lines.append(f"{result.file}: {result.frames} frames ({result.engine} path): {counts}")
+        if result.error:
+            lines.append(f"{result.file}: error: {result.error}")
+    sample_s = sum(r.sample_time_s for r in results) if per_file else results[-1].sample_time_s
+    wall = sum(r.wall_s for r in results)
+    speed = f" ({sample_s / wall:.0f}x real time)" if wall > 0 else ""
+    failed = sum(r.failed for r in results)
     lines.append(
-        f"replayed {result.frames_in} frames, {sim_s:.1f} s of sample time in "
-        f"{result.wall_s:.1f} s ({speed:.0f}x real time)"
+        f"replayed {sum(r.frames for r in results)} frames of {len(results)} files, "
+        f"{sample_s:.1f} s of sample time in {wall:.1f} s{speed}; {failed} failed"
     )
     return "\n".join(lines)

@@ -1,98 +1,411 @@
-"""The replay engine: the daemon's node, offline, over recorded logs.
+"""The replay engine: the daemon's pipeline, offline, over recorded logs.
 
-The frames of ``.log`` (candump -L), ``.asc`` and ``.blf`` files go through the same
-:class:`~can_mass.core.node.EstimatorNode` as on the bus, in file order and at full
-speed. The estimates are therefore identical to the live daemon's on the same frames.
-The log's own timestamps stand in for the daemon's clock (they only decide what is
-published while the sensors are silent).
+One drive over several files (the estimator's state carries from one to the next), or one
+drive per file (``per_file``), each giving a :class:`FileResult` per file: the last
+CONVERGED estimate of each corner, the frame counts, and what was wrong with the file.
+
+Two paths give the same estimates, statuses and counters:
+
+* the **fast path** reads a file as arrays (:func:`~can_mass.wire.logs.read_chunks`),
+  checks them as arrays (:class:`~can_mass.wire.arrays.ArrayChecker`) and feeds the samples
+  to :class:`~can_mass.core.bulk.BulkPipeline`; no frame is encoded;
+* the **streaming path** hands every frame to the :class:`~can_mass.core.node.EstimatorNode`
+  as the daemon does (``receive``, then ``tick`` with the log's own timestamps standing in
+  for the daemon's clock), and yields the frames the daemon would have sent: what ``--out``
+  and ``--log-out`` need.
+
+The fast path is taken unless frames are to be written; a drive it cannot take (a sensor
+status, a command, a frame out of order of SampleIndex, a resync: see
+:mod:`~can_mass.core.bulk`) is replayed again, whole, through the streaming path.
+
+The results are judged on the batches published per sample (the re-publications of the
+last values while the sensors are silent say nothing new about the mass).
 """
 
 from __future__ import annotations
 
 import csv
-import itertools
+import json
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import can
+import numpy as np
 
+from can_mass.core.bulk import BulkPipeline, StreamingNeeded
 from can_mass.core.estimates import EstimateBatch
 from can_mass.core.node import EstimatorNode, Published
+from can_mass.core.pipeline import PipelineConfig
 from can_mass.errors import LogFileError
 from can_mass.services.gateway import CSV_HEADER, csv_row
-from can_mass.wire.codec import decode_reference
-from can_mass.wire.dbc import CORNERS, MASS_EST_IDS, EstStatus
-from can_mass.wire.logs import read_log
+from can_mass.wire.arrays import ArrayChecker
+from can_mass.wire.codec import FrameClass, decode_reference
+from can_mass.wire.dbc import (
+    CORNERS,
+    ESTIMATOR_CMD_ID,
+    MASS_EST_IDS,
+    SUSP_ACCEL_IDS,
+    EstStatus,
+)
+from can_mass.wire.logs import ReadReport, log_format, read_chunks, scan_log
+
+#: The columns of ``--summary`` (one row per file and corner).
+SUMMARY_COLUMNS = (
+    "file",
+    "corner",
+    "mass_kg",
+    "mass_std_kg",
+    "damping_Nspm",
+    "status",
+    "sample_time_s",
+    "frames",
+    "bad_frames",
+    "error",
+)
+#: Checker classes that make a frame of an accepted ID a bad frame.
+_BAD = (
+    FrameClass.WRONG_DLC,
+    FrameClass.CRC_ERROR,
+    FrameClass.REPEATED,
+    FrameClass.OUT_OF_RANGE,
+    FrameClass.STATUS_NOT_OK,
+)
 
 
 @dataclass
-class ReplayResult:
-    """What a replay produced (the batches themselves go to ``on_published``)."""
+class CornerResult:
+    """One corner's result for a file: its last CONVERGED estimate, else its last one."""
 
-    node: EstimatorNode
-    last: EstimateBatch | None = None
-    first_converged: list[float | None] = field(default_factory=lambda: [None] * len(CORNERS))
-    frames_in: int = 0
+    status: EstStatus | None = None
+    mass: float | None = None
+    mass_std: float | None = None
+    damping: float | None = None
+    sample_time_s: float | None = None
+    first_converged_s: float | None = None
+
+
+@dataclass
+class FileResult:
+    """What replaying one file gave (see the module docstring)."""
+
+    file: str
+    corners: list[CornerResult] = field(default_factory=lambda: [CornerResult() for _ in CORNERS])
+    frames: int = 0
+    bad_frames: int = 0
+    unknown: int = 0
+    error: str = ""
+    counters: dict[str, int] = field(default_factory=dict)
+    engine: str = "fast"
+    sample_time_s: float = 0.0
     wall_s: float = 0.0
 
     @property
-    def sample_time_s(self) -> float:
-        return 0.0 if self.last is None else self.last.time_s
+    def failed(self) -> bool:
+        return bool(self.error)
 
-    def note(self, pub: Published) -> None:
-        self.last = pub.batch
-        for ce in pub.batch.corners:
-            if ce.status == EstStatus.CONVERGED and self.first_converged[ce.corner] is None:
-                self.first_converged[ce.corner] = pub.batch.time_s
+    def rows(self) -> list[dict[str, Any]]:
+        """The file's rows of :data:`SUMMARY_COLUMNS`, one per corner (None: no value)."""
+        out = []
+        for c, res in enumerate(self.corners):
+            out.append(
+                {
+                    "file": self.file,
+                    "corner": CORNERS[c],
+                    "mass_kg": _rounded(res.mass, 1),
+                    "mass_std_kg": _rounded(res.mass_std, 1),
+                    "damping_Nspm": _rounded(res.damping, 0),
+                    "status": "" if res.status is None else res.status.name,
+                    "sample_time_s": _rounded(res.sample_time_s, 3),
+                    "frames": self.frames,
+                    "bad_frames": self.bad_frames,
+                    "error": self.error,
+                }
+            )
+        return out
 
 
-#: Frames between two calls of ``on_progress``.
-PROGRESS_EVERY = 4096
+def _rounded(value: float | None, digits: int) -> float | None:
+    return None if value is None else round(float(value), digits)
 
 
-def replay(
-    paths: Iterable[str | Path],
-    node: EstimatorNode,
-    on_published: Callable[[Published], None] | None = None,
-    log_out: can.Listener | None = None,
-    on_progress: Callable[[int, float], None] | None = None,
-) -> ReplayResult:
-    """Run ``node`` over the frames of ``paths`` in order.
+class _Judge:
+    """Keeps, per corner, the last CONVERGED estimate and the last estimate of a file."""
 
-    Each estimate batch the daemon would have published goes to ``on_published`` as it
-    is made (a long log is never held in memory); the frames it would have sent go to
-    ``log_out``. ``on_progress(frames, sample_time_s)`` is called every
-    :data:`PROGRESS_EVERY` frames.
+    def __init__(self, result: FileResult) -> None:
+        self.result = result
+        self.last: list[CornerResult | None] = [None] * len(CORNERS)
+
+    def __call__(self, batch: EstimateBatch) -> None:
+        for ce in batch.corners:
+            res = self.result.corners[ce.corner]
+            seen = CornerResult(ce.status, ce.mass, ce.mass_std, ce.damping, batch.time_s)
+            self.last[ce.corner] = seen
+            if ce.status == EstStatus.CONVERGED:
+                first = res.first_converged_s
+                self.result.corners[ce.corner] = seen
+                seen.first_converged_s = batch.time_s if first is None else first
+        self.result.sample_time_s = batch.time_s
+
+    def close(self) -> None:
+        """A corner that never converged reports its last estimate."""
+        for c, res in enumerate(self.result.corners):
+            last = self.last[c]
+            if res.status is None and last is not None:
+                self.result.corners[c] = last
+
+
+# ---------------------------------------------------------------------- one drive
+@dataclass
+class Outputs:
+    """What the streaming path writes as it goes (None: not asked for)."""
+
+    on_published: Callable[[Published], None] | None = None
+    log_out: can.Listener | None = None
+
+    @property
+    def any(self) -> bool:
+        return self.on_published is not None or self.log_out is not None
+
+
+def replay_drive(
+    paths: Sequence[str | Path],
+    config: PipelineConfig | None = None,
+    outputs: Outputs | None = None,
+    streaming: bool = False,
+    on_file_done: Callable[[FileResult], None] | None = None,
+) -> list[FileResult]:
+    """Replay ``paths`` in order as one drive; one :class:`FileResult` per file.
+
+    ``streaming`` forces the streaming path (it is taken anyway when ``outputs`` asks for
+    frames). A file that cannot be read is a result with an error; the others go on.
+    ``on_file_done`` sees each result as it is made (for progress: a drive the fast path
+    hands over to the streaming path shows its first files again).
     """
-    files = [Path(p) for p in paths]
-    for f in files:
-        if not f.is_file():
-            raise LogFileError(f"log file {f} does not exist")
-    frames = itertools.chain.from_iterable([read_log(f) for f in files])
-    result = ReplayResult(node=node)
-    node.keep_published = True
-    t0 = time.perf_counter()
-    receive, tick = node.receive, node.tick
-    n = 0
-    for n, msg in enumerate(frames, 1):
-        now = msg.timestamp
-        sent = [*receive(msg, now), *tick(now)]
-        if node.published:
-            for pub in node.take_published():
-                result.note(pub)
-                if on_published is not None:
-                    on_published(pub)
-        if log_out is not None:
-            for frame in sent:
-                log_out.on_message_received(frame)
-        if on_progress is not None and n % PROGRESS_EVERY == 0:
-            on_progress(n, result.sample_time_s)
-    result.frames_in = n
-    result.wall_s = time.perf_counter() - t0
+    cfg = config if config is not None else PipelineConfig()
+    outs = outputs if outputs is not None else Outputs()
+    if not (streaming or outs.any):
+        try:
+            return _drive(paths, _FastEngine(cfg), on_file_done)
+        except StreamingNeeded:
+            pass  # replayed whole through the streaming node
+    return _drive(paths, _StreamingEngine(cfg, outs), on_file_done)
+
+
+def _drive(
+    paths: Sequence[str | Path],
+    engine: _FastEngine | _StreamingEngine,
+    on_file_done: Callable[[FileResult], None] | None,
+) -> list[FileResult]:
+    results = []
+    for path in paths:
+        result = FileResult(file=str(path), engine=engine.name)
+        t0 = time.perf_counter()
+        before = engine.counters()
+        try:
+            engine.replay(Path(path), result)
+        except (LogFileError, OSError) as err:
+            result.error = str(err)
+        _count(result, before, engine.counters())
+        result.wall_s = time.perf_counter() - t0
+        if not result.error and result.counters.get("usable", 0) == 0:
+            result.error = _no_usable_frame(result)
+        result.counters.pop("usable", None)
+        results.append(result)
+        if on_file_done is not None:
+            on_file_done(result)
+    return results
+
+
+def _count(result: FileResult, before: dict[str, int], after: dict[str, int]) -> None:
+    """This file's share of the drive's cumulative counters."""
+    result.counters = {k: after[k] - before.get(k, 0) for k in after}
+    result.unknown = result.counters.get("unknown_id", 0)
+    result.bad_frames += sum(result.counters.get(FrameClass(c).label, 0) for c in _BAD)
+
+
+def _no_usable_frame(result: FileResult) -> str:
+    if result.frames == 0:
+        return "no frame in the file"
+    return (
+        f"no usable frame: {result.frames} frames, {result.unknown} of unknown or extended "
+        f"IDs, {result.bad_frames} bad (none is a good SuspAccel frame of ICD v1)"
+    )
+
+
+def _counters_of(node: EstimatorNode) -> dict[str, int]:
+    total = node.checker.total
+    out = {FrameClass(c).label: n for c, n in enumerate(total.counts)}
+    out["lost"] = total.lost
+    out["usable"] = (
+        sum(node.checker.stats(fid).accepted for fid in SUSP_ACCEL_IDS)
+        + node.checker.stats(ESTIMATOR_CMD_ID).accepted
+    )
+    out.update(node.diag_counters())
+    return out
+
+
+def _note_read(result: FileResult, report: ReadReport) -> None:
+    result.frames += report.frames
+    result.bad_frames += report.damaged
+    problems = report.problems()
+    if problems:
+        result.error = "; ".join(problems)
+
+
+class _StreamingEngine:
+    """Every frame through the node, as the daemon would take it."""
+
+    name = "streaming"
+
+    def __init__(self, config: PipelineConfig, outputs: Outputs) -> None:
+        self.node = EstimatorNode(config)
+        self.outputs = outputs
+
+    def counters(self) -> dict[str, int]:
+        return _counters_of(self.node)
+
+    def replay(self, path: Path, result: FileResult) -> None:
+        judge = _Judge(result)
+        report = ReadReport(path)
+        node, outs = self.node, self.outputs
+        node.keep_published = True
+        receive, tick = node.receive, node.tick
+        try:
+            for msg in scan_log(path, report):
+                now = msg.timestamp
+                sent = receive(msg, now)
+                for pub in node.take_published() if node.published else ():
+                    judge(pub.batch)
+                    if outs.on_published is not None:
+                        outs.on_published(pub)
+                sent += tick(now)
+                for pub in node.take_published() if node.published else ():
+                    if outs.on_published is not None:
+                        outs.on_published(pub)
+                if outs.log_out is not None:
+                    for frame in sent:
+                        outs.log_out.on_message_received(frame)
+        finally:
+            judge.close()
+            _note_read(result, report)
+
+
+class _FastEngine:
+    """Arrays through the array checker and the bulk pipeline (see the module docstring)."""
+
+    name = "fast"
+
+    def __init__(self, config: PipelineConfig) -> None:
+        self.node = EstimatorNode(config)
+        # The node's checker and counters, with the pipeline that takes arrays.
+        self.node.pipeline = self.pipeline = BulkPipeline(config)
+        self.checker = ArrayChecker(self.node.checker, reset_after(self.node))
+
+    def counters(self) -> dict[str, int]:
+        return _counters_of(self.node)
+
+    def replay(self, path: Path, result: FileResult) -> None:
+        judge = _Judge(result)
+        report = ReadReport(path)
+        try:
+            for chunk in read_chunks(path, report):
+                for batch in self._chunk(chunk):
+                    judge(batch)
+            for batch in self.pipeline.finish():
+                judge(batch)
+        finally:
+            judge.close()
+            _note_read(result, report)
+
+    def _chunk(self, chunk: Any) -> list[EstimateBatch]:
+        accepted = self.checker.check(
+            chunk.frame_id, chunk.special, chunk.dlc, chunk.data, chunk.timestamp
+        )
+        rows, corners, index, zu, zs = [], [], [], [], []
+        for acc in accepted:
+            if acc.frame_id == ESTIMATOR_CMD_ID and acc.row.size:
+                raise StreamingNeeded("the log holds commands")
+            if acc.status_row.size:
+                raise StreamingNeeded("a sensor reports a status")
+            if acc.frame_id == ESTIMATOR_CMD_ID:
+                continue
+            rows.append(acc.row)
+            corners.append(np.full(acc.row.size, SUSP_ACCEL_IDS.index(acc.frame_id)))
+            index.append(acc.values["SampleIndex"])
+            zu.append(acc.values["UnsprungAccel"])
+            zs.append(acc.values["SprungAccel"])
+        if not rows:
+            return []
+        order = np.argsort(np.concatenate(rows), kind="stable")
+        return self.pipeline.push_frames(
+            np.concatenate(corners)[order],
+            np.concatenate(index)[order].astype(np.int64),
+            np.concatenate(zu)[order].astype(np.float64),
+            np.concatenate(zs)[order].astype(np.float64),
+        )
+
+
+def reset_after(node: EstimatorNode) -> dict[int, float]:
+    """The node's silence [s] per SuspAccel ID after which a counter sequence restarts."""
+    return dict(node._reset_after)
+
+
+# ---------------------------------------------------------------------- many drives
+def replay_one_file(path: str, config: PipelineConfig, streaming: bool = False) -> FileResult:
+    """One file as its own drive (the unit of work of ``--jobs`` and ``--dask``)."""
+    (result,) = replay_drive([path], _shared(config), streaming=streaming)
     return result
+
+
+# A worker replays many files with one configuration: the estimator's derived matrices
+# are cached on the configuration object (seconds to build for PCE-ML), so each worker
+# keeps the first object it received per configuration, not a new copy per file.
+_CONFIGS: dict[str, PipelineConfig] = {}
+
+
+def _shared(config: PipelineConfig) -> PipelineConfig:
+    return _CONFIGS.setdefault(config.fingerprint(), config)
+
+
+def expand_paths(args: Iterable[str]) -> tuple[list[str], list[str]]:
+    """Files and directories as the files to replay, and the files of directories skipped.
+
+    A directory stands for its log files (by suffix, recursively, in sorted order); a file
+    named on the command line is replayed whatever its suffix (a wrong one is its error).
+    """
+    files: list[str] = []
+    skipped: list[str] = []
+    for arg in args:
+        path = Path(arg)
+        if not path.is_dir():
+            files.append(arg)
+            continue
+        for child in sorted(p for p in path.rglob("*") if p.is_file()):
+            try:
+                log_format(child)
+            except LogFileError:
+                skipped.append(str(child))
+                continue
+            files.append(str(child))
+    return files, skipped
+
+
+# ---------------------------------------------------------------------- output
+def write_summary(out: IO[str], results: Iterable[FileResult], jsonl: bool) -> int:
+    """The rows of every result as CSV (:data:`SUMMARY_COLUMNS`) or JSON lines; row count."""
+    rows = [row for result in results for row in result.rows()]
+    if jsonl:
+        for row in rows:
+            out.write(json.dumps(row) + "\n")
+    else:
+        writer = csv.writer(out)
+        writer.writerow(SUMMARY_COLUMNS)
+        for row in rows:
+            writer.writerow(["" if row[k] is None else row[k] for k in SUMMARY_COLUMNS])
+    return len(rows)
 
 
 class CsvSink:
@@ -114,3 +427,16 @@ class CsvSink:
                 corner = MASS_EST_IDS.index(frame.arbitration_id)
                 self._writer.writerow(csv_row(pub.batch.time_s, corner, values))
                 self.rows += 1
+
+
+__all__ = [
+    "SUMMARY_COLUMNS",
+    "CornerResult",
+    "CsvSink",
+    "FileResult",
+    "Outputs",
+    "expand_paths",
+    "replay_drive",
+    "replay_one_file",
+    "write_summary",
+]
