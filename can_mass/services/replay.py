@@ -28,7 +28,7 @@ import csv
 import json
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
@@ -236,14 +236,11 @@ def _no_usable_frame(result: FileResult) -> str:
 
 
 def _counters_of(node: EstimatorNode) -> dict[str, int]:
-    total = node.checker.total
-    out = {FrameClass(c).label: n for c, n in enumerate(total.counts)}
-    out["lost"] = total.lost
-    out["usable"] = (
-        sum(node.checker.stats(fid).accepted for fid in SUSP_ACCEL_IDS)
-        + node.checker.stats(ESTIMATOR_CMD_ID).accepted
-    )
-    out.update(node.diag_counters())
+    """The drive's cumulative counts: frames by class (and lost), then the pipeline's."""
+    checker = node.checker
+    out = checker.total.as_dict()
+    out.update(asdict(node.pipeline.counters))
+    out["usable"] = sum(checker.stats(fid).accepted for fid in (*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
     return out
 
 

@@ -1,4 +1,4 @@
-"""The replay engine: the daemon's node over real log files."""
+"""The replay engine over real log files: the live daemon's frames, faults, formats, paths."""
 
 import threading
 import time
@@ -8,24 +8,35 @@ import numpy as np
 import pytest
 
 from can_mass.core.node import EstimatorNode
+from can_mass.core.pipeline import PipelineConfig
+from can_mass.estimation import PceConfig
 from can_mass.services.daemon import EstimatorDaemon
-from can_mass.services.replay import replay
-from can_mass.wire.dbc import MASS_EST_IDS
+from can_mass.services.replay import Outputs, replay_drive
+from can_mass.wire.codec import Encoder, decode_reference
+from can_mass.wire.dbc import MASS_EST_IDS, SUSP_ACCEL_IDS
 from can_mass.wire.logs import write_log
+from tests.core.test_bulk import faulty
 from tests.support import MASSES
+
+PAPER = PipelineConfig(estimator=PceConfig())
+
+
+class Collect(can.Listener):
+    def __init__(self):
+        self.frames = []
+
+    def on_message_received(self, msg):
+        self.frames.append(msg)
 
 
 def _estimates(messages):
     return [(m.arbitration_id, bytes(m.data)) for m in messages if m.arbitration_id in MASS_EST_IDS]
 
 
+@pytest.mark.slow
 def test_replay_equals_the_live_daemon_on_the_same_frames(frames, drive_log):
-    sent: list[can.Message] = []
-    replay(
-        [drive_log],
-        EstimatorNode(),
-        log_out=type("L", (), {"on_message_received": lambda self, m: sent.append(m)})(),
-    )
+    sent = Collect()
+    replay_drive([drive_log], outputs=Outputs(log_out=sent))
     channel = "test-replay-live"
     sensors = can.Bus(interface="virtual", channel=channel)
     daemon_bus = can.Bus(interface="virtual", channel=channel)
@@ -41,7 +52,7 @@ def test_replay_equals_the_live_daemon_on_the_same_frames(frames, drive_log):
             if i % 64 == 0:
                 while (m := listener.recv(timeout=0)) is not None:
                     live.append(m)
-        want = len(_estimates(sent))
+        want = len(_estimates(sent.frames))
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and len(_estimates(live)) < want:
             m = listener.recv(timeout=1.0)
@@ -53,15 +64,15 @@ def test_replay_equals_the_live_daemon_on_the_same_frames(frames, drive_log):
         worker.join()
         for bus in (sensors, daemon_bus, listener):
             bus.shutdown()
-    replayed = _estimates(sent)
+    replayed = _estimates(sent.frames)
     assert len(replayed) == 4 * 1250
     # Bit for bit the same estimate frames, E2E counters and CRCs included.
     assert _estimates(live)[: len(replayed)] == replayed
 
 
-def test_replay_with_injected_faults_converges_and_counts_each_fault(frames, tmp_path):
-    rng = np.random.default_rng(42)
-    faulty: list[can.Message] = []
+def _injected(frames, seed=42):
+    rng = np.random.default_rng(seed)
+    faulty_frames: list[can.Message] = []
     dropped = corrupted = duplicated = 0
     for f in frames:
         r = rng.random()
@@ -71,44 +82,80 @@ def test_replay_with_injected_faults_converges_and_counts_each_fault(frames, tmp
         if r < 0.015:
             data = bytearray(f.data)
             data[int(rng.integers(1, 8))] ^= 1 << int(rng.integers(0, 8))
-            faulty.append(
-                can.Message(
-                    timestamp=f.timestamp,
-                    arbitration_id=f.arbitration_id,
-                    is_extended_id=False,
-                    data=bytes(data),
-                )
+            faulty_frames.append(
+                can.Message(timestamp=f.timestamp, arbitration_id=f.arbitration_id,
+                            is_extended_id=False, data=bytes(data))
             )
             corrupted += 1
             continue
-        faulty.append(f)
+        faulty_frames.append(f)
         if r < 0.018:
-            faulty.append(f)
+            faulty_frames.append(f)
             duplicated += 1
+    return faulty_frames, dropped, corrupted, duplicated
+
+
+@pytest.mark.parametrize("streaming", [True, False], ids=["streaming", "fast"])
+def test_replay_with_injected_faults_converges_and_counts_each_fault(frames, tmp_path, streaming):
+    faulty_frames, dropped, corrupted, duplicated = _injected(frames)
     path = tmp_path / "faulty.log"
-    write_log(path, faulty)
-    node = EstimatorNode()
-    batches = []
-    result = replay([path], node, on_published=lambda p: batches.append(p.batch))
-    diag = node.diag_counters()
-    assert diag["RxFrames"] == len(faulty)
-    assert diag["LostFrames"] == dropped
-    assert diag["CrcErrors"] == corrupted
-    assert diag["RepeatedFrames"] == duplicated
-    assert result.frames_in == len(faulty)
-    assert node.pipeline.counters.bridged > 0.9 * (dropped + corrupted)
-    for c, truth in enumerate(MASSES):
-        late = [b.corners[c].mass for b in batches if b.time_s >= 120.0]
-        assert late and all(abs(m / truth - 1) < 0.10 for m in late)
+    write_log(path, faulty_frames)
+    (result,) = replay_drive([path], PAPER, streaming=streaming)
+    c = result.counters
+    assert result.engine == ("streaming" if streaming else "fast")
+    assert result.frames == len(faulty_frames) and not result.error
+    assert (c["lost"], c["crc_error"], c["repeated"]) == (dropped, corrupted, duplicated)
+    assert result.bad_frames == corrupted + duplicated
+    assert c["bridged"] > 0.9 * (dropped + corrupted)
+    for corner, truth in zip(result.corners, MASSES, strict=True):
+        assert corner.status.name == "CONVERGED" and abs(corner.mass / truth - 1) < 0.10
+        assert corner.sample_time_s == pytest.approx(124.9)
 
 
-@pytest.mark.parametrize("suffix", [".asc", ".blf"])
-def test_replay_reads_asc_and_blf_alike(frames, drive_log, tmp_path, suffix):
-    path = tmp_path / f"drive{suffix}"
-    write_log(path, frames[:20000])
-    a, b = [], []
-    replay([path], EstimatorNode(), on_published=lambda p: a.append(p.batch))
-    ref = tmp_path / "ref.log"
-    write_log(ref, frames[:20000])
-    replay([ref], EstimatorNode(), on_published=lambda p: b.append(p.batch))
-    assert [x.corners for x in a] == [x.corners for x in b]
+def test_the_fast_path_gives_the_streaming_paths_results_and_counts(frames, tmp_path):
+    path = tmp_path / "faulty.log"
+    write_log(path, faulty(frames[: 800 * 30], seed=5))
+    (fast,) = replay_drive([path], PAPER)
+    (slow,) = replay_drive([path], PAPER, streaming=True)
+    assert (fast.engine, slow.engine) == ("fast", "streaming")
+    assert fast.counters == slow.counters
+    assert fast.counters["timeouts"] > 0 and fast.counters["unknown_id"] > 0
+    assert (fast.frames, fast.bad_frames) == (slow.frames, slow.bad_frames)
+    for a, b in zip(fast.corners, slow.corners, strict=True):
+        assert (a.status, a.sample_time_s, a.first_converged_s) == (
+            b.status, b.sample_time_s, b.first_converged_s)
+        for x, y in ((a.mass, b.mass), (a.mass_std, b.mass_std), (a.damping, b.damping)):
+            assert x == pytest.approx(y, rel=1e-9)
+
+
+def _with_sensor_status(frames, at):
+    """``frames`` with frame ``at`` re-encoded as SensorStatus 1 (same counter, valid CRC)."""
+    old = frames[at]
+    name = ("SuspAccel_FL", "SuspAccel_FR", "SuspAccel_RL", "SuspAccel_RR")[
+        SUSP_ACCEL_IDS.index(old.arbitration_id)
+    ]
+    values = dict(decode_reference(old.arbitration_id, old.data), SensorStatus=1)
+    encoder = Encoder()
+    encoder.set_counter(name, old.data[1] & 0x0F)
+    new = encoder.encode(name, values, timestamp=old.timestamp)
+    return [*frames[:at], new, *frames[at + 1 :]]
+
+
+def test_a_log_with_a_sensor_status_goes_through_the_streaming_node(frames, tmp_path):
+    path = tmp_path / "status.log"
+    write_log(path, _with_sensor_status(list(frames[:8000]), at=4001))
+    (fast,) = replay_drive([path], PAPER)
+    (slow,) = replay_drive([path], PAPER, streaming=True)
+    assert fast.engine == "streaming"  # handed over, whole
+    assert fast.counters["status_not_ok"] == 1 and fast.bad_frames == 1
+    assert fast.counters == slow.counters and fast.corners == slow.corners
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".blf", ".trc", ".csv", ".log.gz"])
+def test_replay_reads_every_format_alike(frames, tmp_path, suffix):
+    ref, path = tmp_path / "ref.log", tmp_path / f"drive{suffix}"
+    write_log(ref, frames[:8000])
+    write_log(path, frames[:8000])
+    (a,) = replay_drive([path], PAPER)
+    (b,) = replay_drive([ref], PAPER)
+    assert a.corners == b.corners and a.frames == b.frames == 8000
