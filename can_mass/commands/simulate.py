@@ -197,7 +197,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "--log",
         metavar="FILE",
         default=None,
-        help="write the frames to a .log/.asc/.blf file instead of a bus, as fast as possible",
+        help="write the frames to a log instead of a bus, as fast as possible: any format "
+        "replay reads (.log .asc .blf .trc .csv, their .gz, .mf4 with the mf4 extra)",
     )
     p.add_argument(
         "--start-index",

@@ -92,6 +92,8 @@ class BulkPipeline(EstimatorPipeline):
 
     def finish(self) -> list[EstimateBatch]:
         """Nothing more comes: what is ready is processed (as it would have been, streamed)."""
+        if self._next is None:
+            return []  # not one sample came (a log of other messages)
         return self._run_ready()
 
     # ------------------------------------------------------------------ align

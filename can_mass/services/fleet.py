@@ -52,7 +52,13 @@ def run_files(
 
 def _context() -> multiprocessing.context.BaseContext:
     methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" not in methods:
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    # The server imports the replay engine once (numpy, scipy, python-can, cantools: most of a
+    # worker's start-up) and every worker forks from it, instead of importing it again each.
+    context.set_forkserver_preload(["can_mass.services.replay"])
+    return context
 
 
 def _on_pool(

@@ -134,3 +134,10 @@ def test_what_the_bulk_pipeline_cannot_take_is_handed_back(frames, change, reaso
     c, k, zu, zs = (np.array(x) for x in zip(*samples, strict=True))
     with pytest.raises(StreamingNeeded, match=reason):
         BulkPipeline(PAPER).push_frames(c, k, zu, zs)
+
+
+def test_a_pipeline_that_got_no_sample_finishes_with_nothing():
+    pipe = BulkPipeline(PAPER)
+    empty = np.array([], dtype=np.int64)
+    assert pipe.push_frames(empty, empty, empty.astype(float), empty.astype(float)) == []
+    assert pipe.finish() == []

@@ -14,7 +14,7 @@ from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.replay import Outputs, replay_drive
 from can_mass.wire.codec import Encoder, decode_reference
 from can_mass.wire.dbc import MASS_EST_IDS, SUSP_ACCEL_IDS
-from can_mass.wire.logs import write_log
+from can_mass.wire.logs import LOG_SUFFIXES, write_log
 from tests.core.test_bulk import faulty
 from tests.support import MASSES
 
@@ -151,8 +151,10 @@ def test_a_log_with_a_sensor_status_goes_through_the_streaming_node(frames, tmp_
     assert fast.counters == slow.counters and fast.corners == slow.corners
 
 
-@pytest.mark.parametrize("suffix", [".asc", ".blf", ".trc", ".csv", ".log.gz"])
+@pytest.mark.parametrize("suffix", [s for s in LOG_SUFFIXES if s != ".log"])
 def test_replay_reads_every_format_alike(frames, tmp_path, suffix):
+    if suffix == ".mf4":
+        pytest.importorskip("asammdf", reason="the mf4 extra")
     ref, path = tmp_path / "ref.log", tmp_path / f"drive{suffix}"
     write_log(ref, frames[:8000])
     write_log(path, frames[:8000])
