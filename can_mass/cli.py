@@ -22,7 +22,7 @@ from contextlib import contextmanager  # noqa: E402
 from types import FrameType  # noqa: E402
 
 from can_mass import __version__  # noqa: E402
-from can_mass.commands import SUBCOMMAND_MODULES  # noqa: E402
+from can_mass.commands import SUBCOMMANDS  # noqa: E402
 from can_mass.errors import CanMassError  # noqa: E402
 
 
@@ -33,7 +33,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {self.prog}: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser; with ``command``, only that subcommand's is built in full.
+
+    The others are then listed by name and summary alone: building a subcommand's parser
+    imports its module (the estimator, the simulator: seconds of start-up), which
+    ``can-mass --help`` and ``can-mass replay`` do not need (issue 13). ``""`` builds none.
+    """
     parser = _Parser(
         prog="can-mass",
         description="Real-time sprung-mass estimation on a CAN bus.",
@@ -44,9 +50,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--debug", action="store_true", help="show a traceback instead of a one-line error"
     )
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for module_name in SUBCOMMAND_MODULES:
-        importlib.import_module(module_name).add_subparser(subparsers)
+    for name, (module_name, summary) in SUBCOMMANDS.items():
+        if command is None or name == command:
+            importlib.import_module(module_name).add_subparser(subparsers)
+        else:
+            subparsers.add_parser(name, help=summary)
     return parser
+
+
+def _command_of(argv: Sequence[str]) -> str:
+    """The subcommand ``argv`` names (its first word), or "" (none: ``--help``, a typo)."""
+    first = next((arg for arg in argv if not arg.startswith("-")), "")
+    return first if first in SUBCOMMANDS else ""
 
 
 @contextmanager
@@ -90,8 +105,9 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 def main(argv: Sequence[str] | None = None) -> int:
     with _sigterm_as_interrupt():
         try:
-            parser = build_parser()
-            args = parser.parse_args(argv)
+            words = sys.argv[1:] if argv is None else argv
+            parser = build_parser(_command_of(words))
+            args = parser.parse_args(words)
             with _warnings_on_stderr(args.command):
                 return _run(args)
         except KeyboardInterrupt:

@@ -33,8 +33,9 @@ REPO = Path(__file__).resolve().parents[1]
 SECTIONS = ("one", "fleet", "dask", "memory")
 
 
-def run_can_mass(*args: str) -> tuple[float, float]:
-    """Run ``can-mass ARGS`` to the end: (wall-clock seconds, peak resident memory [MB])."""
+def run_can_mass(*args: str) -> tuple[float, float, float]:
+    """Run ``can-mass ARGS`` to the end: wall-clock [s], CPU (user + system, its own and its
+    workers' [s]) and peak resident memory (the largest of its processes) [MB]."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     with tempfile.TemporaryFile() as out:
         t0 = time.perf_counter()
@@ -47,7 +48,8 @@ def run_can_mass(*args: str) -> tuple[float, float]:
         if proc.returncode not in (0, 1):
             out.seek(0)
             raise RuntimeError(f"can-mass {' '.join(args)}: {out.read().decode()[-2000:]}")
-    return wall, usage.ru_maxrss / 1024  # Linux: kB
+    cpu = usage.ru_utime + usage.ru_stime
+    return wall, cpu, usage.ru_maxrss / 1024  # Linux: kB
 
 
 def simulated_log(path: Path, seconds: float, seed: int) -> Path:
@@ -62,19 +64,21 @@ def simulated_log(path: Path, seconds: float, seed: int) -> Path:
 
 def bench_one(log: Path, seconds: float) -> dict[str, float]:
     """x real time of one log per estimator and path, and the start-up alone."""
-    startup = min(run_can_mass("--help")[0] for _ in range(3))
-    print(f"start-up: `can-mass --help` {startup:.2f} s (best of 3)")
+    for args in (("--help",), ("replay", "--help")):
+        wall, cpu, _ = min(run_can_mass(*args) for _ in range(3))
+        command = " ".join(args)
+        print(f"start-up: `can-mass {command}` {wall:.2f} s wall, {cpu:.2f} s CPU (best of 3)")
     print(f"one {seconds:.0f} s four-corner log, {log.stat().st_size / 1e6:.0f} MB candump:")
-    figures: dict[str, float] = {}
+    figures: dict[str, float] = {}  # x real time per CPU second
     for method in ("ml", "paper"):
         for path in ("fast", "streaming"):
             extra = ("--streaming",) if path == "streaming" else ()
-            wall, rss = run_can_mass("replay", str(log), "--method", method, *extra)
-            figures[f"{method} {path}"] = seconds / wall
-            figures[f"{method} {path} rss"] = rss
+            wall, cpu, rss = run_can_mass("replay", str(log), "--method", method, *extra)
+            figures[f"{method} {path}"] = seconds / cpu
             print(
-                f"  --method {method:<5} {path:<9} {wall:7.1f} s  {seconds / wall:6.0f}x real "
-                f"time  ({wall * 1e6 / (seconds * 800):.1f} us/frame, peak {rss:.0f} MB)"
+                f"  --method {method:<5} {path:<9} {wall:6.1f} s wall {seconds / wall:5.0f}x, "
+                f"{cpu:6.1f} s CPU {seconds / cpu:5.0f}x real time "
+                f"({cpu * 1e6 / (seconds * 800):.0f} us CPU/frame, peak {rss:.0f} MB)"
             )
     return figures
 
@@ -103,9 +107,9 @@ def bench_fleet(
     if "dask" in sections:
         runs.append(("--dask local --jobs 2", ("--dask", "local", "--jobs", "2")))
     for name, extra in runs:
-        walls[name] = run_can_mass(*base, *extra)[0]
+        walls[name], cpu, _ = run_can_mass(*base, *extra)
         speed = drives * seconds / walls[name]
-        print(f"  {name:<22} {walls[name]:7.1f} s  {speed:6.0f}x real time")
+        print(f"  {name:<22} {walls[name]:7.1f} s wall {speed:6.0f}x real time, {cpu:.0f} s CPU")
     if "--jobs 1" in walls:
         for name in walls.keys() - {"--jobs 1"}:
             print(f"  {name} / --jobs 1 speed: {walls['--jobs 1'] / walls[name]:.2f}x")
@@ -169,10 +173,11 @@ def bench_memory(log: Path, hours: float, seconds: float, method: str) -> None:
         (f"{seconds:.0f} s", log, seconds),
         (f"{hours:g} h", long_log, hours * 3600),
     ):
-        wall, rss = run_can_mass("replay", str(path), "--method", method)
+        wall, cpu, rss = run_can_mass("replay", str(path), "--method", method)
         print(
-            f"  {name:>6} log: peak {rss:.0f} MB resident, {wall:.0f} s "
-            f"({span / wall:.0f}x real time)" + ("" if path == log else f", {size:.1f} GB candump")
+            f"  {name:>6} log: peak {rss:.0f} MB resident, {wall:.0f} s wall, {cpu:.0f} s CPU "
+            f"({span / cpu:.0f}x real time per CPU second)"
+            + ("" if path == log else f", {size:.1f} GB candump")
         )
 
 

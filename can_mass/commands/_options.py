@@ -20,6 +20,7 @@ from typing import Any
 import can
 import can.cli
 
+from can_mass.commands import SUBCOMMANDS
 from can_mass.core.pipeline import PipelineConfig
 from can_mass.errors import ConfigError
 from can_mass.estimation import DEFAULT_METHOD, METHODS, PceConfig, PceMlConfig
@@ -41,13 +42,14 @@ BUS_OPTIONS = (
 
 
 def add_command_parser(
-    subparsers: argparse._SubParsersAction, name: str, summary: str, doc: str, examples: str
+    subparsers: argparse._SubParsersAction, name: str, doc: str, examples: str
 ) -> argparse.ArgumentParser:
-    """The parser of subcommand ``name``: ``summary`` in ``can-mass --help``, the module's
-    ``doc`` and its ``examples`` in ``can-mass <name> --help``, laid out as written."""
+    """The parser of subcommand ``name``: its summary (:data:`~can_mass.commands.SUBCOMMANDS`)
+    in ``can-mass --help``, the module's ``doc`` and its ``examples`` in
+    ``can-mass <name> --help``, laid out as written."""
     parser: argparse.ArgumentParser = subparsers.add_parser(
         name,
-        help=summary,
+        help=SUBCOMMANDS[name][1],
         description=doc,
         epilog=examples,
         formatter_class=argparse.RawDescriptionHelpFormatter,

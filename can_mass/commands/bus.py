@@ -31,7 +31,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser = add_command_parser(
         subparsers,
         "bus",
-        "serve the loopback remote CAN bus (python-can-remote on 127.0.0.1)",
         __doc__,
         EPILOG,
     )

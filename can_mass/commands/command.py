@@ -28,7 +28,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = add_command_parser(
         subparsers,
         "command",
-        "send an EstimatorCmd (reset, hold or resume corners) to the daemon",
         __doc__,
         EXAMPLES,
     )

@@ -42,7 +42,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = add_command_parser(
         subparsers,
         "demo",
-        "simulator + estimator + gateway on a bus, sped up: the whole product in a minute",
         __doc__,
         EXAMPLES,
     )

@@ -56,7 +56,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = add_command_parser(
         subparsers,
         "estimate",
-        "run the estimator daemon (SuspAccel in, MassEst/VehicleMass/EstimatorDiag out)",
         __doc__,
         EXAMPLES,
     )

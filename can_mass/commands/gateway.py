@@ -35,7 +35,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = add_command_parser(
         subparsers,
         "gateway",
-        "decode MassEst, VehicleMass and EstimatorDiag frames (table, JSON or CSV)",
         __doc__,
         EXAMPLES,
     )

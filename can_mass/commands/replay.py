@@ -50,7 +50,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = add_command_parser(
         subparsers,
         "replay",
-        "run the estimator over recorded logs (any python-can format) at full speed",
         __doc__,
         EXAMPLES,
     )

@@ -181,7 +181,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p = add_command_parser(
         subparsers,
         "simulate",
-        "run the vehicle simulator and send SuspAccel frames at 200 Hz",
         __doc__,
         EXAMPLES,
     )

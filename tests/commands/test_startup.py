@@ -1,0 +1,70 @@
+"""Start-up (issue 13): what ``can-mass --help`` and ``can-mass replay`` import, in a fresh process."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from can_mass.wire.logs import write_log
+from tests.support import drive
+
+REPO = Path(__file__).resolve().parents[2]
+SIMULATOR = ("can_mass.sim", "can_mass.services.simulator", "can_mass.services.demo")
+
+_PROBE = """
+import json, sys
+from can_mass.cli import main
+try:
+    status = main(sys.argv[1:])
+except SystemExit as stop:
+    status = stop.code
+print(json.dumps([status, sorted(sys.modules)]), file=sys.stderr)
+"""
+
+
+def _imported(*args: str) -> tuple[int, set[str]]:
+    """The exit status of ``can-mass ARGS`` and every module it imported."""
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    done = subprocess.run(
+        [sys.executable, "-c", _PROBE, *args], capture_output=True, text=True, env=env, timeout=120
+    )
+    status, modules = json.loads(done.stderr.strip().splitlines()[-1])
+    return status, set(modules)
+
+
+def _under(modules: set[str], packages: tuple[str, ...]) -> set[str]:
+    return {m for m in modules if any(m == p or m.startswith(p + ".") for p in packages)}
+
+
+@pytest.fixture(scope="module")
+def short_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("startup") / "short.log"
+    write_log(path, drive(duration=2.0))
+    return path
+
+
+def test_help_imports_no_estimator_no_simulator_and_no_scipy():
+    status, modules = _imported("--help")
+    assert status == 0
+    assert not _under(modules, ("scipy", "can_mass.estimation", "can_mass.core", *SIMULATOR))
+
+
+def test_replay_imports_no_simulator(short_log):
+    status, modules = _imported("replay", str(short_log), "--method", "paper")
+    assert status == 0 and "can_mass.services.replay" in modules
+    assert not _under(modules, SIMULATOR)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="can_mass/estimation/__init__.py imports rls.py, which imports scipy.signal at "
+    "module level (the estimator's package: the lead's)",
+)
+def test_replay_imports_no_scipy_signal(short_log):
+    status, modules = _imported("replay", str(short_log), "--method", "paper")
+    assert status == 0 and not _under(modules, ("scipy.signal",))
