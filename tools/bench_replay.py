@@ -45,7 +45,7 @@ def run_can_mass(*args: str) -> tuple[float, float, float]:
         _, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
         proc.returncode = os.waitstatus_to_exitcode(status)
-        if proc.returncode not in (0, 1):
+        if proc.returncode != 0:
             out.seek(0)
             raise RuntimeError(f"can-mass {' '.join(args)}: {out.read().decode()[-2000:]}")
     cpu = usage.ru_utime + usage.ru_stime

@@ -142,7 +142,9 @@ def _run(args: argparse.Namespace, config: Any, files: list[str], progress: Any)
         drives = [[f] for f in files] if args.per_file else [files]
         results = []
         for drive in drives:
-            results += replay_drive(drive, config, outputs, args.streaming, progress.done)
+            results += replay_drive(
+                drive, config, outputs, args.streaming, progress.done, progress.bytes
+            )
     finally:
         if out_csv is not None:
             out_csv.close()
@@ -159,15 +161,23 @@ class _Plain:
     def done(self, result: Any) -> None:
         pass
 
+    def bytes(self, file: str, read: int) -> None:
+        pass
+
     def close(self) -> None:
         pass
 
 
 class _Bar:
-    """A tqdm bar of the bytes of the files done, with a percentage (the progress extra)."""
+    """A tqdm bar of the bytes read, with a percentage (the progress extra).
+
+    Within a text log as its reader goes (ReadReport.bytes_read), a binary log or a file
+    done by a worker (--jobs, --dask) when it is done; never backwards.
+    """
 
     def __init__(self, files: list[str], tqdm: Any) -> None:
         self._sizes = {f: _size(f) for f in files}
+        self._read = dict.fromkeys(files, 0)
         self._bar = tqdm(
             total=sum(self._sizes.values()),
             unit="B",
@@ -178,7 +188,13 @@ class _Bar:
         )
 
     def done(self, result: Any) -> None:
-        self._bar.update(self._sizes.get(result.file, 0))
+        self.bytes(result.file, self._sizes.get(result.file, 0))
+
+    def bytes(self, file: str, read: int) -> None:
+        before = self._read.get(file, 0)
+        if read > before:
+            self._read[file] = read
+            self._bar.update(read - before)
 
     def close(self) -> None:
         self._bar.close()

@@ -50,7 +50,7 @@ from can_mass.wire.dbc import (
     SUSP_ACCEL_IDS,
     EstStatus,
 )
-from can_mass.wire.logs import ReadReport, log_format, read_chunks, scan_log
+from can_mass.wire.logs import CHUNK_FRAMES, ReadReport, log_format, read_chunks, scan_log
 
 #: The columns of ``--summary`` (one row per file and corner).
 SUMMARY_COLUMNS = (
@@ -170,34 +170,41 @@ class Outputs:
         return self.on_published is not None or self.log_out is not None
 
 
+#: Told ``(file, bytes of it read so far)`` as a file is read (see ReadReport.bytes_read).
+OnBytes = Callable[[str, int], None]
+
+
 def replay_drive(
     paths: Sequence[str | Path],
     config: PipelineConfig | None = None,
     outputs: Outputs | None = None,
     streaming: bool = False,
     on_file_done: Callable[[FileResult], None] | None = None,
+    on_bytes: OnBytes | None = None,
 ) -> list[FileResult]:
     """Replay ``paths`` in order as one drive; one :class:`FileResult` per file.
 
     ``streaming`` forces the streaming path (it is taken anyway when ``outputs`` asks for
     frames). A file that cannot be read is a result with an error; the others go on.
-    ``on_file_done`` sees each result as it is made (for progress: a drive the fast path
-    hands over to the streaming path shows its first files again).
+    ``on_file_done`` sees each result as it is made and ``on_bytes`` the reading of each
+    file as it goes (for progress: a drive the fast path hands over to the streaming path
+    shows its first files again).
     """
     cfg = config if config is not None else PipelineConfig()
     outs = outputs if outputs is not None else Outputs()
     if not (streaming or outs.any):
         try:
-            return _drive(paths, _FastEngine(cfg), on_file_done)
+            return _drive(paths, _FastEngine(cfg), on_file_done, on_bytes)
         except StreamingNeeded:
             pass  # replayed whole through the streaming node
-    return _drive(paths, _StreamingEngine(cfg, outs), on_file_done)
+    return _drive(paths, _StreamingEngine(cfg, outs), on_file_done, on_bytes)
 
 
 def _drive(
     paths: Sequence[str | Path],
     engine: _FastEngine | _StreamingEngine,
     on_file_done: Callable[[FileResult], None] | None,
+    on_bytes: OnBytes | None,
 ) -> list[FileResult]:
     results = []
     for path in paths:
@@ -205,7 +212,7 @@ def _drive(
         t0 = time.perf_counter()
         before = engine.counters()
         try:
-            engine.replay(Path(path), result)
+            engine.replay(Path(path), result, on_bytes)
         except (LogFileError, OSError) as err:
             result.error = str(err)
         _count(result, before, engine.counters())
@@ -244,12 +251,18 @@ def _counters_of(node: EstimatorNode) -> dict[str, int]:
     return out
 
 
-def _note_read(result: FileResult, report: ReadReport) -> None:
+def _note_read(result: FileResult, report: ReadReport, on_bytes: OnBytes | None) -> None:
+    if on_bytes is not None:
+        on_bytes(result.file, report.bytes_read)
     result.frames += report.frames
     result.bad_frames += report.damaged
     problems = report.problems()
     if problems:
         result.error = "; ".join(problems)
+
+
+#: Frames between two calls of ``on_bytes`` on the streaming path.
+_BYTES_EVERY = 1 << 14
 
 
 class _StreamingEngine:
@@ -264,7 +277,7 @@ class _StreamingEngine:
     def counters(self) -> dict[str, int]:
         return _counters_of(self.node)
 
-    def replay(self, path: Path, result: FileResult) -> None:
+    def replay(self, path: Path, result: FileResult, on_bytes: OnBytes | None) -> None:
         judge = _Judge(result)
         report = ReadReport(path)
         node, outs = self.node, self.outputs
@@ -272,6 +285,8 @@ class _StreamingEngine:
         receive, tick = node.receive, node.tick
         try:
             for msg in scan_log(path, report):
+                if on_bytes is not None and report.frames % _BYTES_EVERY == 0:
+                    on_bytes(result.file, report.bytes_read)
                 now = msg.timestamp
                 sent = receive(msg, now)
                 for pub in node.take_published() if node.published else ():
@@ -287,13 +302,14 @@ class _StreamingEngine:
                         outs.log_out.on_message_received(frame)
         finally:
             judge.close()
-            _note_read(result, report)
+            _note_read(result, report, on_bytes)
 
 
 class _FastEngine:
     """Arrays through the array checker and the bulk pipeline (see the module docstring)."""
 
     name = "fast"
+    chunk_frames = CHUNK_FRAMES
 
     def __init__(self, config: PipelineConfig) -> None:
         self.node = EstimatorNode(config)
@@ -304,18 +320,20 @@ class _FastEngine:
     def counters(self) -> dict[str, int]:
         return _counters_of(self.node)
 
-    def replay(self, path: Path, result: FileResult) -> None:
+    def replay(self, path: Path, result: FileResult, on_bytes: OnBytes | None) -> None:
         judge = _Judge(result)
         report = ReadReport(path)
         try:
-            for chunk in read_chunks(path, report):
+            for chunk in read_chunks(path, report, self.chunk_frames):
                 for batch in self._chunk(chunk):
                     judge(batch)
+                if on_bytes is not None:
+                    on_bytes(result.file, report.bytes_read)
             for batch in self.pipeline.finish():
                 judge(batch)
         finally:
             judge.close()
-            _note_read(result, report)
+            _note_read(result, report, on_bytes)
 
     def _chunk(self, chunk: Any) -> list[EstimateBatch]:
         accepted = self.checker.check(

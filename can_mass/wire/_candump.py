@@ -27,7 +27,7 @@ from can.io.canutils import CanutilsLogReader
 from numpy.typing import NDArray
 
 from can_mass.errors import LogFileError
-from can_mass.wire.logs import FrameArrays, ReadReport
+from can_mass.wire.logs import FrameArrays, ReadReport, disk_position
 
 #: Bytes read per block (about 100 000 lines of a four-corner log).
 BLOCK_BYTES = 1 << 22
@@ -82,6 +82,7 @@ def read_candump_chunks(file: Path, report: ReadReport, chunk_frames: int) -> It
             last_t = float(t[-1])
             for start in range(0, n, chunk_frames):
                 yield arrays.part(start, start + chunk_frames)
+        report.bytes_read = disk_position(stream)
 
 
 def _open_bytes(file: Path) -> IO[bytes]:
@@ -105,6 +106,7 @@ def _blocks(stream: IO[bytes], file: Path, report: ReadReport) -> Iterator[tuple
             raise LogFileError(f"log file {file} cannot be read: {err}") from err
         if not block:
             break
+        report.bytes_read = disk_position(stream)
         block = carry + block
         cut = block.rfind(b"\n")
         if cut < 0:

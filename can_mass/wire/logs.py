@@ -107,6 +107,9 @@ class ReadReport:
     backwards: int = 0
     first_backwards_at: int | None = None
     failed_at: str | None = None  # binary damage: where reading had to stop
+    #: Bytes of the file on disk read so far (of the compressed file for .gz): for a
+    #: progress bar; text formats only (a binary reader reads its file itself), 0 otherwise.
+    bytes_read: int = 0
 
     def damaged_line(self, number: int) -> None:
         self.damaged += 1
@@ -209,6 +212,20 @@ def _reader(fmt: str, source: Any) -> MessageReader:
         raise LogFileError("reading .mf4 needs asammdf: pip install 'can-mass[mf4]'") from err
 
 
+def disk_position(stream: Any) -> int:
+    """Bytes of the file on disk read so far under ``stream`` (text, gzip, binary), or 0."""
+    raw = getattr(stream, "buffer", stream)  # a text stream's bytes
+    raw = getattr(raw, "fileobj", raw)  # a gzip stream's compressed file
+    try:
+        return int(raw.tell())
+    except (OSError, ValueError, AttributeError):
+        return 0
+
+
+#: Lines between two updates of ReadReport.bytes_read in the text readers.
+_POSITION_EVERY = 4096
+
+
 def _open_text(file: Path) -> IO[str]:
     # Undecodable bytes become U+FFFD: the line is then damaged, not the whole file.
     if file.suffix.lower() == ".gz":
@@ -275,6 +292,8 @@ def _scan_text(  # noqa: C901  (one loop that restarts the reader where the last
                     if header is None:
                         header = _header_lines(file, seen, lines.number)
                     yield lines.number, msg
+                    if lines.number % _POSITION_EVERY == 0:
+                        report.bytes_read = disk_position(stream)
                 break
             except EOFError:  # a gzip stream cut short
                 report.truncated_at = lines.number
@@ -290,6 +309,7 @@ def _scan_text(  # noqa: C901  (one loop that restarts the reader where the last
                 replay = header
         if lines.unterminated and report.truncated_at is None:
             report.truncated_at = lines.number
+        report.bytes_read = disk_position(stream)
 
 
 class _ReaderWarnings(logging.Handler):

@@ -1,4 +1,4 @@
-"""Start-up (issue 13): what ``can-mass --help`` and ``can-mass replay`` import, in a fresh process."""
+"""Start-up (issue 13): what ``can-mass --help`` and ``can-mass replay`` import (fresh process)."""
 
 from __future__ import annotations
 
@@ -30,8 +30,9 @@ print(json.dumps([status, sorted(sys.modules)]), file=sys.stderr)
 def _imported(*args: str) -> tuple[int, set[str]]:
     """The exit status of ``can-mass ARGS`` and every module it imported."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
+    command = [sys.executable, "-c", _PROBE, *args]
     done = subprocess.run(
-        [sys.executable, "-c", _PROBE, *args], capture_output=True, text=True, env=env, timeout=120
+        command, check=False, capture_output=True, text=True, env=env, timeout=120
     )
     status, modules = json.loads(done.stderr.strip().splitlines()[-1])
     return status, set(modules)

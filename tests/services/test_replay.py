@@ -7,6 +7,8 @@ import can
 import numpy as np
 import pytest
 
+import can_mass.services.replay as engine
+import can_mass.wire._candump as candump
 from can_mass.core.node import EstimatorNode
 from can_mass.core.pipeline import PipelineConfig
 from can_mass.estimation import PceConfig
@@ -161,3 +163,19 @@ def test_replay_reads_every_format_alike(frames, tmp_path, suffix):
     (a,) = replay_drive([path], PAPER)
     (b,) = replay_drive([ref], PAPER)
     assert a.corners == b.corners and a.frames == b.frames == 8000
+
+
+@pytest.mark.parametrize("suffix", [".log", ".log.gz", ".asc"])
+@pytest.mark.parametrize("streaming", [False, True], ids=["fast", "streaming"])
+def test_the_bytes_read_grow_to_the_files_size(frames, tmp_path, suffix, streaming, monkeypatch):
+    monkeypatch.setattr(candump, "BLOCK_BYTES", 1 << 16)  # several blocks of a small file
+    monkeypatch.setattr(engine, "_BYTES_EVERY", 512)
+    monkeypatch.setattr(engine._FastEngine, "chunk_frames", 2000)
+    path = tmp_path / f"drive{suffix}"
+    write_log(path, frames[:12000])
+    seen = []
+    replay_drive([path], PAPER, streaming=streaming, on_bytes=lambda f, n: seen.append((f, n)))
+    counts = [n for _, n in seen]
+    assert {f for f, _ in seen} == {str(path)} and len(counts) > 3
+    assert counts == sorted(counts) and 0 < counts[len(counts) // 2] < path.stat().st_size
+    assert counts[-1] == path.stat().st_size
