@@ -17,7 +17,8 @@ a truncated file, time going backwards, or a file with no usable frame (unknown 
 IDs only) are reported too, and the other files go on.
 
 exit status: 0 when every file was read whole and had usable frames; 1 when any file failed
-(its rows in --summary say why in the "error" column), or on a usage error.
+(its rows in --summary say why in the "error" column), or when the run cannot start (no log
+file, --jobs without --per-file); 2 on a wrong argument.
 """
 
 from __future__ import annotations
