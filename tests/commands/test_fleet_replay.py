@@ -11,11 +11,13 @@ import csv
 import json
 import shutil
 import time
+from pathlib import Path
 
 import can
 import pytest
 
 from can_mass.cli import main
+from can_mass.commands import replay as replay_command
 from can_mass.services.replay import SUMMARY_COLUMNS
 from can_mass.wire.logs import write_log
 
@@ -136,3 +138,32 @@ def test_jobs_2_and_dask_local_give_the_rows_of_jobs_1(fleet, tmp_path, dask_off
     t1 = time.perf_counter()
     assert _rows(fleet, tmp_path, "--dask", "local", "--jobs", "1", *PAPER) == one
     print(f"jobs 2 {t1 - t0:.1f} s, dask {time.perf_counter() - t1:.1f} s")
+
+
+class _FakeTqdm:
+    """Records what a tqdm bar is given."""
+
+    def __init__(self, total, **kw):
+        self.total, self.n, self.kw, self.closed = total, 0, kw, False
+
+    def update(self, n):
+        assert n > 0
+        self.n += n
+
+    def close(self):
+        self.closed = True
+
+
+def test_the_progress_bar_counts_bytes_read_forward_to_the_total(fleet, monkeypatch):
+    files = sorted(str(p) for p in fleet.iterdir())
+    monkeypatch.setattr(replay_command.sys.stderr, "isatty", lambda: False, raising=False)
+    assert isinstance(replay_command._progress(files), replay_command._Plain)
+    bar = replay_command._Bar(files, _FakeTqdm)
+    sizes = [Path(f).stat().st_size for f in files]
+    assert bar._bar.total == sum(sizes) and bar._bar.kw["unit"] == "B"
+    bar.bytes(files[0], 1000)
+    bar.bytes(files[0], 400)  # a drive handed to the streaming path reads its file again
+    assert bar._bar.n == 1000
+    for f in files:
+        bar.done(type("Result", (), {"file": f})())
+    assert bar._bar.n == sum(sizes)
