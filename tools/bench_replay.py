@@ -102,14 +102,17 @@ def bench_fleet(
     print(f"{drives} drives of {seconds:.0f} s ({hours:.1f} vehicle-hours), --method {method}:")
     base = ("replay", str(fleet), "--per-file", "--method", method)
     walls = {}
-    runs = [("--jobs 1", ("--jobs", "1")), ("--jobs 2", ("--jobs", "2"))]
-    runs = runs if "fleet" in sections else []
+    runs: list[tuple[str, tuple[str, ...]]] = []
+    if "fleet" in sections:
+        runs += [("--jobs 1", ("--jobs", "1")), ("--jobs 2", ("--jobs", "2"))]
     if "dask" in sections:
         runs.append(("--dask local --jobs 2", ("--dask", "local", "--jobs", "2")))
     for name, extra in runs:
         walls[name], cpu, _ = run_can_mass(*base, *extra)
         speed = drives * seconds / walls[name]
-        print(f"  {name:<22} {walls[name]:7.1f} s wall {speed:6.0f}x real time, {cpu:.0f} s CPU")
+        # The pool's workers are the forkserver's children, not ours: their CPU is not seen.
+        used = "workers' CPU not seen" if name == "--jobs 2" else f"{cpu:.0f} s CPU"
+        print(f"  {name:<22} {walls[name]:7.1f} s wall {speed:6.0f}x real time, {used}")
     if "--jobs 1" in walls:
         for name in walls.keys() - {"--jobs 1"}:
             print(f"  {name} / --jobs 1 speed: {walls['--jobs 1'] / walls[name]:.2f}x")
