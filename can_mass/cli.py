@@ -22,7 +22,7 @@ from contextlib import contextmanager  # noqa: E402
 from types import FrameType  # noqa: E402
 
 from can_mass import __version__  # noqa: E402
-from can_mass.commands import SUBCOMMAND_MODULES  # noqa: E402
+from can_mass.commands import SUBCOMMANDS  # noqa: E402
 from can_mass.errors import CanMassError, ConfigError  # noqa: E402
 
 
@@ -33,7 +33,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {self.prog}: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser; with ``command``, only that subcommand's is built in full.
+
+    The others are then listed by name and summary alone: building a subcommand's parser
+    imports its module (the estimator, the simulator: seconds of start-up), which
+    ``can-mass --help`` and ``can-mass replay`` do not need (issue 13). ``""`` builds none.
+    """
     parser = _Parser(
         prog="can-mass",
         description="Real-time sprung-mass estimation on a CAN bus.",
@@ -45,12 +51,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_logging_options(parser, LOG_DEFAULTS)
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for module_name in SUBCOMMAND_MODULES:
-        importlib.import_module(module_name).add_subparser(subparsers)
+    for name, (module_name, summary) in SUBCOMMANDS.items():
+        if command is None or name == command:
+            importlib.import_module(module_name).add_subparser(subparsers)
+        else:
+            subparsers.add_parser(name, help=summary)
     for subparser in subparsers.choices.values():
         # Also after the subcommand; unset there, so the value given before it stands.
         _add_logging_options(subparser, dict.fromkeys(LOG_DEFAULTS, argparse.SUPPRESS))
     return parser
+
+
+def _command_of(argv: Sequence[str]) -> str:
+    """The subcommand ``argv`` names, or "" (none: ``--help``, a typo).
+
+    The first word that is a subcommand's name: an option before it may take a value
+    (``--log-level DEBUG estimate``).
+    """
+    return next((arg for arg in argv if arg in SUBCOMMANDS), "")
 
 
 #: Defaults of the logging options.
@@ -129,8 +147,9 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 def main(argv: Sequence[str] | None = None) -> int:
     with _sigterm_as_interrupt():
         try:
-            parser = build_parser()
-            args = parser.parse_args(argv)
+            words = sys.argv[1:] if argv is None else argv
+            parser = build_parser(_command_of(words))
+            args = parser.parse_args(words)
             try:
                 with _logging_configured(args):
                     return _run(args)
