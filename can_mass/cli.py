@@ -44,6 +44,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         prog="can-mass",
         description="Real-time sprung-mass estimation on a CAN bus.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
+        # Else argparse takes a subcommand's --log (simulate) for an abbreviation of
+        # --log-level/--log-file here and stops: "ambiguous option".
+        allow_abbrev=False,
     )
     parser.add_argument("--version", action="version", version=f"can-mass {__version__}")
     parser.add_argument(

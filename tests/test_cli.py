@@ -29,3 +29,12 @@ def test_version_is_the_packages(capsys):
     assert exc.value.code == 0
     assert capsys.readouterr().out == f"can-mass {__version__}\n"
     assert __version__ == version("can-mass")  # the installed metadata says the same
+
+
+def test_a_subcommands_log_option_is_not_taken_for_the_logging_options(tmp_path, capsys):
+    # `--log` of simulate once stopped as "ambiguous option: --log could match --log-level,
+    # --log-file": the top-level parser took it for an abbreviation of its own.
+    log = tmp_path / "drive.log"
+    assert main(["--log-level", "WARNING", "simulate", "--log", str(log), "--duration", "1"]) == 0
+    assert log.stat().st_size > 0
+    assert "ambiguous" not in capsys.readouterr().err

@@ -63,7 +63,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import signal
 
 from can_mass.dsp import biquads_from_sos, sos_step
 from can_mass.errors import ConfigError, StateFileError
@@ -187,6 +186,10 @@ class RlsEstimator(BatchEstimator):
         cfg = config if config is not None else RlsConfig()
         super().__init__(cfg, count)
         n = self.count
+        # Imported here: scipy.signal costs about a second of start-up that replay and the
+        # daemon, with any other estimator, never use (tests/commands/test_startup.py).
+        from scipy import signal  # noqa: PLC0415
+
         sos = signal.butter(
             cfg.highpass_order,
             cfg.highpass_hz,

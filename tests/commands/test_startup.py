@@ -61,11 +61,6 @@ def test_replay_imports_no_simulator(short_log):
     assert not _under(modules, SIMULATOR)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="can_mass/estimation/__init__.py imports rls.py, which imports scipy.signal at "
-    "module level (the estimator's package: the lead's)",
-)
 def test_replay_imports_no_scipy_signal(short_log):
     status, modules = _imported("replay", str(short_log), "--method", "paper")
     assert status == 0 and not _under(modules, ("scipy.signal",))
