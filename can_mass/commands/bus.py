@@ -11,7 +11,11 @@ import argparse
 import sys
 
 from can_mass.commands._options import add_command_parser
-from can_mass.services.bus_server import DEFAULT_SERVER_CHANNEL, RemoteBusServer
+from can_mass.services.bus_server import (
+    DEFAULT_CLIENT_QUEUE,
+    DEFAULT_SERVER_CHANNEL,
+    RemoteBusServer,
+)
 from can_mass.services.signals import graceful_stop
 from can_mass.wire.bus import DEFAULT_REMOTE_PORT
 
@@ -21,6 +25,8 @@ examples:
   can-mass bus --port 0            pick a free port (printed on the first line)
   can-mass simulate --interface remote --channel ws://127.0.0.1:{DEFAULT_REMOTE_PORT}/
 
+A client that does not read (its queue of --client-queue frames is full) is dropped
+and logged, so it cannot make the server's memory grow.
 The server listens on 127.0.0.1 only. It ignores CAN_INTERFACE / CAN_CHANNEL and
 python-can config files (those configure its clients). SIGINT or SIGTERM stops it
 (exit 0).
@@ -59,12 +65,26 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "-b", "--bitrate", type=int, default=None, help="bitrate of the bus carried [bit/s]"
     )
+    parser.add_argument(
+        "--client-queue",
+        type=int,
+        default=DEFAULT_CLIENT_QUEUE,
+        metavar="N",
+        help=f"frames queued for a client before it is dropped for not reading "
+        f"(default {DEFAULT_CLIENT_QUEUE})",
+    )
     parser.set_defaults(func=_do_bus)
 
 
 def _do_bus(args: argparse.Namespace) -> int:
     kwargs = {} if args.bitrate is None else {"bitrate": args.bitrate}
-    server = RemoteBusServer(args.port, interface=args.interface, channel=args.channel, **kwargs)
+    server = RemoteBusServer(
+        args.port,
+        interface=args.interface,
+        channel=args.channel,
+        client_queue=args.client_queue,
+        **kwargs,
+    )
     with graceful_stop() as stop, server:
         print(
             f"can-mass bus: serving {args.interface} channel {args.channel!r} at {server.url}"
@@ -73,5 +93,9 @@ def _do_bus(args: argparse.Namespace) -> int:
         )
         while not stop.wait(0.5):
             pass
-        print("can-mass bus: stopping", file=sys.stderr, flush=True)
+        print(
+            f"can-mass bus: stopping ({server.dropped_clients} clients dropped for not reading)",
+            file=sys.stderr,
+            flush=True,
+        )
     return 0

@@ -6,6 +6,7 @@ import subprocess
 import sys
 import textwrap
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -126,3 +127,40 @@ def test_two_processes_exchange_over_the_loopback_remote_bus(tmp_path):
     assert [r.frame_class for r in results] == [FrameClass.OK] * 50
     assert [r.values["SampleIndex"] for r in results] == list(range(50))
     assert results[-1].name == "SuspAccel_RL"
+
+
+@pytest.mark.slow
+def test_a_client_that_does_not_read_is_dropped_not_buffered(caplog):
+    """Issue 11: behind a client that never reads, the server's memory grew without bound
+    (+1.4 MB/s at 5k frames/s). Its queue is bounded now: the client is dropped, logged and
+    counted, and a client that reads gets every frame."""
+    enc = Encoder()
+    total = 20_000
+    with RemoteBusServer(port=0, client_queue=1024) as server:
+        sender = open_bus("remote", server.url)
+        reader = open_bus("remote", server.url)
+        idle = open_bus("remote", server.url)  # connected, never reads
+        got: list[int] = []
+
+        def read() -> None:
+            while len(got) < total and (msg := reader.recv(5.0)) is not None:
+                got.append(msg.data[2] | msg.data[3] << 8)
+
+        worker = threading.Thread(target=read)
+        worker.start()
+        try:
+            for k in range(total):
+                values = {"SensorStatus": 0, "SampleIndex": k % 65536, "SprungAccel": 0.0}
+                sender.send(enc.encode("SuspAccel_FL", {**values, "UnsprungAccel": 0.0}))
+                if k % 8 == 7:
+                    time.sleep(0.001)  # at most 8k frames/s: the reader keeps up
+            worker.join(60)
+            dropped = server.dropped_clients
+            clients = server.client_count
+        finally:
+            worker.join(60)
+            for bus in (sender, reader, idle):
+                close_bus(bus)
+    assert dropped == 1 and clients == 2
+    assert got == [k % 65536 for k in range(total)]
+    assert any("did not read" in r.getMessage() for r in caplog.records)
