@@ -88,6 +88,15 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help="gather frames for MS between wake-ups: less CPU, at most MS more latency "
         "(default 20; estimate frames go out every 100 ms)",
     )
+    p.add_argument(
+        "--speedup",
+        type=float,
+        default=1.0,
+        metavar="K",
+        help="the sensors run K times faster than real time (a simulator's --speedup): "
+        "each message may go out K times per ICD cycle (default 1: never more often "
+        "than the ICD's 100 ms / 1 s, whatever arrives)",
+    )
     add_bus_options(p)
     p.set_defaults(func=_do_estimate)
 
@@ -97,11 +106,15 @@ def _do_estimate(args: argparse.Namespace) -> int:
         raise ConfigError(f"save interval {args.save_every} s must be > 0")
     if not 0 <= args.poll_ms <= 50:
         raise ConfigError(f"poll interval {args.poll_ms} ms must be in [0, 50]")
+    if not 0 < args.speedup <= 100:  # also refuses NaN
+        raise ConfigError(f"speedup {args.speedup} must be in (0, 100]")
     config = pipeline_config_from_args(args)
     node = EstimatorNode(config, keep_published=False)
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args)
-    daemon = EstimatorDaemon(bus, node, store, args.save_every, args.poll_ms / 1000.0)
+    daemon = EstimatorDaemon(
+        bus, node, store, args.save_every, args.poll_ms / 1000.0, send_speedup=args.speedup
+    )
     try:
         say("estimate", daemon.resume())
         with graceful_stop() as stop:

@@ -4,6 +4,10 @@ The node is clock-free; the daemon brings the bus, the clock and persistence: it
 each received frame to the node with the time it arrived, sends what the node returns,
 ticks the node while the sensors are silent, and saves the node's state every few
 seconds and at the end (see :mod:`can_mass.core.state` for what is saved).
+
+Under a storm it keeps its own pace: no message goes out more often than its ICD cycle
+(:class:`~can_mass.services.pacing.SendPacer`), and falling behind is counted in
+EstimatorDiag.Overruns (:meth:`EstimatorDaemon.on_message_received` says when).
 """
 
 from __future__ import annotations
@@ -19,21 +23,29 @@ import can
 from can_mass.core.node import EstimatorNode
 from can_mass.core.state import StateStore
 from can_mass.errors import StateFileError
+from can_mass.services.pacing import SendPacer
 from can_mass.services.receive import ReceiveLoop
 from can_mass.wire.bus import BUS_FAULTS
 from can_mass.wire.dbc import SAMPLE_PERIOD_S
 
 log = logging.getLogger(__name__)
 
+#: An estimate sent later than this [s] after the frame that completed it is an overrun
+#: (the MassEst cycle: by then the next estimate is due).
+BACKLOG_S = 0.1
+#: A frame timestamp within this [s] of the wall clock is a time of this machine's clock.
+_WALL_CLOCK_WINDOW_S = 60.0
+
 
 @dataclass
 class DaemonReport:
     frames: int = 0  # received, from the receive loop's count at the end of a run
-    sent: int = 0
+    sent: int = 0  # frames sent (a frame the pacer replaced never was)
     # The most recent latencies only: a daemon runs for months.
     latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=100_000))
     resumed: bool = False
     send_errors: int = 0
+    held_back: int = 0  # frames replaced by a newer one while waiting for their cycle
 
 
 class EstimatorDaemon(can.Listener):
@@ -42,6 +54,9 @@ class EstimatorDaemon(can.Listener):
     A :class:`can.Listener` of the :class:`~can_mass.services.receive.ReceiveLoop` that
     :meth:`run` drives; :attr:`loop` is there for more listeners and periodic callbacks
     (a metrics exporter, a watchdog) before :meth:`run`.
+
+    ``send_speedup``: the sensors run this many times faster than real time, so each
+    message may go out that many times per ICD cycle (:class:`SendPacer`); None: unpaced.
     """
 
     #: Consecutive failed sends after which the bus counts as gone.
@@ -54,6 +69,7 @@ class EstimatorDaemon(can.Listener):
         store: StateStore | None = None,
         save_every_s: float = 5.0,
         poll_s: float = 0.02,
+        send_speedup: float | None = 1.0,
     ) -> None:
         self.bus = bus
         self.node = node
@@ -64,6 +80,9 @@ class EstimatorDaemon(can.Listener):
         self._send_errors_in_row = 0
         self._last_read_at = 0.0
         self._receive = node.receive
+        # None: unpaced, for tests and benchmarks that feed frames faster than any bus.
+        self.pacer = None if send_speedup is None else SendPacer(send_speedup)
+        self._slices_cut = 0
         self.loop = ReceiveLoop(bus, [self], gather_s=poll_s)
         self.loop.every(0.0, self._tick)
         self.loop.every(save_every_s, lambda now: self.save())
@@ -115,19 +134,29 @@ class EstimatorDaemon(can.Listener):
             self.loop.run(stop, duration_s)
         finally:
             self.report.frames = self.loop.stats.frames
+            self.report.held_back = 0 if self.pacer is None else self.pacer.skipped
             self.save()
         return self.report
 
     def on_message_received(self, msg: can.Message) -> None:
+        """Hand one frame to the node and send what it returns (paced).
+
+        An overrun (EstimatorDiag.Overruns) is a frame that took longer than its 5 ms
+        sample period to handle, an estimate sent more than :data:`BACKLOG_S` after the
+        frame that completed it (the frames waited in a backlog), or a receive slice
+        that ended with frames still queued (see :meth:`_tick`).
+        """
         now = self._last_read_at = time.monotonic()
         out = self._receive(msg, now)
         if out:
             report = self.report
             for frame in out:
-                self._send(frame)
-            report.sent += len(out)
+                self._emit(frame, now)
             done = time.monotonic()
-            report.latencies_s.append(_latency(msg, now, done))
+            latency = _latency(msg, now, done)
+            report.latencies_s.append(latency)
+            if latency > BACKLOG_S:
+                self.node.overruns += 1
         else:
             done = time.monotonic()
         if done - now > SAMPLE_PERIOD_S:
@@ -136,10 +165,21 @@ class EstimatorDaemon(can.Listener):
     def _tick(self, now: float) -> None:
         # With frames still queued, the bus has not been silent since the last frame read:
         # the node judges silence on the time that frame was read, not on the backlog.
+        cut = self.loop.stats.slices_cut
+        if cut != self._slices_cut:
+            self.node.overruns += cut - self._slices_cut
+            self._slices_cut = cut
+        if self.pacer is not None:  # first: what waits is older than what the tick makes
+            for frame in self.pacer.due(now):
+                self._send(frame)
         out = self.node.tick(self._last_read_at if self.loop.backlog else now)
         for frame in out:
+            self._emit(frame, now)
+
+    def _emit(self, frame: can.Message, now: float) -> None:
+        """Send ``frame`` now, or hold it until its message's cycle allows (the pacer)."""
+        if self.pacer is None or self.pacer.offer(frame, now):
             self._send(frame)
-        self.report.sent += len(out)
 
     def _send(self, frame: can.Message) -> None:
         """Send one frame; a transient failure (a full TX queue) is counted, not fatal."""
@@ -152,16 +192,18 @@ class EstimatorDaemon(can.Listener):
                 raise
             return
         self._send_errors_in_row = 0
+        self.report.sent += 1
 
 
 def _latency(msg: can.Message, received: float, sent: float) -> float:
     """Seconds from the frame that completed a sample to its estimate frames on the bus.
 
     From the frame's own timestamp when it is a time of this machine's wall clock (the
-    simulator stamps frames when it sends them), so the transport is included; else from
-    when the daemon took the frame in.
+    simulator stamps frames when it sends them, the virtual and remote buses when they
+    carry them), so the transport and any backlog are included; else from when the
+    daemon took the frame in.
     """
     age = time.time() - msg.timestamp
-    if 0.0 <= age < 1.0:
+    if 0.0 <= age < _WALL_CLOCK_WINDOW_S:
         return age
     return sent - received

@@ -150,6 +150,8 @@ class DemoRig:
         state.unlink(missing_ok=True)
         log = out / "estimator.log"
         argv = ["estimate", *self._bus_args, "--state", str(state), "--save-every", "2"]
+        # The simulator runs sped up: so may the estimate frames.
+        argv += ["--speedup", f"{self.settings.speedup:g}"]
         self.estimator = _spawn(argv, log)
         _wait_for_line(log, "can-mass estimate:", self.estimator, 30.0)
 

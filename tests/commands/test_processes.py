@@ -33,7 +33,7 @@ def _wait_for(proc, text, timeout=30.0):
 def test_simulate_estimate_gateway_as_three_processes(tmp_path):
     out_csv = tmp_path / "gateway.csv"
     with BusProcess() as bus:
-        est = can_mass("estimate", *_remote(bus.url), "--no-state")
+        est = can_mass("estimate", *_remote(bus.url), "--no-state", "--speedup", SPEEDUP)
         gw = can_mass("gateway", *_remote(bus.url), "--format", "csv", "--out", str(out_csv))
         sim = None
         try:
@@ -83,7 +83,16 @@ def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
     with BusProcess() as bus:
         gw_bus = open_bus("remote", bus.url)
         view = GatewayView()
-        est = can_mass("estimate", *_remote(bus.url), "--state", str(state), "--save-every", "0.5")
+        est = can_mass(
+            "estimate",
+            *_remote(bus.url),
+            "--state",
+            str(state),
+            "--save-every",
+            "0.5",
+            "--speedup",
+            SPEEDUP,
+        )
         est2 = sim = None
         try:
             _wait_for(est, "starting fresh")
@@ -108,7 +117,9 @@ def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
             est.send_signal(signal.SIGKILL)
             est.wait(10)
             n_before = [len(tr.mass) for tr in view.traces]
-            est2 = can_mass("estimate", *_remote(bus.url), "--state", str(state))
+            est2 = can_mass(
+                "estimate", *_remote(bus.url), "--state", str(state), "--speedup", SPEEDUP
+            )
             line = _wait_for(est2, "can-mass estimate:")
             assert "resumed from" in line, line
             while sim.poll() is None:

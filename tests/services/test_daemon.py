@@ -14,6 +14,8 @@ from can_mass.core.state import StateStore
 from can_mass.estimation import PceConfig
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.gateway import GatewayView
+from can_mass.services.pacing import BURST
+from can_mass.wire.dbc import MASS_EST_IDS
 from tests.support import MASSES, drive
 
 
@@ -23,7 +25,9 @@ def test_daemon_on_a_virtual_bus_converges_and_publishes(frames, tmp_path):
     daemon_bus = can.Bus(interface="virtual", channel=channel)
     gateway_bus = can.Bus(interface="virtual", channel=channel)
     store = StateStore(tmp_path / "state.json")
-    daemon = EstimatorDaemon(daemon_bus, EstimatorNode(keep_published=False), store, 1.0)
+    # Unpaced: the frames come as fast as this process can send them.
+    node = EstimatorNode(keep_published=False)
+    daemon = EstimatorDaemon(daemon_bus, node, store, 1.0, send_speedup=None)
     stop = threading.Event()
     worker = threading.Thread(target=daemon.run, args=(stop,))
     worker.start()
@@ -170,3 +174,44 @@ def test_a_state_that_cannot_be_set_aside_is_kept_and_not_overwritten(tmp_path, 
         bus.shutdown()
     assert "starting fresh without saving state" in message
     assert path.read_text() == "{broken"
+
+
+def test_a_storm_of_samples_is_sent_at_the_icd_rate_and_counted_as_overruns(frames):
+    """Issue 11: samples arriving far faster than real time made the daemon publish at their
+    rate (40k MassEst frames in 15 s). Now each message keeps its 100 ms cycle, the newest
+    estimate still goes out, and the backlog (latency over 100 ms) counts as overruns."""
+    burst = frames[:16_000]  # 4000 samples: 20 s of sample time, 200 estimate batches
+    rx = can.Bus(interface="virtual", channel="storm-rate")
+    tx = can.Bus(interface="virtual", channel="storm-rate")
+    listener = can.Bus(interface="virtual", channel="storm-rate")
+    for f in burst:
+        tx.send(f)
+    daemon = EstimatorDaemon(rx, EstimatorNode(keep_published=False), None, poll_s=0.0)
+    stop = threading.Event()
+    done_at: list[float] = []
+
+    def settle(now: float) -> None:
+        if not done_at and daemon.loop.stats.frames >= len(burst):
+            done_at.append(now)
+        if done_at and now - done_at[0] > 0.3:  # the frames held back go out
+            stop.set()
+
+    daemon.loop.every(0.0, settle)
+    start = time.monotonic()
+    try:
+        daemon.run(stop, duration_s=60.0)
+        elapsed = time.monotonic() - start
+        sent = list(iter(lambda: listener.recv(0), None))
+    finally:
+        for bus in (rx, tx, listener):
+            bus.shutdown()
+    reference = EstimatorNode()
+    expected = [m for f in burst for m in reference.receive(f, 0.0)]
+    for fid in MASS_EST_IDS:
+        mine = [m for m in sent if m.arbitration_id == fid]
+        theirs = [m for m in expected if m.arbitration_id == fid]
+        assert len(theirs) == 200
+        assert 1 <= len(mine) <= elapsed / 0.1 + BURST + 1
+        # The newest estimate of the burst went out (then, the sensors silent, stale ones).
+        assert bytes(theirs[-1].data) in [bytes(m.data) for m in mine]
+    assert daemon.node.overruns > 0

@@ -30,7 +30,10 @@ def test_replay_equals_the_live_daemon_on_the_same_frames(frames, drive_log):
     sensors = can.Bus(interface="virtual", channel=channel)
     daemon_bus = can.Bus(interface="virtual", channel=channel)
     listener = can.Bus(interface="virtual", channel=channel)
-    daemon = EstimatorDaemon(daemon_bus, EstimatorNode(keep_published=False), None)
+    # Unpaced: the frames come as fast as this process can send them.
+    daemon = EstimatorDaemon(
+        daemon_bus, EstimatorNode(keep_published=False), None, send_speedup=None
+    )
     stop = threading.Event()
     worker = threading.Thread(target=daemon.run, args=(stop,))
     worker.start()

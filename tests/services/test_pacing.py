@@ -1,0 +1,62 @@
+"""The send pacer: no message more often than its ICD cycle; the newest frame goes out."""
+
+import can
+
+from can_mass.services.pacing import BURST, SendPacer
+from can_mass.wire.codec import Encoder
+from can_mass.wire.dbc import ESTIMATOR_CMD_NAME
+
+
+def _mass_est(enc: Encoder, mass: float) -> can.Message:
+    values = {"EstStatus": 1, "SprungMass": mass, "Damping": 1000.0, "MassStd": 10.0}
+    return enc.encode("MassEst_FL", values)
+
+
+def test_a_message_goes_out_at_most_once_per_cycle_plus_the_burst_and_the_newest_wins():
+    enc, pacer = Encoder(), SendPacer()
+    sent = []
+    now = 0.0
+    for k in range(1000):  # one frame per ms: 10x the MassEst cycle, for 1 s
+        now = k * 0.001
+        frame = _mass_est(enc, 500.0 + k)
+        if pacer.offer(frame, now):
+            sent.append((now, frame))
+        sent.extend((now, f) for f in pacer.due(now))
+    assert len(sent) <= 1.0 / 0.1 + BURST
+    assert len(sent) >= 1.0 / 0.1 - 1
+    # The frame still held is the newest one offered, and it goes out when its turn comes.
+    assert pacer.held == 1 and pacer.skipped > 900
+    later = pacer.due(now + 0.1)
+    assert later == [frame] and pacer.held == 0
+
+
+def test_the_frame_held_back_is_the_newest_and_event_messages_are_not_paced():
+    enc, pacer = Encoder(), SendPacer()
+    frames = [_mass_est(enc, m) for m in (600.0, 601.0, 602.0, 603.0, 604.0)]
+    assert [pacer.offer(f, 0.0) for f in frames] == [True, True, False, False, False]
+    assert pacer.due(0.05) == []
+    assert pacer.due(0.1) == [frames[-1]]
+    cmd = Encoder().encode(ESTIMATOR_CMD_NAME, {"Command": 1, "CornerMask": 1})
+    assert all(pacer.offer(cmd, 0.0) for _ in range(10))
+
+
+def test_the_pages_of_estimator_diag_are_paced_apart():
+    enc, pacer = Encoder(), SendPacer()
+    counters = dict.fromkeys(
+        (
+            "RxFrames",
+            "LostFrames",
+            "CrcErrors",
+            "Timeouts",
+            "RejectedCmds",
+            "Overruns",
+            "RepeatedFrames",
+            "WrongDlc",
+            "OutOfRange",
+            "StatusNotOk",
+        ),
+        0,
+    )
+    for _ in range(2):
+        assert all(pacer.offer(f, 0.0) for f in enc.encode_diag(counters))
+    assert not any(pacer.offer(f, 0.0) for f in enc.encode_diag(counters))
