@@ -89,6 +89,14 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "(default 20; estimate frames go out every 100 ms)",
     )
     p.add_argument(
+        "--stats-every",
+        type=float,
+        default=None,
+        metavar="S",
+        help="every S seconds, one line on stderr: frames, estimate latency since the "
+        "last line (median, p99, max), the EstimatorDiag counters (default: only at exit)",
+    )
+    p.add_argument(
         "--speedup",
         type=float,
         default=1.0,
@@ -115,6 +123,10 @@ def _do_estimate(args: argparse.Namespace) -> int:
     daemon = EstimatorDaemon(
         bus, node, store, args.save_every, args.poll_ms / 1000.0, send_speedup=args.speedup
     )
+    if args.stats_every is not None:
+        if not args.stats_every > 0:
+            raise ConfigError(f"stats interval {args.stats_every} s must be > 0")
+        daemon.loop.every(args.stats_every, lambda now: say("estimate", _stats_line(daemon)))
     try:
         say("estimate", daemon.resume())
         with graceful_stop() as stop:
@@ -129,6 +141,13 @@ def _do_estimate(args: argparse.Namespace) -> int:
     if store is not None:
         say("estimate", f"state saved to {store.path}")
     return 0
+
+
+def _stats_line(daemon: EstimatorDaemon) -> str:
+    figures = daemon.stats()
+    return "stats: " + ", ".join(
+        f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in figures.items()
+    )
 
 
 def _latency_line(latencies: Iterable[float]) -> str:

@@ -33,6 +33,8 @@ log = logging.getLogger(__name__)
 #: An estimate sent later than this [s] after the frame that completed it is an overrun
 #: (the MassEst cycle: by then the next estimate is due).
 BACKLOG_S = 0.1
+#: Latencies kept between two calls of :meth:`EstimatorDaemon.stats` (a bound, not a need).
+_RECENT_MAX = 100_000
 #: A frame timestamp within this [s] of the wall clock is a time of this machine's clock.
 _WALL_CLOCK_WINDOW_S = 60.0
 
@@ -82,6 +84,7 @@ class EstimatorDaemon(can.Listener):
         self._receive = node.receive
         # None: unpaced, for tests and benchmarks that feed frames faster than any bus.
         self.pacer = None if send_speedup is None else SendPacer(send_speedup)
+        self._recent: list[float] = []  # latencies since the last stats()
         self._slices_cut = 0
         self.loop = ReceiveLoop(bus, [self], gather_s=poll_s)
         self.loop.every(0.0, self._tick)
@@ -155,12 +158,31 @@ class EstimatorDaemon(can.Listener):
             done = time.monotonic()
             latency = _latency(msg, now, done)
             report.latencies_s.append(latency)
+            if len(self._recent) < _RECENT_MAX:
+                self._recent.append(latency)
             if latency > BACKLOG_S:
                 self.node.overruns += 1
         else:
             done = time.monotonic()
         if done - now > SAMPLE_PERIOD_S:
             self.node.overruns += 1
+
+    def stats(self) -> dict[str, float | int]:
+        """Figures since the last call, for a periodic stats line: frames, estimate
+        latency (median, p99, max [ms]), and the EstimatorDiag counters so far."""
+        recent, self._recent = sorted(self._recent), []
+        out: dict[str, float | int] = {
+            "frames": self.loop.stats.frames,
+            "sent": self.report.sent,
+            "held_back": 0 if self.pacer is None else self.pacer.skipped,
+            "estimates": len(recent),
+        }
+        if recent:
+            out["latency_median_ms"] = 1e3 * recent[len(recent) // 2]
+            out["latency_p99_ms"] = 1e3 * recent[min(len(recent) - 1, int(0.99 * len(recent)))]
+            out["latency_max_ms"] = 1e3 * recent[-1]
+        out.update(self.node.diag_counters())
+        return out
 
     def _tick(self, now: float) -> None:
         # With frames still queued, the bus has not been silent since the last frame read:
