@@ -68,7 +68,8 @@ def _warnings_on_stderr(command: str) -> Iterator[None]:
 
 @contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM, like SIGINT, as KeyboardInterrupt until a service takes the signals over.
+    """SIGTERM and SIGHUP, like SIGINT, as KeyboardInterrupt until a service takes the
+    signals over.
 
     So that a stop while the process is still importing or opening its bus (a second or
     two on a busy machine) also ends with exit 0, not with death by SIGTERM.
@@ -80,11 +81,12 @@ def _sigterm_as_interrupt() -> Iterator[None]:
     def interrupt(signum: int, frame: FrameType | None) -> None:
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGTERM, signal.SIGHUP)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

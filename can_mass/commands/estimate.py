@@ -9,8 +9,10 @@ RESUME for a mask of corners).
 What it has learned (the estimates and their confidence, the counters) is saved
 atomically every few seconds and on SIGINT/SIGTERM, and restored at start when it
 matches the configuration, so a restart, even after ``kill -9``, keeps a converged
-mass; every corner then re-settles for 2 s before it adapts again. A state file that is
-corrupt or of another configuration is reported and moved aside.
+mass; every corner then re-settles for 2 s before it adapts again. A state file that
+cannot be used (not UTF-8, not JSON, too large, another configuration, a field of the
+wrong type or out of range) is reported in one line and moved aside. SIGHUP, like
+SIGINT and SIGTERM, saves and exits 0; a final save that failed is an error (exit 1).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from can_mass.commands._options import (
 from can_mass.commands._output import say
 from can_mass.core.node import EstimatorNode
 from can_mass.core.state import StateStore
-from can_mass.errors import ConfigError
+from can_mass.errors import ConfigError, StateFileError
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.signals import graceful_stop
 from can_mass.wire.bus import close_bus
@@ -138,8 +140,19 @@ def _do_estimate(args: argparse.Namespace) -> int:
     counts = ", ".join(f"{k} {v}" for k, v in node.diag_counters().items())
     say("estimate", f"{report.frames} frames received, {report.sent} sent; {counts}")
     say("estimate", _latency_line(report.latencies_s))
-    if store is not None:
-        say("estimate", f"state saved to {store.path}")
+    return _say_what_was_saved(daemon, store)
+
+
+def _say_what_was_saved(daemon: EstimatorDaemon, store: StateStore | None) -> int:
+    """The last line: where the state went, or why not (exit 1 when the last save failed)."""
+    if store is None:
+        return 0
+    if daemon.store is None:
+        say("estimate", f"state not saved: {store.path} could not be moved aside and was kept")
+        return 0
+    if daemon.save_error is not None:
+        raise StateFileError(f"the state was not saved: {daemon.save_error}")
+    say("estimate", f"state saved to {store.path}")
     return 0
 
 

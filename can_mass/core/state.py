@@ -14,9 +14,13 @@ private fields into a file format, is gone.
 
 **The file.** A save writes a temporary file in the same directory, fsyncs it and
 renames it over the old one, so a crash (even ``kill -9``) leaves either the old or the
-new state, never half of one. A state that cannot be used (corrupt JSON, another
-configuration, a malformed field) is reported and moved aside, and the daemon starts
-fresh.
+new state, never half of one; the temporary files a crash leaves behind are removed at
+the next start (:meth:`StateStore.remove_stale_temporaries`). A state that cannot be used
+is reported in one line and moved aside, and the daemon starts fresh: a file over
+:data:`MAX_STATE_BYTES`, bytes that are not UTF-8, text that is not JSON (or nests
+deeper than Python's parser goes, or holds NaN / Infinity), another configuration, and
+any field of the wrong type or outside its range (issue 11: a binary file, a negative
+count or a string where a number belongs each stopped the daemon at every start).
 """
 
 from __future__ import annotations
@@ -33,6 +37,23 @@ from can_mass.errors import ConfigError, StateFileError
 
 T = TypeVar("T")
 
+#: Largest state file read [bytes]: a four-corner state is some 1.5 kB; anything near this
+#: is not one of ours, and reading it would only cost memory.
+MAX_STATE_BYTES = 1 << 20
+#: Largest count a saved counter may hold (2^53: exact in a JSON number, in any reader).
+MAX_COUNT = 1 << 53
+
+
+def _refuse_constant(name: str) -> None:
+    raise ValueError(f"{name} is not a number a state holds")
+
+
+def count_of(value: object, what: str) -> int:
+    """``value`` as a count: an int (not a bool) in ``[0, MAX_COUNT]``; StateFileError if not."""
+    if type(value) is not int or not 0 <= value <= MAX_COUNT:
+        raise StateFileError(f"state field {what!r} value {value!r} is not a count in [0, 2^53]")
+    return value
+
 
 def expect_kind(state: object, kind: str, message: str) -> dict[str, Any]:
     """``state`` as a dict whose ``"kind"`` is ``kind``; ``StateFileError(message)`` if not."""
@@ -44,13 +65,19 @@ def expect_kind(state: object, kind: str, message: str) -> dict[str, Any]:
 def values_of(state: dict[str, Any], key: str, kind: Callable[[Any], T], count: int) -> list[T]:
     """``state[key]`` as ``count`` values of ``kind``; StateFileError if there are not ``count``.
 
-    Use inside :func:`~can_mass.errors.reading_state`, which reports a missing key or a
-    value of the wrong type.
+    ``kind`` int means counts: each value must be an int (a bool, a float or a string is
+    refused, not converted) in ``[0, MAX_COUNT]`` (:func:`count_of`). Use inside
+    :func:`~can_mass.errors.reading_state`, which reports a missing key or a value of the
+    wrong type.
     """
-    values = [kind(v) for v in state[key]]
-    if len(values) != count:
-        raise StateFileError(f"state field {key!r} has {len(values)} values, expected {count}")
-    return values
+    raw = state[key]
+    if not isinstance(raw, list):
+        raise StateFileError(f"state field {key!r} is a {type(raw).__name__}, not a list")
+    if len(raw) != count:
+        raise StateFileError(f"state field {key!r} has {len(raw)} values, expected {count}")
+    if kind is int:
+        return [count_of(v, key) for v in raw]  # type: ignore[misc]
+    return [kind(v) for v in raw]
 
 
 class StateStore:
@@ -92,22 +119,55 @@ class StateStore:
         Raises
         ------
         StateFileError
-            When the file exists but cannot be read or is not a JSON object.
+            When the file exists but cannot be read, is larger than
+            :data:`MAX_STATE_BYTES`, is not UTF-8, or is not a JSON object of finite numbers.
         """
         try:
-            text = self.path.read_text(encoding="utf-8")
+            with open(self.path, "rb") as f:
+                data = f.read(MAX_STATE_BYTES + 1)
         except FileNotFoundError:
             return None
         except OSError as err:
             reason = err.strerror or err
             raise StateFileError(f"cannot read state file {self.path}: {reason}") from err
+        if len(data) > MAX_STATE_BYTES:
+            raise StateFileError(
+                f"state file {self.path} is larger than {MAX_STATE_BYTES} bytes: not a state"
+            )
         try:
-            state = json.loads(text)
-        except json.JSONDecodeError as err:
-            raise StateFileError(f"state file {self.path} is corrupt: {err}") from err
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise StateFileError(
+                f"state file {self.path} is not UTF-8 text (byte {err.start}): not a state"
+            ) from err
+        try:
+            state = json.loads(text, parse_constant=_refuse_constant)
+        except (ValueError, RecursionError) as err:  # JSONDecodeError is a ValueError
+            first = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise StateFileError(f"state file {self.path} is corrupt: {first}") from err
         if not isinstance(state, dict):
             raise StateFileError(f"state file {self.path} does not hold a JSON object")
         return state
+
+    def remove_stale_temporaries(self) -> list[Path]:
+        """Remove the temporary files of saves that never finished (a ``kill -9``).
+
+        Called once at start, before this process saves: a temporary file of this state
+        file then belongs to a save that died. Returns the files removed.
+        """
+        removed = []
+        try:
+            candidates = list(self.path.parent.glob(f".{self.path.name}.*.tmp"))
+        except OSError:
+            return []
+        for tmp in candidates:
+            try:
+                if tmp.is_file() and not tmp.is_symlink():
+                    tmp.unlink()
+                    removed.append(tmp)
+            except OSError:
+                continue  # someone else's file, or gone already: not ours to report
+        return removed
 
     def set_aside(self) -> Path | None:
         """Move an unusable state file out of the way; returns where it went."""

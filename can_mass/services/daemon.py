@@ -78,6 +78,7 @@ class EstimatorDaemon(can.Listener):
         self.store = store
         self.save_every_s = save_every_s
         self.save_failed = False
+        self.save_error: str | None = None
         self.report = DaemonReport()
         self._send_errors_in_row = 0
         self._last_read_at = 0.0
@@ -91,28 +92,43 @@ class EstimatorDaemon(can.Listener):
         self.loop.every(save_every_s, lambda now: self.save())
 
     def resume(self) -> str:
-        """Restore the saved state if there is a usable one; returns what happened."""
+        """Restore the saved state if there is a usable one; returns what happened, in one
+        line (a line that starts with ``warning:`` when a state was set aside or kept)."""
         if self.store is None:
             return "no state file"
+        store = self.store
+        removed = store.remove_stale_temporaries()
+        tidied = (
+            f" (removed {len(removed)} temporary files of unfinished saves)" if removed else ""
+        )
         try:
-            state = self.store.load()
+            state = store.load()
             if state is None:
-                return f"no saved state at {self.store.path}; starting fresh"
+                return f"no saved state at {store.path}; starting fresh{tidied}"
             self.node.load_state_dict(state)
         except StateFileError as err:
             try:
-                moved = self.store.set_aside()
+                moved = store.set_aside()
             except StateFileError as aside:
                 # Keep the evidence and do not overwrite it: estimate on without saving.
                 self.store = None
-                return f"warning: {err}; {aside}; starting fresh without saving state"
-            return f"warning: {err}; moved it to {moved}; starting fresh"
+                return f"warning: {err}; {aside}; starting fresh without saving state{tidied}"
+            if moved is None:
+                return (
+                    f"warning: {err}; nothing was moved aside ({store.path} is not a "
+                    f"regular file); starting fresh{tidied}"
+                )
+            return f"warning: {err}; moved it to {moved}; starting fresh{tidied}"
         self.report.resumed = True
         k = self.node.pipeline.counters.samples
-        return f"resumed from {self.store.path} ({k} samples processed before)"
+        return f"resumed from {store.path} ({k} samples processed before){tidied}"
 
     def save(self) -> None:
-        """Save the state; a failure is logged once and estimation goes on."""
+        """Save the state; a failure is logged once and estimation goes on.
+
+        :attr:`save_error` holds the reason of the last failed save (None after a good
+        one), so that the end of a run can say whether the state was saved.
+        """
         if self.store is None:
             return
         try:
@@ -121,8 +137,10 @@ class EstimatorDaemon(can.Listener):
             if not self.save_failed:
                 log.warning("warning: %s; estimating on without saving", err)
             self.save_failed = True
+            self.save_error = str(err)
         else:
             self.save_failed = False
+            self.save_error = None
 
     def run(self, stop: threading.Event, duration_s: float | None = None) -> DaemonReport:
         """Serve until ``stop`` is set (or ``duration_s`` passes); saves state at the end.

@@ -1,4 +1,8 @@
-"""SIGINT and SIGTERM end a service's loop cleanly (exit 0, state saved, bus shut down)."""
+"""SIGINT, SIGTERM and SIGHUP end a service's loop cleanly (exit 0, state saved, bus shut down).
+
+SIGHUP too (issue 11): its default action kills the process without a save, and a daemon
+started from a terminal gets it when the terminal closes.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +12,13 @@ import threading
 from collections.abc import Iterator
 from types import FrameType
 
+#: The signals that stop a service cleanly.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
 
 @contextlib.contextmanager
 def graceful_stop() -> Iterator[threading.Event]:
-    """An event set on SIGINT or SIGTERM while the block runs.
+    """An event set on SIGINT, SIGTERM or SIGHUP while the block runs.
 
     The loop polls the event (or waits on it) and returns; its ``finally`` does the
     cleanup. Outside the main thread (where signals cannot be caught) the event is
@@ -25,7 +32,7 @@ def graceful_stop() -> Iterator[threading.Event]:
     def handler(signum: int, frame: FrameType | None) -> None:
         stop.set()
 
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, handler) for sig in STOP_SIGNALS}
     try:
         yield stop
     finally:

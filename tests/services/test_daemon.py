@@ -215,3 +215,62 @@ def test_a_storm_of_samples_is_sent_at_the_icd_rate_and_counted_as_overruns(fram
         # The newest estimate of the burst went out (then, the sensors silent, stale ones).
         assert bytes(theirs[-1].data) in [bytes(m.data) for m in mine]
     assert daemon.node.overruns > 0
+
+
+def _mutated(mutate):
+    state = EstimatorNode().state_dict()
+    mutate(state)
+    return json.dumps(state).encode()
+
+
+@pytest.mark.parametrize(
+    ("content", "reason"),
+    [
+        (bytes(range(256)) * 16, "is not UTF-8 text"),
+        (_mutated(lambda s: s.__setitem__("frame_counts", [-5] * 8)), "'frame_counts' value -5"),
+        (_mutated(lambda s: s.__setitem__("cmd_counts", [True] * 8)), "'cmd_counts' value True"),
+        (_mutated(lambda s: s["pipeline"].__setitem__("adapted", ["7"] * 4)), "'adapted' value"),
+    ],
+)
+def test_a_state_that_would_stop_the_daemon_is_set_aside_in_one_line(tmp_path, content, reason):
+    """Issue 11: a binary file ended every start in a UnicodeDecodeError traceback; negative
+    frame counts in a WireError at the first EstimatorDiag; strings and booleans were read as
+    counts. Each is now one warning line, the file set aside, and a fresh start that runs."""
+    path = tmp_path / "state.json"
+    path.write_bytes(content)
+    daemon, bus = _daemon(path)
+    try:
+        message = daemon.resume()
+        daemon.node.diag_frames(0.0)  # what a negative count made raise
+    finally:
+        bus.shutdown()
+    assert message.startswith("warning: ") and reason in message, message
+    assert "\n" not in message and message.endswith("starting fresh")
+    assert not path.exists() and len(list(tmp_path.glob("state.json.bad-*"))) == 1
+
+
+def test_a_state_path_that_is_not_a_file_says_nothing_was_moved(tmp_path):
+    """Issue 11: "moved it to None"."""
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    daemon, bus = _daemon(blocker / "state.json")
+    try:
+        message = daemon.resume()
+    finally:
+        bus.shutdown()
+    assert "None" not in message
+    assert "nothing was moved aside" in message and "is not a regular file" in message
+
+
+def test_stale_temporary_files_are_removed_at_start_and_said(tmp_path):
+    path = tmp_path / "state.json"
+    StateStore(path).save(EstimatorNode().state_dict())
+    for name in (".state.json.k9a.tmp", ".state.json.k9b.tmp"):
+        (tmp_path / name).write_text('{"kind": "Estim')
+    daemon, bus = _daemon(path)
+    try:
+        message = daemon.resume()
+    finally:
+        bus.shutdown()
+    assert message.startswith("resumed from") and "removed 2 temporary files" in message
+    assert [p.name for p in tmp_path.iterdir()] == ["state.json"]
