@@ -130,8 +130,10 @@ def _do_estimate(args: argparse.Namespace) -> int:
             raise ConfigError(f"stats interval {args.stats_every} s must be > 0")
         daemon.loop.every(args.stats_every, lambda now: say("estimate", _stats_line(daemon)))
     try:
-        say("estimate", daemon.resume())
+        # The signals are taken before anything is said: a stop right after the first line
+        # still ends in run()'s final save.
         with graceful_stop() as stop:
+            say("estimate", daemon.resume())
             report = daemon.run(stop, args.duration)
     finally:
         close_bus(bus)

@@ -705,15 +705,21 @@ class PceMlEstimator(BatchEstimator):
         noise_sum = state_field(state, "noise_sum", (c,), float, (0.0, 1e15))
         noise_count = state_field(state, "noise_count", (c,), float, (0.0, 1e13))
         changes = state_field(state, "changes", (c,), int, (0, 10**9))
-        for name, matrix in (("hessian", hess), ("score_var", score_var)):
+        # A corner that has learnt nothing yet (no samples and a zero curvature: a fresh
+        # daemon saved at once, a dead sensor) carries no prior; every other curvature must be
+        # positive definite (issue 11: a fresh state was set aside at the next start).
+        learnt = (samples > 0) | hess.any(axis=(1, 2))
+        for name, matrix in (("hessian", hess[learnt]), ("score_var", score_var)):
             if not np.allclose(matrix, matrix.transpose(0, 2, 1)):
                 raise StateFileError(f"state field {name!r} is not symmetric")
-            if np.linalg.eigvalsh(matrix).min() < (0.0 if name == "score_var" else 1e-300):
+            if matrix.size and (
+                np.linalg.eigvalsh(matrix).min() < (0.0 if name == "score_var" else 1e-300)
+            ):
                 raise StateFileError(f"state field {name!r} is not positive definite")
         self.reset()
         everyone = np.ones(c, dtype=bool)
         long = self._windows.long
-        long.add_prior(xi, hess, everyone)
+        long.add_prior(xi, hess, learnt)
         long.score_var[:] = score_var
         long.n[:] = samples
         self._long_fit = evaluate(self._axes, long, self._noise_var(), xi)

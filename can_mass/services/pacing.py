@@ -4,9 +4,10 @@ The node publishes on sample time: every 20 samples, an estimate batch. Samples 
 arrive faster than real time (a bridge loop, a spoofer, a sender catching up) would make
 it publish faster than the ICD's 100 ms: in a storm of 10 000 frames/s the daemon sent
 40 000 MassEst frames in 15 s against 40 per second. :class:`SendPacer` holds each message
-(each page of EstimatorDiag) to its cycle with a token bucket of :data:`BURST` frames, so
-over any window of ``T`` seconds a message goes out at most ``T / cycle + BURST`` times;
-the burst absorbs the jitter of a live stream (a batch a few ms early is not delayed).
+(each page of EstimatorDiag, each corner's DamperEst) to its cycle with a token bucket of
+:data:`BURST` frames, so over any window of ``T`` seconds a message goes out at most
+``T / cycle + BURST`` times; the burst absorbs the jitter of a live stream (a batch a few
+ms early is not delayed).
 A frame held back waits for its turn, and a newer frame of the same message replaces it:
 receivers always get the newest estimate, at the ICD's rate, and see the frames skipped
 as a counter jump.
@@ -17,17 +18,19 @@ from __future__ import annotations
 import can
 
 from can_mass.errors import ConfigError
-from can_mass.wire.dbc import ESTIMATOR_DIAG_ID, MESSAGE_IDS, cycle_time_s
+from can_mass.wire.dbc import DAMPER_EST_ID, ESTIMATOR_DIAG_ID, MESSAGE_IDS, cycle_time_s
 
 #: Frames of one message that may go out back to back (then one per cycle).
 BURST = 2.0
+#: Messages of several frames per cycle, told apart by bits 12-15 (DiagPage, Corner).
+_SUB_FRAMED = frozenset({ESTIMATOR_DIAG_ID, DAMPER_EST_ID})
 
 
 def _key(frame: can.Message) -> tuple[int, int]:
-    """A message, or a page of the multiplexed EstimatorDiag (DiagPage in bits 12-15)."""
+    """A message, or one frame of a message of several per cycle (its bits 12-15)."""
     fid = frame.arbitration_id
-    page = frame.data[1] >> 4 if fid == ESTIMATOR_DIAG_ID and len(frame.data) > 1 else 0
-    return fid, page
+    sub = frame.data[1] >> 4 if fid in _SUB_FRAMED and len(frame.data) > 1 else 0
+    return fid, sub
 
 
 class SendPacer:

@@ -274,3 +274,22 @@ def test_stale_temporary_files_are_removed_at_start_and_said(tmp_path):
         bus.shutdown()
     assert message.startswith("resumed from") and "removed 2 temporary files" in message
     assert [p.name for p in tmp_path.iterdir()] == ["state.json"]
+
+
+def test_a_state_saved_before_a_corner_learnt_anything_resumes(frames):
+    """A daemon stopped at once (SIGHUP right after the start), or one with a dead sensor,
+    saves corners that have learnt nothing: their zero curvature used to make the next start
+    set the whole state aside as "not positive definite", losing the other corners too."""
+    fresh = EstimatorNode()
+    resumed = EstimatorNode()
+    resumed.load_state_dict(fresh.state_dict())
+    assert list(resumed.pipeline.estimator.mass_std) == list(fresh.pipeline.estimator.mass_std)
+    rr_dead = EstimatorNode()
+    for f in frames[:40_000]:  # 50 s, RR silent throughout
+        if f.arbitration_id != 0x113:
+            rr_dead.receive(f, 0.0)
+    again = EstimatorNode()
+    again.load_state_dict(rr_dead.state_dict())
+    learnt = rr_dead.pipeline.estimator.mass[:3]
+    assert np.all(np.abs(learnt - 1008.0) > 30)  # FL, FR, RL have moved off the prior
+    assert list(again.pipeline.estimator.mass[:3]) == list(learnt)

@@ -60,3 +60,10 @@ def test_the_pages_of_estimator_diag_are_paced_apart():
     for _ in range(2):
         assert all(pacer.offer(f, 0.0) for f in enc.encode_diag(counters))
     assert not any(pacer.offer(f, 0.0) for f in enc.encode_diag(counters))
+
+
+def test_the_four_corners_of_damper_est_are_paced_apart():
+    enc, pacer = Encoder(), SendPacer()
+    values = {"DampingExt": 3000.0, "DampingCmp": 9000.0, "SensorNoise": 0.5}
+    frames = [enc.encode("DamperEst", {"Corner": c, **values}) for c in range(4)]
+    assert all(pacer.offer(f, 0.0) for f in frames)
