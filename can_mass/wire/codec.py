@@ -543,6 +543,12 @@ class FrameChecker:
         return CheckResult(cls, frame_id, spec.name, None)
 
 
+#: Signals an encoder sets to 0 when the caller leaves them out: EstimatorCmd's SecOC
+#: fields (ICD v1.2), so that a plain v1 command, with no freshness and no MAC, can still
+#: be encoded (:mod:`can_mass.wire.secoc` fills them in for an authenticated one).
+_ZERO_UNLESS_GIVEN = {"EstimatorCmd": ("Reserved", "FreshnessTrunc", "Mac")}
+
+
 class Encoder:
     """Encode ICD v1 messages by name with E2E protection (the send side).
 
@@ -612,6 +618,8 @@ class Encoder:
                     f'signal "{sig_name}" of message "{name}" is set by the encoder (E2E)'
                 )
             data[sig_name] = self._checked(msg, sig_name, value)
+        for sig_name in _ZERO_UNLESS_GIVEN.get(name, ()):
+            data.setdefault(sig_name, 0)
         fid = msg.frame_id
         counter = self._counters.get(fid, 0)
         data["Counter"] = counter
@@ -632,7 +640,7 @@ class Encoder:
         )
 
     def encode_diag(self, counters: Mapping[str, int], timestamp: float = 0.0) -> list[can.Message]:
-        """The five EstimatorDiag frames (pages 0..4) of one 1000 ms cycle.
+        """The six EstimatorDiag frames (pages 0..5) of one 1000 ms cycle.
 
         Parameters
         ----------
@@ -750,12 +758,19 @@ class _SignalRule(NamedTuple):
 
 
 def diag_counters(
-    stats: FrameStats, *, timeouts: int, rejected_cmds: int, overruns: int
+    stats: FrameStats,
+    *,
+    timeouts: int,
+    rejected_cmds: int,
+    overruns: int,
+    implausible: int = 0,
+    second_sender: int = 0,
 ) -> dict[str, int]:
     """EstimatorDiag counters from a checker's total :class:`FrameStats`.
 
-    ``timeouts``, ``rejected_cmds`` and ``overruns`` are the daemon's own counts
-    (the checker has no clock and does not know which frames are commands).
+    ``timeouts``, ``rejected_cmds``, ``overruns``, ``implausible`` and ``second_sender``
+    are the daemon's own counts (the checker has no clock, does not know which frames
+    are commands, and judges one frame at a time).
     """
     return {
         "RxFrames": stats.received,
@@ -768,6 +783,8 @@ def diag_counters(
         "WrongDlc": stats[FrameClass.WRONG_DLC],
         "OutOfRange": stats[FrameClass.OUT_OF_RANGE],
         "StatusNotOk": stats[FrameClass.STATUS_NOT_OK],
+        "Implausible": implausible,
+        "SecondSender": second_sender,
     }
 
 

@@ -69,6 +69,7 @@ DIAG_PAGES: tuple[tuple[str, str], ...] = (
     ("RejectedCmds", "Overruns"),
     ("RepeatedFrames", "WrongDlc"),
     ("OutOfRange", "StatusNotOk"),
+    ("Implausible", "SecondSender"),  # ICD v1.2
 )
 #: Every EstimatorDiag counter, page by page.
 DIAG_COUNTERS: tuple[str, ...] = tuple(name for page in DIAG_PAGES for name in page)

@@ -349,14 +349,17 @@ def test_command_frames_with_an_unknown_command_or_no_corner_are_out_of_range():
     enc = Encoder()
     checker = FrameChecker(ids=["EstimatorCmd"])
     good = enc.encode("EstimatorCmd", {"Command": Command.HOLD, "CornerMask": 0b0011})
-    assert checker.check(good).values == {"Command": 2, "CornerMask": 3}
-    for command, mask in ((0, 1), (4, 1), (15, 1), (1, 0)):
+    assert checker.check(good).values == {
+        "Command": 2, "CornerMask": 3, "Reserved": 0, "FreshnessTrunc": 0, "Mac": 0
+    }
+    # Reserved bits 20-23 set (ICD v1.2: they must be 0) are out of range too (issue 11).
+    for command, mask in ((0, 1), (4, 1), (15, 1), (1, 0), (1, 0x11), (1, 0x81)):
         data = bytearray(enc.encode("EstimatorCmd", {"Command": 1, "CornerMask": 1}).data)
         data[1] = (command << 4) | (data[1] & 0x0F)
         data[2] = mask
         result = checker.check(_frame(0x0F0, _with_crc(0x0F0, data)))
         assert result.frame_class == FrameClass.OUT_OF_RANGE, (command, mask)
-    assert checker.stats("EstimatorCmd").rejected == 4
+    assert checker.stats("EstimatorCmd").rejected == 6
 
 
 def test_injected_faults_are_each_counted_exactly():
@@ -483,7 +486,9 @@ def test_encoder_errors(values, match):
 
 def test_encoder_accepts_enum_names():
     frame = Encoder().encode("EstimatorCmd", {"Command": "RESUME", "CornerMask": 15})
-    assert FrameChecker().check(frame).values == {"Command": 3, "CornerMask": 15}
+    assert FrameChecker().check(frame).values == {
+        "Command": 3, "CornerMask": 15, "Reserved": 0, "FreshnessTrunc": 0, "Mac": 0
+    }
 
 
 def test_unknown_message_and_bad_counter():
@@ -531,7 +536,7 @@ def test_diag_frames_carry_every_counter_modulo_2_24():
     counters = diag_counters(checker.stats(), timeouts=3, rejected_cmds=2, overruns=(1 << 24) + 5)
     assert counters["RxFrames"] == 3 and counters["CrcErrors"] == 1 and counters["LostFrames"] == 2
     frames = Encoder().encode_diag(counters, timestamp=4.0)
-    assert [f.data[1] >> 4 for f in frames] == [0, 1, 2, 3, 4]
+    assert [f.data[1] >> 4 for f in frames] == [0, 1, 2, 3, 4, 5]
     merged = {}
     gateway = FrameChecker(ids=["EstimatorDiag"])
     for frame in frames:

@@ -45,7 +45,7 @@ VEHICLE = [
     ("TotalMassStd", 32, 16, False, 0.1, 0, 0, 6553.4, "kg"),
     ("CornerMask", 48, 4, False, 1, 0, 0, 15, None),
 ]
-DIAG = [*E2E, ("DiagPage", 12, 4, False, 1, 0, 0, 4, None)] + [
+DIAG = [*E2E, ("DiagPage", 12, 4, False, 1, 0, 0, 5, None)] + [
     (name, 16 if i == 0 else 40, 24, False, 1, 0, 0, 16777215, None)
     for page in DIAG_PAGES
     for i, name in enumerate(page)
@@ -61,6 +61,9 @@ CMD = [
     *E2E,
     ("Command", 12, 4, False, 1, 0, 1, 3, None),
     ("CornerMask", 16, 4, False, 1, 0, 1, 15, None),
+    ("Reserved", 20, 4, False, 1, 0, 0, 15, None),  # ICD v1.2: value table 0 only
+    ("FreshnessTrunc", 24, 8, False, 1, 0, 0, 255, None),
+    ("Mac", 32, 32, False, 1, 0, 0, 4294967295, None),
 ]
 # (name, frame id, cycle ms, sender, signals)
 ICD = (

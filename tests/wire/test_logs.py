@@ -162,6 +162,9 @@ def test_a_python_can_candump_log_decodes_with_stock_cantools(tmp_path):
             "Counter": 0,
             "Command": "HOLD",
             "CornerMask": 5,
+            "Reserved": "ZERO",
+            "FreshnessTrunc": 0,
+            "Mac": 0,
         },
     )
 
