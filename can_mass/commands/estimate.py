@@ -23,6 +23,7 @@ import statistics
 from collections.abc import Iterable
 from pathlib import Path
 
+from can_mass.commands._node import add_node_options, node_from_args
 from can_mass.commands._options import (
     add_bus_options,
     add_command_parser,
@@ -31,7 +32,6 @@ from can_mass.commands._options import (
     pipeline_config_from_args,
 )
 from can_mass.commands._output import say
-from can_mass.core.node import EstimatorNode
 from can_mass.core.state import StateStore
 from can_mass.errors import ConfigError, StateFileError
 from can_mass.services.daemon import EstimatorDaemon
@@ -107,6 +107,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "each message may go out K times per ICD cycle (default 1: never more often "
         "than the ICD's 100 ms / 1 s, whatever arrives)",
     )
+    add_node_options(p)
     add_bus_options(p)
     p.set_defaults(func=_do_estimate)
 
@@ -119,7 +120,7 @@ def _do_estimate(args: argparse.Namespace) -> int:
     if not 0 < args.speedup <= 100:  # also refuses NaN
         raise ConfigError(f"speedup {args.speedup} must be in (0, 100]")
     config = pipeline_config_from_args(args)
-    node = EstimatorNode(config, keep_published=False)
+    node = node_from_args(args, config, "estimate", keep_published=False)
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args)
     daemon = EstimatorDaemon(

@@ -14,13 +14,13 @@ import sys
 import time
 from typing import IO
 
+from can_mass.commands._node import add_node_options, node_from_args
 from can_mass.commands._options import (
     add_command_parser,
     add_estimator_options,
     pipeline_config_from_args,
 )
 from can_mass.commands._output import open_output, say
-from can_mass.core.node import EstimatorNode
 from can_mass.services.gateway import CSV_HEADER, format_value
 from can_mass.services.replay import CsvSink, ReplayResult, replay
 from can_mass.wire.dbc import CORNERS, SAMPLE_PERIOD_S
@@ -56,11 +56,12 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help="write every frame the daemon would have sent to a log",
     )
     add_estimator_options(p)
+    add_node_options(p)
     p.set_defaults(func=_do_replay)
 
 
 def _do_replay(args: argparse.Namespace) -> int:
-    node = EstimatorNode(pipeline_config_from_args(args))
+    node = node_from_args(args, pipeline_config_from_args(args), "replay")
     log_out = open_log_writer(args.log_out) if args.log_out else None
     out_csv: IO[str] | None = None
     try:

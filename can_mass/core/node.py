@@ -21,7 +21,8 @@ import can
 
 from can_mass.core.estimates import EstimateBatch
 from can_mass.core.pipeline import EstimatorPipeline, PipelineConfig
-from can_mass.core.state import expect_kind, values_of
+from can_mass.core.plausibility import PlausibilityFilter, PlausibilityLimits, SenderWatch
+from can_mass.core.state import count_of, expect_kind, values_of
 from can_mass.errors import StateFileError, reading_state
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, diag_counters
 from can_mass.wire.dbc import (
@@ -33,9 +34,11 @@ from can_mass.wire.dbc import (
     SUSP_ACCEL_IDS,
     SUSP_ACCEL_NAMES,
     VEHICLE_MASS_NAME,
+    SensorStatus,
     cycle_time_s,
 )
 from can_mass.wire.e2e import COUNTER_MAX, COUNTER_MODULUS
+from can_mass.wire.secoc import CommandAuthenticator
 
 #: Sensor silence [s] after which the node re-publishes its estimates as stale.
 IDLE_AFTER_S = 0.1
@@ -59,12 +62,36 @@ class EstimatorNode:
     Parameters
     ----------
     config : PipelineConfig, optional
+    keep_published : bool
+        Keep every published batch for :meth:`take_published` (replay, tests).
+    command_key : bytes, optional
+        The 16-byte EstimatorCmd key (ICD v1.2): only commands with a right MAC and a
+        fresh freshness value are obeyed. Without one every command is refused and
+        counted, unless ``insecure_commands``.
+    insecure_commands : bool
+        Obey unauthenticated (ICD v1) commands when there is no key: bench use only.
+    limits : PlausibilityLimits, optional
+        What a sensor sample may be (:mod:`can_mass.core.plausibility`).
     """
 
-    def __init__(self, config: PipelineConfig | None = None, keep_published: bool = True) -> None:
+    def __init__(
+        self,
+        config: PipelineConfig | None = None,
+        keep_published: bool = True,
+        *,
+        command_key: bytes | None = None,
+        insecure_commands: bool = False,
+        limits: PlausibilityLimits | None = None,
+    ) -> None:
         self.pipeline = EstimatorPipeline(config)
         # Replay and tests read what was published; the daemon only sends it.
         self.keep_published = keep_published
+        self.authenticator = None if command_key is None else CommandAuthenticator(command_key)
+        self.insecure_commands = insecure_commands and command_key is None
+        #: Commands refused: no key, a wrong MAC or a stale freshness (ICD v1.2).
+        self.unauthenticated_cmds = 0
+        self.plausibility = PlausibilityFilter(limits or PlausibilityLimits(), len(SUSP_ACCEL_IDS))
+        self.senders = [SenderWatch() for _ in SUSP_ACCEL_IDS]
         self.checker = FrameChecker(ids=(*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
         self.encoder = Encoder()
         self._corner_of = {fid: i for i, fid in enumerate(SUSP_ACCEL_IDS)}
@@ -81,6 +108,7 @@ class EstimatorNode:
             for fid, name in zip(SUSP_ACCEL_IDS, SUSP_ACCEL_NAMES, strict=True)
         }
         self._batches = 0
+        self._freshness = 0
 
     # ------------------------------------------------------------------ input
     def receive(self, msg: can.Message, now: float) -> list[can.Message]:
@@ -103,23 +131,53 @@ class EstimatorNode:
             if values is not None:
                 self._last_sensor_at = now
                 self._last_idle_at = None
-                batches = self.pipeline.push(
-                    corner,
-                    int(values["SampleIndex"]),  # type: ignore[arg-type]
-                    float(values["UnsprungAccel"]),  # type: ignore[arg-type]
-                    float(values["SprungAccel"]),  # type: ignore[arg-type]
-                )
-                return self._publish(batches, now) if batches else []
-            if res.frame_class == FrameClass.STATUS_NOT_OK and res.status is not None:
+                return self._sample(corner, bytes(msg.data), values, now)
+            if res.frame_class == FrameClass.REPEATED:
+                self.senders[corner].repeated(bytes(msg.data))
+            elif res.frame_class == FrameClass.STATUS_NOT_OK and res.status is not None:
                 self._last_sensor_at = now
                 self.pipeline.sensor_status(corner, res.status)
             return []
         if res.frame_id == ESTIMATOR_CMD_ID and res.values is not None:
-            self.pipeline.command(
-                int(res.values["Command"]),  # type: ignore[arg-type]
-                int(res.values["CornerMask"]),  # type: ignore[arg-type]
-            )
+            self._command(msg.data, res.values)
         return []
+
+    def _sample(
+        self, corner: int, data: bytes, values: dict[str, Any], now: float
+    ) -> list[can.Message]:
+        """An accepted SuspAccel frame: judged for a second sender and for plausibility."""
+        index = int(values["SampleIndex"])
+        zu, zs = float(values["UnsprungAccel"]), float(values["SprungAccel"])
+        if self.senders[corner].sample(data, index):
+            # Two senders on the ID: neither can be trusted, so the corner is FAULT
+            # (SecondSender in EstimatorDiag says why) until one alone is left.
+            self.pipeline.sensor_status(corner, SensorStatus.FAULT)
+            return []
+        if not self.plausibility.plausible(corner, index, zu, zs):
+            return []
+        batches = self.pipeline.push(corner, index, zu, zs)
+        return self._publish(batches, now) if batches else []
+
+    def _command(self, data: bytes | bytearray, values: dict[str, Any]) -> None:
+        """An EstimatorCmd whose E2E and ranges are good: obeyed only if authentic."""
+        if self.authenticator is not None:
+            if self.authenticator.verify(data) is None:
+                self.unauthenticated_cmds += 1
+                return
+        elif not self.insecure_commands:
+            self.unauthenticated_cmds += 1
+            return
+        self.pipeline.command(int(values["Command"]), int(values["CornerMask"]))
+
+    @property
+    def second_sender_frames(self) -> int:
+        """Frames that revealed a second sender, over the four sensor IDs."""
+        return sum(watch.evidence for watch in self.senders)
+
+    @property
+    def taken_over(self) -> list[bool]:
+        """Per corner: a second sender is on its ID right now (the corner is FAULT)."""
+        return [watch.taken_over for watch in self.senders]
 
     def tick(self, now: float) -> list[can.Message]:
         """What to send while the sensors are silent (the caller's clock ``now`` [s]).
@@ -223,8 +281,12 @@ class EstimatorNode:
         return diag_counters(
             self.checker.total,
             timeouts=self.pipeline.counters.timeouts,
-            rejected_cmds=cmd.rejected + self.pipeline.counters.rejected_commands,
+            rejected_cmds=cmd.rejected
+            + self.pipeline.counters.rejected_commands
+            + self.unauthenticated_cmds,
             overruns=self.overruns,
+            implausible=self.plausibility.implausible,
+            second_sender=self.second_sender_frames,
         )
 
     def diag_frames(self, now: float) -> list[can.Message]:
@@ -248,6 +310,9 @@ class EstimatorNode:
             "cmd_counts": list(cmd.counts),
             "overruns": self.overruns,
             "batches": self._batches,
+            # The last accepted command freshness: a replayed command stays stale after a
+            # restart (ICD v1.2). The other ICD v1.2 counters start afresh.
+            "cmd_freshness": self.cmd_freshness,
             "counters": {name: self.encoder.next_counter(name) for name in _SENT_NAMES},
         }
 
@@ -265,6 +330,7 @@ class EstimatorNode:
             overruns = int(state["overruns"])
             batches = int(state["batches"])
             counters = {str(k): int(v) for k, v in state["counters"].items()}
+            freshness = count_of(state.get("cmd_freshness", 0), "cmd_freshness")  # v1.2 on
         for name, value in counters.items():
             if name not in _SENT_NAMES or not 0 <= value <= COUNTER_MAX:
                 raise StateFileError(f"state counter {name!r} = {value} is not valid")
@@ -276,6 +342,15 @@ class EstimatorNode:
         self.checker.stats(ESTIMATOR_CMD_ID).counts[:] = cmd_counts
         self.overruns = overruns
         self._batches = batches
+        self._freshness = freshness
+        if self.authenticator is not None:
+            self.authenticator.last_freshness = freshness
+
+    @property
+    def cmd_freshness(self) -> int:
+        """The last command freshness value accepted (kept across restarts)."""
+        auth = self.authenticator
+        return self._freshness if auth is None else max(auth.last_freshness, self._freshness)
 
 
 def _on_wire(value: float | None, top: float) -> float | None:

@@ -31,6 +31,7 @@ import os
 import secrets
 import stat
 from pathlib import Path
+from typing import Any
 
 from can_mass.errors import ConfigError
 from can_mass.wire.dbc import ESTIMATOR_CMD_ID
@@ -49,10 +50,12 @@ _FRESH_MOD = 1 << FRESHNESS_BITS
 _FRESH_MAX = (1 << 64) - 1
 
 
-def _cmac_class():  # type: ignore[no-untyped-def]
+def _cmac_class() -> tuple[Any, Any]:
     try:
-        from cryptography.hazmat.primitives.ciphers.algorithms import AES
-        from cryptography.hazmat.primitives.cmac import CMAC
+        from cryptography.hazmat.primitives.ciphers.algorithms import (  # noqa: PLC0415
+            AES,  # optional extra: can-mass[secure]
+        )
+        from cryptography.hazmat.primitives.cmac import CMAC  # noqa: PLC0415
     except ImportError as err:
         raise ConfigError(
             "authenticated commands need the 'cryptography' package: "

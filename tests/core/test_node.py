@@ -14,7 +14,7 @@ def _cmd(encoder, command, mask):
 
 
 def test_bad_command_frames_are_ignored_and_counted(frames):
-    node = EstimatorNode()
+    node = EstimatorNode(insecure_commands=True)  # the E2E checks of an ICD v1 command
     enc = Encoder()
     for f in frames[:8000]:
         node.receive(f, 0.0)
