@@ -109,6 +109,7 @@ class EstimatorNode:
         }
         self._batches = 0
         self._freshness = 0
+        self._second_sender_before = 0  # counted before a restart
 
     # ------------------------------------------------------------------ input
     def receive(self, msg: can.Message, now: float) -> list[can.Message]:
@@ -172,7 +173,7 @@ class EstimatorNode:
     @property
     def second_sender_frames(self) -> int:
         """Frames that revealed a second sender, over the four sensor IDs."""
-        return sum(watch.evidence for watch in self.senders)
+        return self._second_sender_before + sum(watch.evidence for watch in self.senders)
 
     @property
     def taken_over(self) -> list[bool]:
@@ -313,6 +314,11 @@ class EstimatorNode:
             # The last accepted command freshness: a replayed command stays stale after a
             # restart (ICD v1.2). The other ICD v1.2 counters start afresh.
             "cmd_freshness": self.cmd_freshness,
+            "guard_counts": [
+                self.unauthenticated_cmds,
+                self.plausibility.implausible,
+                self.second_sender_frames,
+            ],
             "counters": {name: self.encoder.next_counter(name) for name in _SENT_NAMES},
         }
 
@@ -331,6 +337,8 @@ class EstimatorNode:
             batches = int(state["batches"])
             counters = {str(k): int(v) for k, v in state["counters"].items()}
             freshness = count_of(state.get("cmd_freshness", 0), "cmd_freshness")  # v1.2 on
+            guards = [count_of(v, "guard_counts") for v in state.get("guard_counts", [0, 0, 0])]
+            unauthenticated, implausible, second_sender = guards
         for name, value in counters.items():
             if name not in _SENT_NAMES or not 0 <= value <= COUNTER_MAX:
                 raise StateFileError(f"state counter {name!r} = {value} is not valid")
@@ -343,6 +351,9 @@ class EstimatorNode:
         self.overruns = overruns
         self._batches = batches
         self._freshness = freshness
+        self.unauthenticated_cmds = unauthenticated
+        self.plausibility.implausible = implausible
+        self._second_sender_before = second_sender
         if self.authenticator is not None:
             self.authenticator.last_freshness = freshness
 
