@@ -1,10 +1,13 @@
 """The gateway: decode the estimate, damper and diagnostic frames, as a gateway ECU would.
 
 Every frame is checked like any receiver checks it (E2E CRC and counter, length,
-range); only accepted frames are taken in. :class:`GatewayView` keeps the latest values
-and each corner's history (a live table, the demo's plot); :class:`RecordWriter` writes
-each accepted frame as one JSON object or as CSV rows with the same columns as
-``can-mass replay --out``. Both are listeners (:class:`can.Listener`) of the receive loop.
+range); only accepted frames are taken in. A value outside the DBC's physical limits
+(SprungMass 0..4000 kg since ICD v1.2: the CRC-8 lets one random frame in 256 through)
+is refused, and the view says which signal and which limits (:attr:`GatewayView.refusal`).
+:class:`GatewayView` keeps the latest values and each corner's history (a live table,
+the demo's plot); :class:`RecordWriter` writes each accepted frame as one JSON object or
+as CSV rows with the same columns as ``can-mass replay --out``. Both are listeners
+(:class:`can.Listener`) of the receive loop.
 """
 
 from __future__ import annotations
@@ -25,9 +28,11 @@ from can_mass.wire.dbc import (
     ESTIMATOR_DIAG_ID,
     MASS_EST_IDS,
     MASS_EST_NAMES,
+    NOT_AVAILABLE_RAW,
     VEHICLE_MASS_ID,
     EstStatus,
     cycle_time_s,
+    load_database,
 )
 
 CSV_HEADER = ("time_s", "corner", "mass_kg", "damping_Nspm", "mass_std_kg", "status")
@@ -95,6 +100,8 @@ class GatewayView(can.Listener):
         self.vehicle: dict[str, Any] | None = None
         self.diag: dict[str, int] = {}
         self.traces = [CornerTrace() for _ in CORNERS]
+        #: Why the latest frame outside the DBC's limits was refused (None before one).
+        self.refusal: str | None = None
 
     def on_message_received(self, msg: can.Message) -> None:
         self.receive(msg)
@@ -108,6 +115,8 @@ class GatewayView(can.Listener):
         """Check and take in one frame; returns (message, values, sample time) if accepted."""
         res = self.checker.check(msg)
         if res.values is None or res.name is None:
+            if res.frame_class == FrameClass.OUT_OF_RANGE and res.name is not None:
+                self.refusal = out_of_range_reason(res.name, msg.data)
             return None
         values = dict(res.values)
         corner = self._corner_of.get(res.frame_id)
@@ -159,6 +168,9 @@ class GatewayView(can.Listener):
             )
         if self.diag:
             lines.append("diag: " + ", ".join(f"{k} {v}" for k, v in self.diag.items()))
+        if self.refusal is not None:
+            count = self.checker.total[FrameClass.OUT_OF_RANGE]
+            lines.append(f"refused {count} frames out of range, the latest: {self.refusal}")
         stats = self.checker.total
         # Frames of other IDs (the sensors' SuspAccel, say) are not the gateway's business.
         rejected = stats.rejected - stats[FrameClass.UNKNOWN_ID]
@@ -167,6 +179,31 @@ class GatewayView(can.Listener):
             f"{stats.lost} lost"
         )
         return "\n".join(lines)
+
+
+def out_of_range_reason(name: str, data: bytes | bytearray) -> str:
+    """Which signal of a frame lies outside the DBC's limits, and the limits, in one line."""
+    msg = load_database().get_message_by_name(name)
+    try:
+        raw = msg.decode(bytes(data), decode_choices=False, scaling=False, allow_truncated=True)
+    except Exception:  # noqa: BLE001  (cantools: a multiplexer value with no signals, ...)
+        return f"{name}: a value outside the DBC"
+    for sig in msg.signals:
+        value = raw.get(sig.name)
+        if not isinstance(value, int | float):
+            continue
+        choices = set(sig.choices or ())
+        if choices == {NOT_AVAILABLE_RAW}:  # a value signal: 0xFFFF is "not available"
+            if value == NOT_AVAILABLE_RAW:
+                continue
+        elif choices and value not in choices:
+            return f"{name}: {sig.name} {value} is not in its value table"
+        phys = sig.conversion.raw_to_scaled(value, decode_choices=False)
+        lo, hi = sig.minimum, sig.maximum
+        if (lo is not None and phys < lo) or (hi is not None and phys > hi):
+            unit = f" {sig.unit}" if sig.unit else ""
+            return f"{name}: {sig.name} {phys:g}{unit} outside the DBC's [{lo:g}, {hi:g}]"
+    return f"{name}: a value outside the DBC"
 
 
 class RecordWriter(can.Listener):
@@ -215,5 +252,6 @@ __all__ = [
     "RecordWriter",
     "csv_row",
     "format_value",
+    "out_of_range_reason",
     "status_name",
 ]

@@ -114,7 +114,7 @@ def test_without_a_key_commands_are_refused_unless_insecure(frames):
 def _with_accel(frame, sprung):
     """``frame`` with SprungAccel set to ``sprung`` [m/s^2] and a fresh CRC."""
     data = bytearray(frame.data)
-    data[4:6] = int(round(sprung / 0.005)).to_bytes(2, "little", signed=True)
+    data[4:6] = round(sprung / 0.005).to_bytes(2, "little", signed=True)
     data[0] = e2e_crc(frame.arbitration_id, data)
     return can.Message(
         timestamp=frame.timestamp,

@@ -54,6 +54,8 @@ def test_the_pages_of_estimator_diag_are_paced_apart():
             "WrongDlc",
             "OutOfRange",
             "StatusNotOk",
+            "Implausible",
+            "SecondSender",
         ),
         0,
     )

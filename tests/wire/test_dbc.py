@@ -34,14 +34,14 @@ SUSP = [
 MASS = [
     *E2E,
     ("EstStatus", 12, 4, False, 1, 0, 0, 5, None),
-    ("SprungMass", 16, 16, False, 0.1, 0, 0, 6553.4, "kg"),
+    ("SprungMass", 16, 16, False, 0.1, 0, 0, 4000, "kg"),  # ICD v1.2: physical limit
     ("Damping", 32, 16, False, 1, 0, 0, 65534, "N*s/m"),
     ("MassStd", 48, 16, False, 0.1, 0, 0, 6553.4, "kg"),
 ]
 VEHICLE = [
     *E2E,
     ("EstStatus", 12, 4, False, 1, 0, 0, 5, None),
-    ("TotalMass", 16, 16, False, 0.5, 0, 0, 32767, "kg"),
+    ("TotalMass", 16, 16, False, 0.5, 0, 0, 16000, "kg"),  # ICD v1.2
     ("TotalMassStd", 32, 16, False, 0.1, 0, 0, 6553.4, "kg"),
     ("CornerMask", 48, 4, False, 1, 0, 0, 15, None),
 ]
