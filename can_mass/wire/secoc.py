@@ -58,8 +58,7 @@ def _cmac_class() -> tuple[Any, Any]:
         from cryptography.hazmat.primitives.cmac import CMAC  # noqa: PLC0415
     except ImportError as err:
         raise ConfigError(
-            "authenticated commands need the 'cryptography' package: "
-            "pip install 'can-mass[secure]'"
+            "authenticated commands need the 'cryptography' package: pip install 'can-mass[secure]'"
         ) from err
     return CMAC, AES
 
