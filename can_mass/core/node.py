@@ -172,8 +172,8 @@ class EstimatorNode:
 
     @property
     def second_sender_frames(self) -> int:
-        """Frames that revealed a second sender, over the four sensor IDs."""
-        return self._second_sender_before + sum(watch.evidence for watch in self.senders)
+        """Sensor frames dropped while a second sender was on their ID (four IDs)."""
+        return self._second_sender_before + sum(watch.dropped for watch in self.senders)
 
     @property
     def taken_over(self) -> list[bool]:

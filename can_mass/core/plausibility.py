@@ -98,6 +98,8 @@ class SenderWatch:
     def __init__(self, window: int = 200) -> None:
         self.window = window
         self.evidence = 0
+        #: Accepted frames dropped because the ID was taken over (EstimatorDiag.SecondSender).
+        self.dropped = 0
         self._frames = 0
         self._last_data: bytes | None = None
         self._last_index: int | None = None
@@ -121,7 +123,9 @@ class SenderWatch:
             delta = (sample_index - last + half) % SAMPLE_INDEX_MODULUS - half
             if delta <= 0:
                 self._note()
-        return self._update_state()
+        taken = self._update_state()
+        self.dropped += taken
+        return taken
 
     def _note(self) -> None:
         self.evidence += 1

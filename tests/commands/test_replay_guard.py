@@ -19,7 +19,9 @@ from can_mass.cli import main
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 #: sha256 of "<timestamp> <ID> <payload>" lines of every frame ``--log-out`` wrote.
-FRAMES_SHA256 = "1d0bee03a8668ec196fb7e8b146bc9c7675745f7760459bd6a674f264bb9e1f8"
+#: ICD v1.2 (issue 11) added EstimatorDiag page 5; the other frames, and every page 0..4
+#: payload past its E2E bytes, are those main wrote before (checked by comparing the logs).
+FRAMES_SHA256 = "92cffbcea67081951e59a512b7d2a104e59d1d122279891af87430a0ab04cb6e"
 
 
 def _frames_digest(path: Path) -> str:
@@ -38,6 +40,8 @@ def test_replay_of_the_frozen_log_is_unchanged_bit_for_bit(tmp_path, capsys):
             str(DATA / "replay_guard.blf"),
             "--method",
             "paper",
+            # The log's commands are ICD v1 (unauthenticated), from before ICD v1.2.
+            "--insecure-commands",
             "--out",
             str(out_csv),
             "--log-out",
