@@ -9,6 +9,7 @@ closing table, the CSV of the traces and the convergence plot are made from that
 from __future__ import annotations
 
 import csv
+import importlib.util
 import os
 import signal
 import subprocess
@@ -28,6 +29,7 @@ from can_mass.services.gateway import CSV_HEADER, GatewayView
 from can_mass.services.receive import ReceiveLoop
 from can_mass.wire.bus import close_bus, open_bus
 from can_mass.wire.dbc import CORNERS
+from can_mass.wire.secoc import write_new_key
 
 DEFAULT_MASSES = (803.0, 880.0, 1100.0, 1250.0)
 #: Seconds the gateway view goes on after the simulator has finished.
@@ -150,6 +152,12 @@ class DemoRig:
         state.unlink(missing_ok=True)
         log = out / "estimator.log"
         argv = ["estimate", *self._bus_args, "--state", str(state), "--save-every", "2"]
+        if importlib.util.find_spec("cryptography") is not None:
+            # A key of its own, as in production: the daemon obeys only commands signed
+            # with it (`can-mass command --cmd-key-file <out>/cmd.key`, ICD v1.2).
+            key = out / "cmd.key"
+            key.unlink(missing_ok=True)
+            argv += ["--cmd-key-file", str(write_new_key(key))]
         # The simulator runs sped up: so may the estimate frames.
         argv += ["--speedup", f"{self.settings.speedup:g}"]
         self.estimator = _spawn(argv, log)
