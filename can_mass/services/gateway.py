@@ -188,6 +188,8 @@ def out_of_range_reason(name: str, data: bytes | bytearray) -> str:
         raw = msg.decode(bytes(data), decode_choices=False, scaling=False, allow_truncated=True)
     except Exception:  # noqa: BLE001  (cantools: a multiplexer value with no signals, ...)
         return f"{name}: a value outside the DBC"
+    if not isinstance(raw, dict):
+        return f"{name}: a value outside the DBC"
     for sig in msg.signals:
         value = raw.get(sig.name)
         if not isinstance(value, int | float):
@@ -198,7 +200,7 @@ def out_of_range_reason(name: str, data: bytes | bytearray) -> str:
                 continue
         elif choices and value not in choices:
             return f"{name}: {sig.name} {value} is not in its value table"
-        phys = sig.conversion.raw_to_scaled(value, decode_choices=False)
+        phys = value * sig.scale + sig.offset
         lo, hi = sig.minimum, sig.maximum
         if (lo is not None and phys < lo) or (hi is not None and phys > hi):
             unit = f" {sig.unit}" if sig.unit else ""

@@ -36,3 +36,24 @@ def test_sighup_saves_and_exits_0(tmp_path):
         _, _, err = stop(proc)
     assert code == 0, err
     assert f"state saved to {state}" in err and state.is_file()
+
+
+def test_command_keys_are_refused_unless_0600_and_insecure_commands_warn(
+    tmp_path, capsys, monkeypatch
+):
+    """Issue 11 item 1: a key others can read is no secret; no key must be said aloud."""
+    monkeypatch.delenv("CAN_MASS_CMD_KEY", raising=False)
+    key = tmp_path / "cmd.key"
+    key.write_text("ab" * 16 + "\n")
+    key.chmod(0o640)
+    argv = ["estimate", "-i", "virtual", "-c", "t-est-key", "--duration", "0.2", "--no-state"]
+    assert main([*argv, "--cmd-key-file", str(key)]) == 1
+    assert f"command key file {key} has mode 0640; it must be 0600" in capsys.readouterr().err
+    monkeypatch.setenv("CAN_MASS_CMD_KEY", "not hex")
+    assert main(argv) == 1
+    assert "command key in $CAN_MASS_CMD_KEY must be 32 hexadecimal digits" in (
+        capsys.readouterr().err
+    )
+    monkeypatch.delenv("CAN_MASS_CMD_KEY")
+    assert main([*argv, "--insecure-commands"]) == 0
+    assert "warning: --insecure-commands: anyone on the bus can RESET" in capsys.readouterr().err
