@@ -92,6 +92,10 @@ class EstimatorNode:
         self.unauthenticated_cmds = 0
         self.plausibility = PlausibilityFilter(limits or PlausibilityLimits(), len(SUSP_ACCEL_IDS))
         self.senders = [SenderWatch() for _ in SUSP_ACCEL_IDS]
+        #: Frames none of ours, by kind (in the daemon's stats line; all are in RxFrames).
+        self.foreign = dict.fromkeys(
+            ("error_frames", "remote_frames", "extended_frames", "unknown_id_frames"), 0
+        )
         self.checker = FrameChecker(ids=(*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
         self.encoder = Encoder()
         self._corner_of = {fid: i for i, fid in enumerate(SUSP_ACCEL_IDS)}
@@ -126,6 +130,9 @@ class EstimatorNode:
                 self.checker.reset(fid)
             self._last_frame_at[fid] = now
         res = self.checker.check(msg)
+        if res.frame_class == FrameClass.UNKNOWN_ID:
+            self._foreign(msg)
+            return []
         corner = self._corner_of.get(res.frame_id)
         if corner is not None:
             values = res.values
@@ -142,6 +149,18 @@ class EstimatorNode:
         if res.frame_id == ESTIMATOR_CMD_ID and res.values is not None:
             self._command(msg.data, res.values)
         return []
+
+    def _foreign(self, msg: can.Message) -> None:
+        """Count a frame that is none of ours by kind (issue 11: they showed only in RxFrames)."""
+        if msg.is_error_frame:
+            kind = "error_frames"
+        elif msg.is_remote_frame:
+            kind = "remote_frames"
+        elif msg.is_extended_id:
+            kind = "extended_frames"
+        else:
+            kind = "unknown_id_frames"
+        self.foreign[kind] += 1
 
     def _sample(
         self, corner: int, data: bytes, values: dict[str, Any], now: float

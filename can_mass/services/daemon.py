@@ -200,6 +200,7 @@ class EstimatorDaemon(can.Listener):
             out["latency_p99_ms"] = 1e3 * recent[min(len(recent) - 1, int(0.99 * len(recent)))]
             out["latency_max_ms"] = 1e3 * recent[-1]
         out.update(self.node.diag_counters())
+        out.update(self.node.foreign)
         return out
 
     def _tick(self, now: float) -> None:

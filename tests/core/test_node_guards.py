@@ -189,3 +189,23 @@ def test_a_second_sender_on_a_sensor_id_puts_that_corner_to_fault(frames):
         node.receive(f, f.timestamp)
     assert node.taken_over == [False] * 4
     assert _estimates(node)[-1].corners[0].status != EstStatus.FAULT
+
+
+def test_error_remote_extended_and_unknown_frames_are_counted_by_kind():
+    # Issue 11 item 11: they showed only in RxFrames.
+    node = EstimatorNode()
+    for msg in (
+        can.Message(is_error_frame=True, arbitration_id=0, data=b""),
+        can.Message(is_remote_frame=True, arbitration_id=0x110, is_extended_id=False, dlc=8),
+        can.Message(arbitration_id=0x18FEF100, is_extended_id=True, data=bytes(8)),
+        can.Message(arbitration_id=0x7DF, is_extended_id=False, data=bytes(8)),
+        can.Message(arbitration_id=0x7E8, is_extended_id=False, data=bytes(8)),
+    ):
+        assert node.receive(msg, 0.0) == []
+    assert node.foreign == {
+        "error_frames": 1,
+        "remote_frames": 1,
+        "extended_frames": 1,
+        "unknown_id_frames": 2,
+    }
+    assert node.diag_counters()["RxFrames"] == 5
