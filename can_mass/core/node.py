@@ -356,8 +356,8 @@ class EstimatorNode:
             batches = int(state["batches"])
             counters = {str(k): int(v) for k, v in state["counters"].items()}
             freshness = count_of(state.get("cmd_freshness", 0), "cmd_freshness")  # v1.2 on
-            guards = [count_of(v, "guard_counts") for v in state.get("guard_counts", [0, 0, 0])]
-            unauthenticated, implausible, second_sender = guards
+            guards = values_of(state, "guard_counts", int, 3) if "guard_counts" in state else []
+            unauthenticated, implausible, second_sender = guards or (0, 0, 0)
         for name, value in counters.items():
             if name not in _SENT_NAMES or not 0 <= value <= COUNTER_MAX:
                 raise StateFileError(f"state counter {name!r} = {value} is not valid")

@@ -230,6 +230,12 @@ def _mutated(mutate):
         (_mutated(lambda s: s.__setitem__("frame_counts", [-5] * 8)), "'frame_counts' value -5"),
         (_mutated(lambda s: s.__setitem__("cmd_counts", [True] * 8)), "'cmd_counts' value True"),
         (_mutated(lambda s: s["pipeline"].__setitem__("adapted", ["7"] * 4)), "'adapted' value"),
+        (
+            _mutated(lambda s: s["pipeline"]["estimator"].__setitem__("xi", [[1e9] * 3] * 4)),
+            "'xi'",
+        ),
+        (_mutated(lambda s: s.__setitem__("cmd_freshness", -1)), "'cmd_freshness' value -1"),
+        (_mutated(lambda s: s.__setitem__("guard_counts", [1, 2])), "guard_counts"),
     ],
 )
 def test_a_state_that_would_stop_the_daemon_is_set_aside_in_one_line(tmp_path, content, reason):
