@@ -24,21 +24,13 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from tests.support import can_mass as _can_mass  # noqa: E402  (this checkout, as a process)
+
 PAGE_TICKS = os.sysconf("SC_CLK_TCK")
 #: RSS growth [MB/h] above which the soak fails (issue 11).
 MAX_GROWTH_MB_PER_H = 5.0
-
-
-def _can_mass(*args: str) -> subprocess.Popen[str]:
-    env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(ROOT))
-    return subprocess.Popen(
-        [sys.executable, "-m", "can_mass", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        stdin=subprocess.DEVNULL,
-        text=True,
-        env=env,
-    )
 
 
 def rss_mb(pid: int) -> float:

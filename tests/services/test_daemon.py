@@ -142,11 +142,7 @@ def test_a_malformed_state_with_the_right_fingerprint_is_set_aside(tmp_path):
     state["pipeline"]["counters"] = []
     path = tmp_path / "state.json"
     StateStore(path).save(state)
-    daemon, bus = _daemon(path)
-    try:
-        message = daemon.resume()
-    finally:
-        bus.shutdown()
+    message = _resume(path)
     assert message.startswith("warning: ") and "malformed" in message
     state = EstimatorNode().state_dict()
     state["pipeline"]["estimator"] = []
@@ -217,6 +213,15 @@ def test_a_storm_of_samples_is_sent_at_the_icd_rate_and_counted_as_overruns(fram
     assert daemon.node.overruns > 0
 
 
+def _resume(path):
+    """What a daemon with the state file ``path`` says when it resumes."""
+    daemon, bus = _daemon(path)
+    try:
+        return daemon.resume()
+    finally:
+        bus.shutdown()
+
+
 def _mutated(mutate):
     state = EstimatorNode().state_dict()
     mutate(state)
@@ -273,11 +278,7 @@ def test_stale_temporary_files_are_removed_at_start_and_said(tmp_path):
     StateStore(path).save(EstimatorNode().state_dict())
     for name in (".state.json.k9a.tmp", ".state.json.k9b.tmp"):
         (tmp_path / name).write_text('{"kind": "Estim')
-    daemon, bus = _daemon(path)
-    try:
-        message = daemon.resume()
-    finally:
-        bus.shutdown()
+    message = _resume(path)
     assert message.startswith("resumed from") and "removed 2 temporary files" in message
     assert [p.name for p in tmp_path.iterdir()] == ["state.json"]
 
