@@ -40,6 +40,7 @@ examples:
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    """The ``command`` subparser (over 50 lines: one argparse call per option)."""
     p = add_command_parser(
         subparsers,
         "command",
@@ -102,10 +103,10 @@ def _do_command(args: argparse.Namespace) -> int:
     if args.action is None:
         raise ConfigError("say which command to send: reset, hold or resume")
     command = Command[args.action.upper()]
-    frame = _frame(args, command)
     bus = open_bus_from_args(args)
     try:
-        send_command(bus, frame)
+        # After the bus is open: a bus that cannot be opened spends no freshness value.
+        send_command(bus, _frame(args, command))
     finally:
         close_bus(bus)
     say("command", f"sent {command.name} for {' '.join(args.corners)}")
