@@ -43,6 +43,7 @@ examples:
   can-mass estimate --interface remote --channel ws://127.0.0.1:54701/
   can-mass estimate -i socketcan -c vcan0 --state /var/lib/can-mass/state.json
   can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --order 5
+  can-mass estimate -i socketcan -c vcan0 --cmd-key-file /etc/can-mass/cmd.key  # obeys commands
   CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ can-mass estimate --no-state
 """
 
