@@ -1,6 +1,8 @@
 """The estimator node: CAN frames in, CAN frames out, for the daemon and for replay alike.
 
     can.Message -> FrameChecker (E2E, counter, DLC, range, status)
+                -> SenderWatch, PlausibilityFilter (a second sender, implausible samples)
+                   EstimatorCmd: CommandAuthenticator (MAC, freshness; ICD v1.2)
                 -> EstimatorPipeline (align, bridge, PCE step, status)
                 -> Encoder -> MassEst_* + VehicleMass (every 100 ms of sample time)
                               EstimatorDiag (every 1 s of sample time)
