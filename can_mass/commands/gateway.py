@@ -83,7 +83,7 @@ def _do_gateway(args: argparse.Namespace) -> int:
 
 def _serve(bus: can.BusABC, out: IO[str], args: argparse.Namespace, stop: threading.Event) -> None:
     """Receive until stopped, writing in ``args.format``; the table at the end too."""
-    view = GatewayView()
+    view = GatewayView(keep_history=False)  # it runs for good: no history (issue 11 soak)
     live = args.format == "table" and out is sys.stdout and sys.stdout.isatty()
     if args.format == "table":
         loop = ReceiveLoop(bus, [view])

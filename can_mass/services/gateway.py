@@ -87,9 +87,16 @@ class GatewayView(can.Listener):
     The n-th MassEst frame of a corner is taken to describe sample time ``n x 0.1 s``
     (frames lost on the way, which the counter reveals, count too): the frames carry no
     time, and the gateway's own clock would run at the simulator's speed-up.
+
+    Parameters
+    ----------
+    keep_history : bool
+        Keep every estimate in :attr:`traces` (the demo's plot). A gateway that runs for
+        good passes False: the history grew its memory by 19 MB/h (tools/soak.py).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, keep_history: bool = True) -> None:
+        self.keep_history = keep_history
         self.checker = FrameChecker(
             ids=(*MASS_EST_IDS, DAMPER_EST_ID, VEHICLE_MASS_ID, ESTIMATOR_DIAG_ID)
         )
@@ -126,6 +133,8 @@ class GatewayView(can.Listener):
             trace.frames += 1 + res.lost
             t = (trace.frames - 1) * ESTIMATE_PERIOD_S
             self.corners[corner] = values
+            if not self.keep_history:
+                return res.name, values, t
             trace.times.append(t)
             trace.mass.append(values.get("SprungMass"))
             trace.std.append(values.get("MassStd"))
