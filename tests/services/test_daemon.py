@@ -14,7 +14,7 @@ from can_mass.core.state import StateStore
 from can_mass.estimation import PceConfig
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.gateway import GatewayView
-from can_mass.services.pacing import BURST
+from can_mass.services.pacing import burst as pacer_burst
 from can_mass.wire.dbc import MASS_EST_IDS
 from tests.support import MASSES, drive
 
@@ -207,7 +207,7 @@ def test_a_storm_of_samples_is_sent_at_the_icd_rate_and_counted_as_overruns(fram
         mine = [m for m in sent if m.arbitration_id == fid]
         theirs = [m for m in expected if m.arbitration_id == fid]
         assert len(theirs) == 200
-        assert 1 <= len(mine) <= elapsed / 0.1 + BURST + 1
+        assert 1 <= len(mine) <= elapsed / 0.1 + pacer_burst(0.1) + 1
         # The newest estimate of the burst went out (then, the sensors silent, stale ones).
         assert bytes(theirs[-1].data) in [bytes(m.data) for m in mine]
     assert daemon.node.overruns > 0

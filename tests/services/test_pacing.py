@@ -2,7 +2,7 @@
 
 import can
 
-from can_mass.services.pacing import BURST, SendPacer
+from can_mass.services.pacing import SendPacer, burst
 from can_mass.wire.codec import Encoder
 from can_mass.wire.dbc import ESTIMATOR_CMD_NAME
 
@@ -22,7 +22,7 @@ def test_a_message_goes_out_at_most_once_per_cycle_plus_the_burst_and_the_newest
         if pacer.offer(frame, now):
             sent.append((now, frame))
         sent.extend((now, f) for f in pacer.due(now))
-    assert len(sent) <= 1.0 / 0.1 + BURST
+    assert len(sent) <= 1.0 / 0.1 + burst(0.1)
     assert len(sent) >= 1.0 / 0.1 - 1
     # The frame still held is the newest one offered, and it goes out when its turn comes.
     assert pacer.held == 1 and pacer.skipped > 900
@@ -32,8 +32,9 @@ def test_a_message_goes_out_at_most_once_per_cycle_plus_the_burst_and_the_newest
 
 def test_the_frame_held_back_is_the_newest_and_event_messages_are_not_paced():
     enc, pacer = Encoder(), SendPacer()
-    frames = [_mass_est(enc, m) for m in (600.0, 601.0, 602.0, 603.0, 604.0)]
-    assert [pacer.offer(f, 0.0) for f in frames] == [True, True, False, False, False]
+    # MassEst may go out 10 times back to back (1 s of its cycle), then it is held.
+    frames = [_mass_est(enc, 600.0 + m) for m in range(13)]
+    assert [pacer.offer(f, 0.0) for f in frames] == [True] * 10 + [False] * 3
     assert pacer.due(0.05) == []
     assert pacer.due(0.1) == [frames[-1]]
     cmd = Encoder().encode(ESTIMATOR_CMD_NAME, {"Command": 1, "CornerMask": 1})
