@@ -446,7 +446,7 @@ def test_out_of_range_names_signal_value_bounds_and_message():
         r'in message "SuspAccel_FL"',
     ):
         _susp(enc, sprung=170.2)
-    with pytest.raises(WireError, match=r'signal "SprungMass" value -1 outside \[0\.0, 6553\.4\]'):
+    with pytest.raises(WireError, match=r'signal "SprungMass" value -1 outside \[0\.0, 4000\.0\]'):
         enc.encode("MassEst_FL", {"EstStatus": 0, "SprungMass": -1, "Damping": 1, "MassStd": 1})
     with pytest.raises(WireError, match=r"value nan outside"):
         _susp(enc, unsprung=float("nan"))
