@@ -9,8 +9,10 @@ RESUME for a mask of corners).
 What it has learned (the estimates and their confidence, the counters) is saved
 atomically every few seconds and on SIGINT/SIGTERM, and restored at start when it
 matches the configuration, so a restart, even after ``kill -9``, keeps a converged
-mass; every corner then re-settles for 2 s before it adapts again. A state file that is
-corrupt or of another configuration is reported and moved aside.
+mass; every corner then re-settles for 2 s before it adapts again. A state file that
+cannot be used (not UTF-8, not JSON, too large, another configuration, a field of the
+wrong type or out of range) is reported in one line and moved aside. SIGHUP, like
+SIGINT and SIGTERM, saves and exits 0; a final save that failed is an error (exit 1).
 
 While it runs it logs one INFO line a minute (frame rates, faults, the estimates), can
 serve Prometheus metrics and a health check (``--metrics-port``, the ``metrics``
@@ -28,6 +30,7 @@ import statistics
 from collections.abc import Iterable
 from pathlib import Path
 
+from can_mass.commands._node import add_node_options, node_from_args
 from can_mass.commands._options import (
     add_bus_options,
     add_command_parser,
@@ -38,9 +41,8 @@ from can_mass.commands._options import (
     pipeline_config_from_args,
 )
 from can_mass.commands._output import say
-from can_mass.core.node import EstimatorNode
 from can_mass.core.state import StateStore
-from can_mass.errors import ConfigError
+from can_mass.errors import ConfigError, StateFileError
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.signals import graceful_stop
 from can_mass.services.systemd import SystemdNotifier
@@ -51,6 +53,7 @@ examples:
   can-mass estimate --interface remote --channel ws://127.0.0.1:54701/
   can-mass estimate -i socketcan -c vcan0 --state /var/lib/can-mass/state.json
   can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --order 5
+  can-mass estimate -i socketcan -c vcan0 --cmd-key-file /etc/can-mass/cmd.key  # obeys commands
   CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ can-mass estimate --no-state
   can-mass estimate -i socketcan -c can0 --metrics-port 9640   # curl 127.0.0.1:9640/health
   can-mass estimate -i socketcan -c can0 --j1939 --j1939-unsprung-mass 98
@@ -115,6 +118,24 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         metavar="ADDR",
         help=f"address the metrics server listens on (default {LOOPBACK_HOST})",
     )
+    g.add_argument(
+        "--stats-every",
+        type=float,
+        default=None,
+        metavar="S",
+        help="every S seconds, one line on stderr: frames, estimate latency since the "
+        "last line (median, p99, max), the EstimatorDiag counters (default: only at exit)",
+    )
+    p.add_argument(
+        "--speedup",
+        type=float,
+        default=1.0,
+        metavar="K",
+        help="the sensors run K times faster than real time (a simulator's --speedup): "
+        "each message may go out K times per ICD cycle (default 1: never more often "
+        "than the ICD's 100 ms / 1 s, whatever arrives)",
+    )
+    add_node_options(p)
     add_bus_options(p)
     p.set_defaults(func=_do_estimate)
 
@@ -126,8 +147,14 @@ def _do_estimate(args: argparse.Namespace) -> int:
         raise ConfigError(f"poll interval {args.poll_ms} ms must be in [0, 50]")
     if args.metrics_port is not None and not 0 <= args.metrics_port <= 65535:
         raise ConfigError(f"metrics port {args.metrics_port} is not in [0, 65535]")
+    if not 0 < args.speedup <= 100:  # also refuses NaN
+        raise ConfigError(f"speedup {args.speedup} must be in (0, 100]")
+    if args.stats_every is not None and not args.stats_every > 0:
+        raise ConfigError(f"stats interval {args.stats_every} s must be > 0")
     config = pipeline_config_from_args(args)
-    node = EstimatorNode(config, keep_published=False, j1939=j1939_from_args(args))
+    node = node_from_args(
+        args, config, "estimate", keep_published=False, j1939=j1939_from_args(args)
+    )
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args, consumes=node.can_filters())
     # The stop flag from here on: a SIGTERM while the state loads or the servers start
@@ -135,7 +162,9 @@ def _do_estimate(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as cleanup:
         cleanup.callback(close_bus, bus)
         stop = cleanup.enter_context(graceful_stop())
-        daemon = EstimatorDaemon(bus, node, store, args.save_every, args.poll_ms / 1000.0)
+        daemon = EstimatorDaemon(
+            bus, node, store, args.save_every, args.poll_ms / 1000.0, send_speedup=args.speedup
+        )
         systemd = cleanup.enter_context(SystemdNotifier())
         cleanup.callback(systemd.stopping)
         resumed = daemon.resume()
@@ -148,8 +177,19 @@ def _do_estimate(args: argparse.Namespace) -> int:
     counts = ", ".join(f"{k} {v}" for k, v in node.diag_counters().items())
     say("estimate", f"{report.frames} frames received, {report.sent} sent; {counts}")
     say("estimate", _latency_line(report.latencies_s))
-    if store is not None:
-        say("estimate", f"state saved to {store.path}")
+    return _say_what_was_saved(daemon, store)
+
+
+def _say_what_was_saved(daemon: EstimatorDaemon, store: StateStore | None) -> int:
+    """The last line: where the state went, or why not (exit 1 when the last save failed)."""
+    if store is None:
+        return 0
+    if daemon.store is None:
+        say("estimate", f"state not saved: {store.path} could not be moved aside and was kept")
+        return 0
+    if daemon.save_error is not None:
+        raise StateFileError(f"the state was not saved: {daemon.save_error}")
+    say("estimate", f"state saved to {store.path}")
     return 0
 
 
@@ -159,16 +199,26 @@ def _monitor(
     systemd: SystemdNotifier,
     serving: contextlib.ExitStack,
 ) -> None:
-    """The minute's status line, the metrics server and the systemd watchdog, as asked."""
+    """The minute's status line, the stats line, the metrics server and the systemd
+    watchdog, as asked."""
     daemon.watch(also=systemd.status if systemd.enabled else None)
     if systemd.watchdog_s is not None:
         daemon.loop.every(systemd.watchdog_s / 2, systemd.watchdog)
+    if args.stats_every is not None:
+        daemon.loop.every(args.stats_every, lambda now: say("estimate", _stats_line(daemon)))
     if args.metrics_port is not None:
         from can_mass.services.metrics import MetricsExporter  # noqa: PLC0415  (optional extra)
 
         exporter = MetricsExporter(daemon, args.metrics_host, args.metrics_port)
         exporter.attach()
         serving.enter_context(exporter)  # logs where it listens
+
+
+def _stats_line(daemon: EstimatorDaemon) -> str:
+    figures = daemon.stats()
+    return "stats: " + ", ".join(
+        f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in figures.items()
+    )
 
 
 def _latency_line(latencies: Iterable[float]) -> str:

@@ -76,7 +76,8 @@ def _do_gateway(args: argparse.Namespace) -> int:
         raise ConfigError(f"refresh period {args.refresh} s must be > 0")
     out: IO[str] = open_output(args.out) if args.out else sys.stdout
     try:
-        view = GatewayView(args.j1939_source_address)
+        # It runs for good: no history (the issue 11 soak saw it grow 19 MB/h).
+        view = GatewayView(args.j1939_source_address, keep_history=False)
         bus = open_bus_from_args(args, consumes=view.can_filters())
         try:
             with graceful_stop() as stop:

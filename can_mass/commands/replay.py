@@ -28,6 +28,7 @@ import sys
 from pathlib import Path
 from typing import IO, Any
 
+from can_mass.commands._node import add_node_options, node_options_from_args
 from can_mass.commands._options import (
     add_command_parser,
     add_estimator_options,
@@ -96,6 +97,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     )
     add_estimator_options(p)
     add_j1939_options(p)
+    add_node_options(p)
     p.set_defaults(func=_do_replay)
 
 
@@ -114,6 +116,7 @@ def _do_replay(args: argparse.Namespace) -> int:
     if args.j1939 and not args.log_out:
         raise ConfigError("--j1939 adds frames to what is sent: it needs --log-out")
     config = pipeline_config_from_args(args)
+    options = node_options_from_args(args, "replay")
     files, skipped = expand_paths(args.logs)
     if not files:
         raise ConfigError(f"no log file in {' '.join(args.logs)}")
@@ -121,7 +124,7 @@ def _do_replay(args: argparse.Namespace) -> int:
         say("replay", f"skipped {len(skipped)} files that are not logs (first: {skipped[0]})")
     progress = _progress(files)
     try:
-        results = _run(args, config, files, progress)
+        results = _run(args, config, options, files, progress)
     finally:
         progress.close()
     if len(results) == 1 and results[0].frames == 0 and results[0].error:
@@ -134,7 +137,9 @@ def _do_replay(args: argparse.Namespace) -> int:
     return 1 if any(r.failed for r in results) else 0
 
 
-def _run(args: argparse.Namespace, config: Any, files: list[str], progress: Any) -> list[Any]:
+def _run(
+    args: argparse.Namespace, config: Any, options: Any, files: list[str], progress: Any
+) -> list[Any]:
     from can_mass.commands._options import j1939_from_args  # noqa: PLC0415
     from can_mass.commands._output import open_output, say  # noqa: PLC0415
     from can_mass.services.fleet import run_files  # noqa: PLC0415
@@ -142,7 +147,9 @@ def _run(args: argparse.Namespace, config: Any, files: list[str], progress: Any)
     from can_mass.wire.logs import open_log_writer  # noqa: PLC0415
 
     if args.per_file and not (args.out or args.log_out):
-        return run_files(files, config, args.jobs, args.dask, args.streaming, progress.done)
+        return run_files(
+            files, config, args.jobs, args.dask, args.streaming, progress.done, options
+        )
     log_out = open_log_writer(args.log_out) if args.log_out else None
     out_csv: IO[str] | None = None
     try:
@@ -153,7 +160,7 @@ def _run(args: argparse.Namespace, config: Any, files: list[str], progress: Any)
         results = []
         for drive in drives:
             results += replay_drive(
-                drive, config, outputs, args.streaming, progress.done, progress.bytes
+                drive, config, outputs, args.streaming, progress.done, progress.bytes, options
             )
     finally:
         if out_csv is not None:

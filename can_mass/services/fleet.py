@@ -20,6 +20,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 from can_mass._blas import limit_blas_threads
+from can_mass.core.node import NodeOptions
 from can_mass.core.pipeline import PipelineConfig
 from can_mass.errors import ConfigError
 from can_mass.services.replay import FileResult, replay_one_file
@@ -32,22 +33,26 @@ def run_files(
     dask: str | None = None,
     streaming: bool = False,
     on_result: Callable[[FileResult], None] | None = None,
+    options: NodeOptions | None = None,
 ) -> list[FileResult]:
-    """Replay each of ``paths`` as its own drive; results in the order of ``paths``."""
+    """Replay each of ``paths`` as its own drive; results in the order of ``paths``.
+
+    ``options`` are the node's (command key, plausibility limits), the same in every worker.
+    """
     if jobs < 1:
         raise ConfigError(f"--jobs {jobs} must be >= 1")
     limit_blas_threads()
     if dask is not None:
-        return _on_dask(paths, config, dask, jobs, streaming, on_result)
+        return _on_dask(paths, config, dask, jobs, streaming, on_result, options)
     if jobs == 1 or len(paths) <= 1:
         out = []
         for path in paths:
-            result = replay_one_file(path, config, streaming)
+            result = replay_one_file(path, config, streaming, options)
             if on_result is not None:
                 on_result(result)
             out.append(result)
         return out
-    return _on_pool(paths, config, jobs, streaming, on_result)
+    return _on_pool(paths, config, jobs, streaming, on_result, options)
 
 
 def _context() -> multiprocessing.context.BaseContext:
@@ -67,11 +72,13 @@ def _on_pool(
     jobs: int,
     streaming: bool,
     on_result: Callable[[FileResult], None] | None,
+    options: NodeOptions | None,
 ) -> list[FileResult]:
     results: list[FileResult | None] = [None] * len(paths)
     with ProcessPoolExecutor(max_workers=jobs, mp_context=_context()) as pool:
         futures = {
-            pool.submit(replay_one_file, path, config, streaming): i for i, path in enumerate(paths)
+            pool.submit(replay_one_file, path, config, streaming, options): i
+            for i, path in enumerate(paths)
         }
         for future in as_completed(futures):
             result = future.result()
@@ -88,6 +95,7 @@ def _on_dask(
     jobs: int,
     streaming: bool,
     on_result: Callable[[FileResult], None] | None,
+    options: NodeOptions | None,
 ) -> list[FileResult]:
     try:
         from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
@@ -106,7 +114,12 @@ def _on_dask(
     try:
         with Client(cluster if cluster is not None else address, timeout="30s") as client:
             futures = client.map(
-                replay_one_file, list(paths), config=config, streaming=streaming, pure=False
+                replay_one_file,
+                list(paths),
+                config=config,
+                streaming=streaming,
+                options=options,
+                pure=False,
             )
             index = {f.key: i for i, f in enumerate(futures)}
             results: list[FileResult | None] = [None] * len(paths)

@@ -1,8 +1,11 @@
 """The gateway: decode the estimate, damper and diagnostic frames, as a gateway ECU would.
 
 Every frame is checked like any receiver checks it (E2E CRC and counter, length,
-range); only accepted frames are taken in. The J1939 weight messages (VW, CVW; from one
-source address) are decoded too, through cantools from ``dbc/j1939_weight.dbc``.
+range); only accepted frames are taken in. A value outside the DBC's physical limits
+(SprungMass 0..4000 kg since ICD v1.2: the CRC-8 lets one random frame in 256 through)
+is refused, and the view says which signal and which limits (:attr:`GatewayView.refusal`).
+The J1939 weight messages (VW, CVW; from one source address) are decoded too, through
+cantools from ``dbc/j1939_weight.dbc``.
 :class:`GatewayView` keeps the latest values and each corner's history (a live table,
 the demo's plot); :class:`RecordWriter` writes each accepted frame as one JSON object or
 as CSV rows with the same columns as ``can-mass replay --out``. Both are listeners
@@ -28,9 +31,11 @@ from can_mass.wire.dbc import (
     ESTIMATOR_DIAG_ID,
     MASS_EST_IDS,
     MASS_EST_NAMES,
+    NOT_AVAILABLE_RAW,
     VEHICLE_MASS_ID,
     EstStatus,
     cycle_time_s,
+    load_database,
 )
 from can_mass.wire.j1939 import (
     AXLE_NAMES,
@@ -95,9 +100,22 @@ class GatewayView(can.Listener):
     The n-th MassEst frame of a corner is taken to describe sample time ``n x 0.1 s``
     (frames lost on the way, which the counter reveals, count too): the frames carry no
     time, and the gateway's own clock would run at the simulator's speed-up.
+
+    Parameters
+    ----------
+    j1939_source_address : int or None
+        Decode the J1939 weight messages from this source address (None: from any).
+    keep_history : bool
+        Keep every estimate in :attr:`traces` (the demo's plot). A gateway that runs for
+        good passes False: the history grew its memory by 19 MB/h (tools/soak.py).
     """
 
-    def __init__(self, j1939_source_address: int | None = DEFAULT_SOURCE_ADDRESS) -> None:
+    def __init__(
+        self,
+        j1939_source_address: int | None = DEFAULT_SOURCE_ADDRESS,
+        keep_history: bool = True,
+    ) -> None:
+        self.keep_history = keep_history
         self.checker = FrameChecker(
             ids=(*MASS_EST_IDS, DAMPER_EST_ID, VEHICLE_MASS_ID, ESTIMATOR_DIAG_ID)
         )
@@ -112,6 +130,8 @@ class GatewayView(can.Listener):
         self.vehicle: dict[str, Any] | None = None
         self.diag: dict[str, int] = {}
         self.traces = [CornerTrace() for _ in CORNERS]
+        #: Why the latest frame outside the DBC's limits was refused (None before one).
+        self.refusal: str | None = None
 
     def on_message_received(self, msg: can.Message) -> None:
         self.receive(msg)
@@ -139,20 +159,14 @@ class GatewayView(can.Listener):
             return None if rec is None else (rec.name, self._take_j1939(rec), None)
         res = self.checker.check(msg)
         if res.values is None or res.name is None:
+            if res.frame_class == FrameClass.OUT_OF_RANGE and res.name is not None:
+                self.refusal = out_of_range_reason(res.name, msg.data)
             return None
         values = dict(res.values)
         corner = self._corner_of.get(res.frame_id)
         t = None
         if corner is not None:
-            trace = self.traces[corner]
-            trace.frames += 1 + res.lost
-            t = (trace.frames - 1) * ESTIMATE_PERIOD_S
-            self.corners[corner] = values
-            trace.times.append(t)
-            trace.mass.append(values.get("SprungMass"))
-            trace.damping.append(values.get("Damping"))
-            trace.std.append(values.get("MassStd"))
-            trace.status.append(status_name(values.get("EstStatus")))
+            t = self._take_estimate(corner, values, res.lost)
         elif res.frame_id == VEHICLE_MASS_ID:
             self.vehicle = values
         elif res.frame_id == DAMPER_EST_ID:
@@ -164,6 +178,20 @@ class GatewayView(can.Listener):
                     if values.get(name) is not None:
                         self.diag[name] = int(values[name])  # type: ignore[arg-type]
         return res.name, values, t
+
+    def _take_estimate(self, corner: int, values: dict[str, Any], lost: int) -> float:
+        """One corner's MassEst: its sample time [s], and its history if kept."""
+        trace = self.traces[corner]
+        trace.frames += 1 + lost
+        t = (trace.frames - 1) * ESTIMATE_PERIOD_S
+        self.corners[corner] = values
+        if self.keep_history:
+            trace.times.append(t)
+            trace.mass.append(values.get("SprungMass"))
+            trace.damping.append(values.get("Damping"))
+            trace.std.append(values.get("MassStd"))
+            trace.status.append(status_name(values.get("EstStatus")))
+        return t
 
     def _take_j1939(self, rec: J1939Record) -> dict[str, Any]:
         values: dict[str, Any] = {
@@ -209,6 +237,9 @@ class GatewayView(can.Listener):
             sa = self.j1939.source_address
             shown = ", ".join(f"{k} {_weight_text(v)}" for k, v in self.weights.items())
             lines.append(f"J1939{'' if sa is None else f' (SA 0x{sa:02X})'}: {shown}")
+        if self.refusal is not None:
+            count = self.checker.total[FrameClass.OUT_OF_RANGE]
+            lines.append(f"refused {count} frames out of range, the latest: {self.refusal}")
         stats = self.checker.total
         # Frames of other IDs (the sensors' SuspAccel, say) are not the gateway's business.
         rejected = stats.rejected - stats[FrameClass.UNKNOWN_ID]
@@ -231,6 +262,33 @@ def _weight_text(value: float | str | None) -> str:
     if value is None:
         return "n/a"
     return value if isinstance(value, str) else f"{value:.1f} kg"
+
+
+def out_of_range_reason(name: str, data: bytes | bytearray) -> str:
+    """Which signal of a frame lies outside the DBC's limits, and the limits, in one line."""
+    msg = load_database().get_message_by_name(name)
+    try:
+        raw = msg.decode(bytes(data), decode_choices=False, scaling=False, allow_truncated=True)
+    except Exception:  # noqa: BLE001  (cantools: a multiplexer value with no signals, ...)
+        return f"{name}: a value outside the DBC"
+    if not isinstance(raw, dict):
+        return f"{name}: a value outside the DBC"
+    for sig in msg.signals:
+        value = raw.get(sig.name)
+        if not isinstance(value, int | float):
+            continue
+        choices = set(sig.choices or ())
+        if choices == {NOT_AVAILABLE_RAW}:  # a value signal: 0xFFFF is "not available"
+            if value == NOT_AVAILABLE_RAW:
+                continue
+        elif choices and value not in choices:
+            return f"{name}: {sig.name} {value} is not in its value table"
+        phys = value * sig.scale + sig.offset
+        lo, hi = sig.minimum, sig.maximum
+        if (lo is not None and phys < lo) or (hi is not None and phys > hi):
+            unit = f" {sig.unit}" if sig.unit else ""
+            return f"{name}: {sig.name} {phys:g}{unit} outside the DBC's [{lo:g}, {hi:g}]"
+    return f"{name}: a value outside the DBC"
 
 
 class RecordWriter(can.Listener):
@@ -280,5 +338,6 @@ __all__ = [
     "RecordWriter",
     "csv_row",
     "format_value",
+    "out_of_range_reason",
     "status_name",
 ]

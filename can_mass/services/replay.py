@@ -34,12 +34,14 @@ from typing import IO, Any
 
 import can
 import numpy as np
+from numpy.typing import NDArray
 
 from can_mass.core.bulk import BulkPipeline, StreamingNeeded
 from can_mass.core.estimates import EstimateBatch
 from can_mass.core.j1939 import J1939Publisher
-from can_mass.core.node import EstimatorNode, Published
+from can_mass.core.node import EstimatorNode, NodeOptions, Published
 from can_mass.core.pipeline import PipelineConfig
+from can_mass.core.plausibility import PlausibilityLimits
 from can_mass.errors import LogFileError
 from can_mass.services.gateway import CSV_HEADER, csv_row
 from can_mass.wire.arrays import ArrayChecker
@@ -48,6 +50,7 @@ from can_mass.wire.dbc import (
     CORNERS,
     ESTIMATOR_CMD_ID,
     MASS_EST_IDS,
+    SAMPLE_INDEX_MODULUS,
     SUSP_ACCEL_IDS,
     EstStatus,
 )
@@ -184,8 +187,12 @@ def replay_drive(
     streaming: bool = False,
     on_file_done: Callable[[FileResult], None] | None = None,
     on_bytes: OnBytes | None = None,
+    options: NodeOptions | None = None,
 ) -> list[FileResult]:
     """Replay ``paths`` in order as one drive; one :class:`FileResult` per file.
+
+    ``options`` are the node's (the command key, the plausibility limits: ``--cmd-key-file``,
+    ``--max-accel``, ...; default :class:`~can_mass.core.node.NodeOptions`).
 
     ``streaming`` forces the streaming path (it is taken anyway when ``outputs`` asks for
     frames). A file that cannot be read is a result with an error; the others go on.
@@ -195,12 +202,13 @@ def replay_drive(
     """
     cfg = config if config is not None else PipelineConfig()
     outs = outputs if outputs is not None else Outputs()
+    opts = options if options is not None else NodeOptions()
     if not (streaming or outs.any):
         try:
-            return _drive(paths, _FastEngine(cfg), on_file_done, on_bytes)
+            return _drive(paths, _FastEngine(cfg, opts), on_file_done, on_bytes)
         except StreamingNeeded:
             pass  # replayed whole through the streaming node
-    return _drive(paths, _StreamingEngine(cfg, outs), on_file_done, on_bytes)
+    return _drive(paths, _StreamingEngine(cfg, outs, opts), on_file_done, on_bytes)
 
 
 def _drive(
@@ -273,8 +281,8 @@ class _StreamingEngine:
 
     name = "streaming"
 
-    def __init__(self, config: PipelineConfig, outputs: Outputs) -> None:
-        self.node = EstimatorNode(config, j1939=outputs.j1939)
+    def __init__(self, config: PipelineConfig, outputs: Outputs, options: NodeOptions) -> None:
+        self.node = options.node(config, j1939=outputs.j1939)
         self.outputs = outputs
 
     def counters(self) -> dict[str, int]:
@@ -314,11 +322,12 @@ class _FastEngine:
     name = "fast"
     chunk_frames = CHUNK_FRAMES
 
-    def __init__(self, config: PipelineConfig) -> None:
-        self.node = EstimatorNode(config)
+    def __init__(self, config: PipelineConfig, options: NodeOptions) -> None:
+        self.node = options.node(config)
         # The node's checker and counters, with the pipeline that takes arrays.
         self.node.pipeline = self.pipeline = BulkPipeline(config)
         self.checker = ArrayChecker(self.node.checker, reset_after(self.node))
+        self.guard = _StreamGuard(options.limits, len(SUSP_ACCEL_IDS))
 
     def counters(self) -> dict[str, int]:
         return _counters_of(self.node)
@@ -339,9 +348,12 @@ class _FastEngine:
             _note_read(result, report, on_bytes)
 
     def _chunk(self, chunk: Any) -> list[EstimateBatch]:
+        repeated_before = self.node.checker.total[FrameClass.REPEATED]
         accepted = self.checker.check(
             chunk.frame_id, chunk.special, chunk.dlc, chunk.data, chunk.timestamp
         )
+        if self.node.checker.total[FrameClass.REPEATED] != repeated_before:
+            raise StreamingNeeded("a repeated frame (a second sender?)")
         rows, corners, index, zu, zs = [], [], [], [], []
         for acc in accepted:
             if acc.frame_id == ESTIMATOR_CMD_ID and acc.row.size:
@@ -358,12 +370,51 @@ class _FastEngine:
         if not rows:
             return []
         order = np.argsort(np.concatenate(rows), kind="stable")
-        return self.pipeline.push_frames(
-            np.concatenate(corners)[order],
-            np.concatenate(index)[order].astype(np.int64),
-            np.concatenate(zu)[order].astype(np.float64),
-            np.concatenate(zs)[order].astype(np.float64),
-        )
+        corner = np.concatenate(corners)[order]
+        sample = np.concatenate(index)[order].astype(np.int64)
+        u = np.concatenate(zu)[order].astype(np.float64)
+        z = np.concatenate(zs)[order].astype(np.float64)
+        self.guard.check(corner, sample, u, z)
+        return self.pipeline.push_frames(corner, sample, u, z)
+
+
+class _StreamGuard:
+    """What only the streaming node judges, found on arrays: a sample the node's
+    :class:`~can_mass.core.plausibility.PlausibilityFilter` might refuse, or a corner's
+    SampleIndex that does not step forward (:class:`~can_mass.core.plausibility.SenderWatch`'s
+    evidence). Conservative: it hands over whenever the node *might* decide otherwise."""
+
+    def __init__(self, limits: PlausibilityLimits, n_corners: int) -> None:
+        self.limits = limits
+        self._last: list[tuple[int, float, float] | None] = [None] * n_corners
+
+    def check(
+        self,
+        corner: NDArray[np.int64],
+        sample: NDArray[np.int64],
+        u: NDArray[np.float64],
+        z: NDArray[np.float64],
+    ) -> None:
+        bound = self.limits.max_accel
+        if (np.abs(u) > bound).any() or (np.abs(z) > bound).any():
+            raise StreamingNeeded("an implausible acceleration")
+        half = SAMPLE_INDEX_MODULUS // 2
+        for c in range(len(self._last)):
+            sel = corner == c
+            if not sel.any():
+                continue
+            last = self._last[c]
+            k, cu, cz = sample[sel], u[sel], z[sel]
+            if last is not None:
+                k = np.concatenate(([last[0]], k))
+                cu, cz = np.concatenate(([last[1]], cu)), np.concatenate(([last[2]], cz))
+            step = (np.diff(k) + half) % SAMPLE_INDEX_MODULUS - half
+            if (step <= 0).any():
+                raise StreamingNeeded("a corner's SampleIndex did not step forward")
+            jump = self.limits.max_step
+            if (np.abs(np.diff(cu)) > jump).any() or (np.abs(np.diff(cz)) > jump).any():
+                raise StreamingNeeded("an implausible step of an acceleration")
+            self._last[c] = (int(k[-1]), float(cu[-1]), float(cz[-1]))
 
 
 def reset_after(node: EstimatorNode) -> dict[int, float]:
@@ -372,9 +423,14 @@ def reset_after(node: EstimatorNode) -> dict[int, float]:
 
 
 # ---------------------------------------------------------------------- many drives
-def replay_one_file(path: str, config: PipelineConfig, streaming: bool = False) -> FileResult:
+def replay_one_file(
+    path: str,
+    config: PipelineConfig,
+    streaming: bool = False,
+    options: NodeOptions | None = None,
+) -> FileResult:
     """One file as its own drive (the unit of work of ``--jobs`` and ``--dask``)."""
-    (result,) = replay_drive([path], _shared(config), streaming=streaming)
+    (result,) = replay_drive([path], _shared(config), streaming=streaming, options=options)
     return result
 
 
