@@ -254,10 +254,17 @@ def _no_usable_frame(result: FileResult) -> str:
 
 
 def _counters_of(node: EstimatorNode) -> dict[str, int]:
-    """The drive's cumulative counts: frames by class (and lost), then the pipeline's."""
+    """The drive's cumulative counts: frames by class (and lost), then the pipeline's, then
+    the node's own (commands refused, implausible samples, a second sender's frames)."""
     checker = node.checker
     out = checker.total.as_dict()
     out.update(asdict(node.pipeline.counters))
+    diag = node.diag_counters()
+    out.update(
+        rejected_cmds=diag["RejectedCmds"],
+        implausible=diag["Implausible"],
+        second_sender=diag["SecondSender"],
+    )
     out["usable"] = sum(checker.stats(fid).accepted for fid in (*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
     return out
 

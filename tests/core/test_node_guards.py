@@ -8,9 +8,9 @@ import can
 import numpy as np
 import pytest
 
-from can_mass.core.node import EstimatorNode
+from can_mass.core.node import EstimatorNode, NodeOptions
 from can_mass.services.command_sender import command_frame
-from can_mass.services.replay import replay
+from can_mass.services.replay import Outputs, replay_drive
 from can_mass.wire.codec import Encoder
 from can_mass.wire.dbc import ESTIMATOR_CMD_ID, Command, EstStatus
 from can_mass.wire.e2e import e2e_crc
@@ -57,15 +57,15 @@ def test_a_v1_reset_and_5000_random_valid_crc_commands_move_no_estimate(frames, 
     write_log(attacked, [*head, v1_reset, *_random_commands(5000, t), *tail])
     runs = []
     for path in (clean, attacked):
-        got = []
-        node = EstimatorNode(command_key=key)
-        replay([path], node, on_published=lambda p, got=got: got.append(p.batch))
-        runs.append((got, node))
-    (ref, _), (got, node) = runs
+        got: list = []
+        outputs = Outputs(on_published=lambda p, got=got: got.append(p.batch))
+        (result,) = replay_drive([path], outputs=outputs, options=NodeOptions(command_key=key))
+        runs.append((got, result.counters))
+    (ref, _), (got, counters) = runs
     assert _masses(got) == _masses(ref)
-    assert node.pipeline.counters.commands == 0
+    assert counters["commands"] == 0
     # Every command frame is counted: those the E2E or range checks refuse, and the rest.
-    assert node.diag_counters()["RejectedCmds"] == 5001
+    assert counters["rejected_cmds"] == 5001
 
 
 def test_an_authenticated_reset_resets_and_the_same_frame_again_is_rejected(frames):
