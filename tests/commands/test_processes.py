@@ -125,10 +125,15 @@ def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
             while sim.poll() is None:
                 if (m := gw_bus.recv(timeout=0.5)) is not None:
                     view.receive(m)
-            while (m := gw_bus.recv(timeout=1.0)) is not None and view.traces[0].status[
-                -1
-            ] != "DEGRADED":
-                view.receive(m)
+            # Until the drive's end shows (the sensors fall silent: DEGRADED, then FAULT),
+            # within a deadline: the restarted daemon republishes for as long as it runs.
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and view.traces[0].status[-1] not in (
+                "DEGRADED",
+                "FAULT",
+            ):
+                if (m := gw_bus.recv(timeout=1.0)) is not None:
+                    view.receive(m)
         finally:
             close_bus(gw_bus)
             for p in (est, est2, sim):
@@ -139,7 +144,8 @@ def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
         # The first estimate of the restarted daemon is the converged one, not the prior.
         assert after is not None and abs(after - before[c]) < 0.02 * truth
         assert abs(after - 1008.0) > 50 or abs(truth - 1008) < 60
-        assert abs(view.traces[c].mass[-1] / truth - 1) < 0.10
+        last = [m for m in view.traces[c].mass if m is not None][-1]
+        assert abs(last / truth - 1) < 0.10
 
 
 @pytest.mark.parametrize("command", ["estimate", "gateway", "simulate", "bus"])

@@ -94,9 +94,9 @@ def test_requests_are_answered_at_once_not_available_before_any_batch():
     ("kwargs", "message"),
     [
         ({"source_address": 255}, r"source address 255 is not in \[0, 253\]"),
-        ({"unsprung_mass_kg": -1.0}, r"unsprung mass per wheel -1 kg is not in \[0, 9510.35\] kg"),
+        ({"unsprung_mass_kg": -1.0}, r"unsprung mass per wheel -1 kg is not in \[0, 12063.8\] kg"),
         ({"unsprung_mass_kg": float("nan")}, "unsprung mass per wheel nan kg"),
-        ({"trailer_mass_kg": 700000.0}, r"trailer mass 700000 kg is not in \[0, 616336"),
+        ({"trailer_mass_kg": 700000.0}, r"trailer mass 700000 kg is not in \[0, 626550"),
         ({"period_s": 0.05}, r"period 0.05 s is not 0 \(on request only\) or in \[0.1, 3600\]"),
     ],
 )
