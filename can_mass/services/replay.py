@@ -335,6 +335,7 @@ class _FastEngine:
         self.node.pipeline = self.pipeline = BulkPipeline(config)
         self.checker = ArrayChecker(self.node.checker, reset_after(self.node))
         self.guard = _StreamGuard(options.limits, len(SUSP_ACCEL_IDS))
+        self._last_good: dict[int, NDArray[np.uint8]] = {}  # the last CRC-good frame per ID
 
     def counters(self) -> dict[str, int]:
         return _counters_of(self.node)
@@ -354,13 +355,30 @@ class _FastEngine:
             judge.close()
             _note_read(result, report, on_bytes)
 
+    def _check_repeats(self, chunk: Any) -> None:
+        """A counter repeated with another payload is a second sender's evidence, which only
+        the node's SenderWatch weighs: such a file goes to the streaming node. (A plain
+        duplicate, the same bytes again, is only counted, here as there.)"""
+        for fid in SUSP_ACCEL_IDS:
+            rows = np.flatnonzero(~chunk.special & (chunk.frame_id == fid) & (chunk.dlc == 8))
+            if not rows.size:
+                continue
+            data = chunk.data[rows]
+            data = data[self.checker.crc_ok(fid, data)]
+            last = self._last_good.get(fid)
+            if last is not None:
+                data = np.concatenate((last[None, :], data))
+            if len(data):
+                self._last_good[fid] = data[-1].copy()
+            same_counter = (data[1:, 1] & 0x0F) == (data[:-1, 1] & 0x0F)
+            if (same_counter & (data[1:] != data[:-1]).any(axis=1)).any():
+                raise StreamingNeeded("a counter repeated with another payload (a second sender?)")
+
     def _chunk(self, chunk: Any) -> list[EstimateBatch]:
-        repeated_before = self.node.checker.total[FrameClass.REPEATED]
+        self._check_repeats(chunk)
         accepted = self.checker.check(
             chunk.frame_id, chunk.special, chunk.dlc, chunk.data, chunk.timestamp
         )
-        if self.node.checker.total[FrameClass.REPEATED] != repeated_before:
-            raise StreamingNeeded("a repeated frame (a second sender?)")
         rows, corners, index, zu, zs = [], [], [], [], []
         for acc in accepted:
             if acc.frame_id == ESTIMATOR_CMD_ID and acc.row.size:

@@ -99,6 +99,11 @@ class ArrayChecker:
                 out.append(self._check_id(fid, rows, dlc[rows], data[rows], timestamp[rows]))
         return out
 
+    def crc_ok(self, fid: int, data: NDArray[np.uint8]) -> NDArray[np.bool_]:
+        """Which rows of ``data`` (n, 8), frames of ``fid``, carry a right CRC-8."""
+        ok: NDArray[np.bool_] = data[:, 0] == crc_column(self._specs[fid].crc_register, data)
+        return ok
+
     def _check_id(
         self,
         fid: int,

@@ -135,15 +135,7 @@ def test_the_fast_path_gives_the_streaming_paths_results_and_counts(frames, tmp_
 
 def _with_sensor_status(frames, at):
     """``frames`` with frame ``at`` re-encoded as SensorStatus 1 (same counter, valid CRC)."""
-    old = frames[at]
-    name = ("SuspAccel_FL", "SuspAccel_FR", "SuspAccel_RL", "SuspAccel_RR")[
-        SUSP_ACCEL_IDS.index(old.arbitration_id)
-    ]
-    values = dict(decode_reference(old.arbitration_id, old.data), SensorStatus=1)
-    encoder = Encoder()
-    encoder.set_counter(name, old.data[1] & 0x0F)
-    new = encoder.encode(name, values, timestamp=old.timestamp)
-    return [*frames[:at], new, *frames[at + 1 :]]
+    return _with_values(frames, at, SensorStatus=1)
 
 
 def test_a_log_with_a_sensor_status_goes_through_the_streaming_node(frames, tmp_path):
@@ -154,6 +146,42 @@ def test_a_log_with_a_sensor_status_goes_through_the_streaming_node(frames, tmp_
     assert fast.engine == "streaming"  # handed over, whole
     assert fast.counters["status_not_ok"] == 1 and fast.bad_frames == 1
     assert fast.counters == slow.counters and fast.corners == slow.corners
+
+
+def _with_values(frames, at, **values):
+    """``frames`` with frame ``at`` re-encoded with other signal values (same counter)."""
+    old = frames[at]
+    name = ("SuspAccel_FL", "SuspAccel_FR", "SuspAccel_RL", "SuspAccel_RR")[
+        SUSP_ACCEL_IDS.index(old.arbitration_id)
+    ]
+    encoder = Encoder()
+    encoder.set_counter(name, old.data[1] & 0x0F)
+    values = dict(decode_reference(old.arbitration_id, old.data), **values)
+    new = encoder.encode(name, values, timestamp=old.timestamp)
+    return [*frames[:at], new, *frames[at + 1 :]]
+
+
+@pytest.mark.parametrize(
+    "fault",
+    ["implausible", "second sender"],
+)
+def test_what_only_the_node_judges_sends_the_log_to_the_streaming_node(frames, tmp_path, fault):
+    # The node's plausibility filter and second-sender watch (issue 11) have no array
+    # version: a log that might need them is replayed whole through the node.
+    head = list(frames[:8000])
+    if fault == "implausible":
+        faulty_frames = _with_values(head, 4001, UnsprungAccel=150.0)
+    else:  # the same counter again, another payload: a second sender's evidence
+        other = _with_values(head, 4001, SprungAccel=1.0)[4001]
+        faulty_frames = [*head[:4002], other, *head[4002:]]
+    path = tmp_path / "node.log"
+    write_log(path, faulty_frames)
+    (fast,) = replay_drive([path], PAPER)
+    (slow,) = replay_drive([path], PAPER, streaming=True)
+    assert fast.engine == "streaming"
+    assert fast.counters == slow.counters and fast.corners == slow.corners
+    if fault == "implausible":
+        assert fast.counters["implausible"] == 1
 
 
 @pytest.mark.parametrize("suffix", [s for s in LOG_SUFFIXES if s != ".log"])
