@@ -68,6 +68,7 @@ def default_state_path() -> Path:
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
+    """The daemon's options (over 50 lines: it declares about fifteen of them)."""
     p = add_command_parser(
         subparsers,
         "estimate",

@@ -300,6 +300,7 @@ class PceMlEstimator(BatchEstimator):
         self._coef = (np.ascontiguousarray(swapped), np.ascontiguousarray(both))
 
     def _allocate(self) -> None:
+        """Every work array of the estimators, once (over 50 lines: one line per array)."""
         c, q, b = self.count, self._q, self._block
         self._work = np.zeros((c, 4, 2, q))  # [x, v, slot A, slot B] x [node, twin] x node
         self._slot = 3  # where the next sample's input goes (the older of the two slots)

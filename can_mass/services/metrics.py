@@ -69,6 +69,7 @@ class _Metrics:
     """The metric objects, in their own registry (nothing global for tests to reset)."""
 
     def __init__(self, registry: CollectorRegistry) -> None:
+        """Declare every metric in ``registry`` (over 50 lines: one declaration per metric)."""
         p = _prometheus()
         corner = ["corner"]
         self.mass = p.Gauge(

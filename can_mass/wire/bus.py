@@ -203,7 +203,7 @@ def open_bus(
     consumes: list[CanFilter] | None = None,
     **kwargs: Any,
 ) -> can.BusABC:
-    """Open a CAN bus with python-can's configuration layering.
+    """Open a CAN bus with python-can's configuration layering (over 50 lines: the docstring).
 
     Parameters
     ----------

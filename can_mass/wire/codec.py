@@ -499,8 +499,9 @@ class FrameChecker:
     ) -> CheckResult:
         """As :meth:`check`, from the ID and payload (``special``: extended/remote/error/FD).
 
-        One function on purpose: every received frame runs through it (1.6 us per frame,
-        tools/bench_wire.py), and each call it made instead of a branch would add to that.
+        One function on purpose (so over 50 lines): every received frame runs through it
+        (1.6 us per frame, tools/bench_wire.py), and each call it made instead of a branch
+        would add to that.
         """
         spec = self._specs.get(frame_id)
         total = self.total.counts
