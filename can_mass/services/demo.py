@@ -25,7 +25,7 @@ import can
 
 from can_mass.errors import BusError, CanMassError
 from can_mass.services.bus_server import RemoteBusServer
-from can_mass.services.gateway import CSV_HEADER, GatewayView
+from can_mass.services.gateway import CSV_HEADER, GatewayView, csv_row
 from can_mass.services.receive import ReceiveLoop
 from can_mass.wire.bus import close_bus, open_bus
 from can_mass.wire.dbc import CORNERS
@@ -272,23 +272,16 @@ def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
 
 
 def write_traces(path: Path, view: GatewayView) -> None:
+    """Every corner's history as rows of :data:`CSV_HEADER`, as the gateway writes them."""
     with open(path, "w", encoding="utf-8", newline="") as f:
         w = csv.writer(f)
         w.writerow(CSV_HEADER)
-        for c, name in enumerate(CORNERS):
+        for c in range(len(CORNERS)):
             tr = view.traces[c]
             rows = zip(tr.times, tr.mass, tr.damping, tr.std, tr.status, strict=True)
             for t, m, d, s, st in rows:
-                w.writerow(
-                    [
-                        f"{t:.3f}",
-                        name,
-                        "" if m is None else f"{m:.1f}",
-                        "" if d is None else f"{d:.0f}",
-                        "" if s is None else f"{s:.1f}",
-                        st,
-                    ]
-                )
+                values = {"SprungMass": m, "Damping": d, "MassStd": s, "EstStatus": st}
+                w.writerow(csv_row(t, c, values))
 
 
 def plot_convergence(path: Path, view: GatewayView, truths: Sequence[float]) -> bool:
