@@ -97,7 +97,7 @@ class Sums:
             # G is symmetric, so its C-ordered memory is also its Fortran-ordered self.
             blas.dgemm(1.0, yw[c].T, yw[c].T, beta=1.0, c=self.gram[c].T, trans_b=1, overwrite_c=1)
         self.szz += np.einsum("cb,cb->c", weight, z * z)
-        self.s += np.einsum("cbq,cb->cq", yw, z)
+        self.s += np.matmul(z[:, None, :], yw)[:, 0]
         self.noise += twin
         self.n += weight.sum(axis=1)
 
@@ -272,9 +272,10 @@ def anchored_newton(
     of evaluating the basis again (measured ~20 against ~280 us per block for four corners).
     Returns the new point, clipped to the box; zero ``hess_inv`` (not ready) leaves the anchor.
     """
-    g_basis = np.einsum("cqr,cr->cq", sums.gram, anchor.basis)
+    # Batched matrix-vector products (BLAS), not einsum: the Gram product is most of the cost.
+    g_basis = np.matmul(sums.gram, anchor.basis[:, :, None])[:, :, 0]
     r = g_basis - sums.s - 0.5 * noise_var[:, None] * sums.noise
-    grad = 2.0 * np.einsum("ciq,cq->ci", anchor.basis_grad, r)
+    grad = 2.0 * np.matmul(anchor.basis_grad, r[:, :, None])[:, :, 0]
     if sums.prior_hess.any():
         grad += np.einsum("cij,cj->ci", sums.prior_hess, anchor.xi) - sums.prior_lin
     step = np.einsum("cij,cj->ci", hess_inv, grad)
@@ -365,7 +366,7 @@ class ScoreVariance:
         """Add one block's scores (..., 3); returns this block's contribution (..., 3, 3)."""
         # Slot (head - l) mod K holds the score of l blocks ago.
         order = (self._head - np.arange(self.lags)) % self.lags
-        cross = np.einsum("l,...li->...i", self.weights, self.ring[..., order, :])
+        cross = np.matmul(self.weights, self.ring[..., order, :])
         outer = score[..., :, None] * score[..., None, :]
         mixed = score[..., :, None] * cross[..., None, :]
         self._head = (self._head + 1) % self.lags

@@ -13,6 +13,9 @@ through polynomial chaos, ACC 2010 / Automatica 2011):
 2. **Likelihood**: per sample, every node is advanced with the measured ``zu''`` and the running
    sums of :class:`~.likelihood.Sums` are updated; ``J(xi)`` is then an exact quadratic form in
    the chaos basis (:mod:`.likelihood`), bias-compensated for the sensor noise on ``zu''``.
+   Measurement and node outputs are first prewhitened by one fixed filter (:mod:`.whitening`):
+   the residual's input noise is coloured by the suspension, and weighting it out is the
+   maximum-likelihood (generalized least squares) fit.
 3. **Estimate**: every 0.1 s (the MassEst rate), the global minimum of ``J`` over the box, by the
    node grid and projected Newton. No gain to tune.
 4. **Confidence**: ``mass_std`` from the curvature of ``J``, corrected for coloured residuals by a
@@ -55,6 +58,7 @@ from .base import (
 from .collocation import Axis, NodeBank, ParameterMap
 from .confidence import Judged, judge, pool_dampers
 from .likelihood import Fit, Sums, anchored_newton, evaluate, global_minimum
+from .whitening import BlockFilter, whitening_filter
 from .windows import Windows
 
 #: Samples per estimate refresh: 0.1 s at 200 Hz, the MassEst period.
@@ -83,9 +87,11 @@ class PceMlConfig(EstimatorConfig):
         (extension) and 10 571 (compression) and a linear 7 000.
     nodes : (int, int, int)
         Gauss-Legendre collocation nodes of ``1/m``, ``log b_ext`` and ``log b_cmp`` (chaos
-        orders one less). (7, 4, 4): a noise-free mass bias of -0.10 % on average, -0.25 % at worst,
-        over 1.5-12 m/s and an ISO road; (7, 3, 3) is 0.8x the cost and worse under noise,
-        (7, 5, 5) 1.5x for no gain under noise (docs/ml_design.md).
+        orders one less). (6, 4, 4): with the whitening filter, as accurate as (7, 4, 4) in the
+        Monte Carlo of ``python -m tools.paper`` (worst at 30 s, 1.5 m/s: 2.2 % against 2.1 %;
+        noise-free bias at 8 m/s -0.19 % against -0.22 % on average) for 0.85x its cost, which
+        pays for the filter; (7, 3, 3) is worse under noise, (7, 5, 5) 1.5x the cost for no
+        gain under noise (docs/ml_design.md).
     domain_margin : float
         The interpolation domain extends the mass prior by this fraction on both sides, so that
         estimates at the prior's edges are interpolated, not extrapolated, and a mass beyond the
@@ -118,8 +124,10 @@ class PceMlConfig(EstimatorConfig):
         Newey-West lag window [s] of the coloured-residual correction.
     model_floor : float
         Relative 1-sigma added in quadrature to ``mass_std`` for the model's own error: the
-        discretization and collocation bias measured on noise-free 300 s drives, -0.06 % (3.2 m/s)
-        to -0.14 % (12 m/s) on average and -0.21 % at worst (tools/compare_ml_methods.py).
+        discretization and collocation bias measured on noise-free 300 s drives, about -0.2 % on
+        average at 8 m/s with the whitening filter (which weights the band where the model is
+        least exact more). 0.002 puts the 8 m/s Monte Carlo in the calibration bands (1 sigma
+        59 %, 2 sigma 99.2 %; 0.0015 gave 42 % and 90 %) and keeps 3.2 m/s in them (78 %, 99.3 %).
     converged_rel_std : float
         ``mass_std / mass`` at or below which an estimate counts as converged.
     min_samples_s : float
@@ -128,6 +136,15 @@ class PceMlConfig(EstimatorConfig):
         Consecutive estimators of a batch that share a damper part (4: a vehicle's corners,
         FL FR RL RR; 2: per axle; 1: none). Their damping information is pooled unless their
         estimates disagree (see :func:`~.confidence.pool_dampers`).
+    whitening_ratio : float
+        Noise ratio ``r = sigma_u / sigma_s`` of the prewhitening filter (:mod:`.whitening`),
+        designed at the prior's centre mass and damping; 0 turns it off. 1 is the textbook
+        value for equal sensors; 1.5 measured best at 1.5 m/s (worst of 80 corner-runs at 30 s:
+        2.1 % against 3.0 % for 1 and 3.6 % for none, (7, 4, 4) nodes), for a mean bias about
+        0.1 point more negative at 8 m/s (docs/ml_design.md).
+    whitening_cutoff_hz : float
+        A 2nd-order low-pass [Hz] on the whitening filter; 0: none. Measured: 15 or 25 Hz do not
+        reduce the 8 m/s bias (it lies in the 2-10 Hz band, not above the wheel hop).
     crossing_correction : bool
         Correct the steps in which a node's damper changes branch, as the simulator does. It
         removes about a third of the model's bias at high speed (noise-free 300 s, 8 m/s: -0.075 %
@@ -139,7 +156,7 @@ class PceMlConfig(EstimatorConfig):
     sample_time: float = 0.005
     mass_range: tuple[float, float] = (700.0, 1800.0)
     damping_range: tuple[float, float] = (2000.0, 14000.0)
-    nodes: tuple[int, int, int] = (7, 4, 4)
+    nodes: tuple[int, int, int] = (6, 4, 4)
     domain_margin: float = 0.08
     input_noise_std: float | None = None
     noise_std_prior: float = 0.54
@@ -151,10 +168,12 @@ class PceMlConfig(EstimatorConfig):
     stop_s: float = 2.0
     warmup_s: float = 3.0
     score_lags_s: float = 3.0
-    model_floor: float = 0.0015
+    model_floor: float = 0.002
     converged_rel_std: float = 0.02
     min_samples_s: float = 5.0
     damper_group: int = 4
+    whitening_ratio: float = 1.5
+    whitening_cutoff_hz: float = 0.0
     crossing_correction: bool = False
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -167,7 +186,15 @@ class PceMlConfig(EstimatorConfig):
             isinstance(n, int) and not isinstance(n, bool) and 2 <= n <= 12 for n in self.nodes
         ):
             raise ConfigError(f"nodes {self.nodes!r} must be three integers in [2, 12]")
-        for name in ("domain_margin", "change_rel", "change_z", "min_excitation", "model_floor"):
+        for name in (
+            "domain_margin",
+            "change_rel",
+            "change_z",
+            "min_excitation",
+            "model_floor",
+            "whitening_ratio",
+            "whitening_cutoff_hz",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
@@ -189,6 +216,11 @@ class PceMlConfig(EstimatorConfig):
             raise ConfigError(f"change confirm {self.change_confirm!r} must be an integer >= 1")
         if not (isinstance(self.damper_group, int) and self.damper_group >= 1):
             raise ConfigError(f"damper group {self.damper_group!r} must be an integer >= 1")
+        if self.whitening_cutoff_hz >= 0.5 / self.sample_time:
+            raise ConfigError(
+                f"whitening_cutoff_hz {self.whitening_cutoff_hz!r} must be below the Nyquist "
+                f"frequency {0.5 / self.sample_time:g} Hz"
+            )
         if round(REFRESH_S / self.sample_time) < 1:
             raise ConfigError(f"sample time {self.sample_time} s exceeds the refresh period")
 
@@ -265,6 +297,7 @@ class PceMlEstimator(BatchEstimator):
         self._q = bank.size
         self._block = cfg.block
         self._setup_node_layout(bank)
+        self._whitener = self._make_whitener() if cfg.whitening_ratio > 0 else None
         self._noise_seq = _twin_noise()
         self._warmup = round(cfg.warmup_s / cfg.sample_time)
         self._check_every = round(CHECK_S / REFRESH_S)
@@ -299,10 +332,29 @@ class PceMlEstimator(BatchEstimator):
         # New input in slot B (row 3): read as is; in slot A (row 2): inputs swapped.
         self._coef = (np.ascontiguousarray(swapped), np.ascontiguousarray(both))
 
+    def _make_whitener(self) -> BlockFilter:
+        """The prewhitening filter at the prior's centre: ``mu`` midway, damping the geometric
+        mean of its range (:mod:`.whitening`)."""
+        cfg = self.config
+        lo, hi = cfg.mass_range
+        damping = math.sqrt(cfg.damping_range[0] * cfg.damping_range[1])
+        num, den = whitening_filter(
+            2.0 / (1.0 / lo + 1.0 / hi),
+            damping,
+            cfg.spring_stiffness,
+            cfg.whitening_ratio,
+            cfg.sample_time,
+            cfg.whitening_cutoff_hz,
+        )
+        return BlockFilter.of(num, den, self._block)
+
     def _allocate(self) -> None:
         """Every work array of the estimators, once (over 50 lines: one line per array)."""
         c, q, b = self.count, self._q, self._block
         self._work = np.zeros((c, 4, 2, q))  # [x, v, slot A, slot B] x [node, twin] x node
+        order = 0 if self._whitener is None else self._whitener.order
+        self._white = np.zeros((c, order, 2 * q + 1))  # whitening state: nodes, twins, measurement
+        self._out_buf = np.zeros((c, b, 2 * q + 1))  # a block's outputs, before whitening
         self._slot = 3  # where the next sample's input goes (the older of the two slots)
         self._ext = np.zeros((c, 1, 1, q), dtype=bool)
         self._both = np.empty((2, c, 2, 2, q))
@@ -437,6 +489,7 @@ class PceMlEstimator(BatchEstimator):
         """
         sel = as_mask(mask, self.count)
         self._work[sel, :2] = 0.0
+        self._white[sel] = 0.0
         self._fresh[sel] = True
         self._any_fresh = bool(self._fresh.any())
         self._warm[sel] = self._warmup
@@ -516,13 +569,24 @@ class PceMlEstimator(BatchEstimator):
         work[rows, 1, 0, cols] += dv
         work[rows, 0, 0, cols] += dv * rest / 3.0
 
-    def _outputs(self, states: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def _outputs(self, states: FloatArray, z: FloatArray) -> tuple[FloatArray, ...]:
         """Model outputs ``zs''_hat = -mu (k_s x + F(v))`` of the nodes and twins, (count, B, Q),
-        from the buffered states (count, B, 2, 2, Q); a twin takes its node's branch."""
+        from the buffered states (count, B, 2, 2, Q) (a twin takes its node's branch), and the
+        measurement ``z`` (count, B); all three prewhitened if configured."""
         x, v = states[:, :, 0], states[:, :, 1]
         damping = np.where(v[:, :, :1] > 0.0, self._out_ext, self._out_cmp)
-        y = self._out_spring * x + damping * v
-        return y[:, :, 0], y[:, :, 1]
+        if self._whitener is None:
+            y = self._out_spring * x + damping * v
+            return y[:, :, 0], y[:, :, 1], z
+        c, n, _, q = x.shape
+        # Nodes, twins and the measurement side by side, written in place: one filter pass.
+        both = self._out_buf[:, :n]
+        y = both[:, :, : 2 * q].reshape(c, n, 2, q)
+        np.multiply(x, self._out_spring, out=y)
+        y += damping * v
+        both[:, :, 2 * q] = z
+        white = self._whitener.apply(both, self._white)
+        return white[:, :, :q], white[:, :, q : 2 * q], white[:, :, 2 * q]
 
     def _snapshot(self) -> FloatArray:
         return np.stack(
@@ -544,13 +608,13 @@ class PceMlEstimator(BatchEstimator):
     def _end_block(self) -> None:
         """Fold a block into the windows, refresh the estimates (every 0.1 s of sample time)."""
         n, buf = self._pos, self._buf
-        y, y_twin = self._outputs(self._buf_state[:, :n])
-        z, gate = self._buf_in[1, :, :n], buf["gate"][:, :n]
-        self._update_noise(z, gate)
+        z_raw, gate = self._buf_in[1, :, :n], buf["gate"][:, :n]
+        y, y_twin, z = self._outputs(self._buf_state[:, :n], z_raw)
+        self._update_noise(z_raw, gate)
         noise_var = self._noise_var()
         excited = self._update_excitation(self._buf_in[0, :, :n], noise_var)
         weight = buf["weight"][:, :n] * excited[:, None]
-        twin = np.einsum("cb,cbq->cq", weight, y_twin * y_twin)
+        twin = np.matmul(weight[:, None, :], y_twin * y_twin)[:, 0]
         self._after_stop(excited)
         scores = _scores(y, z, weight, twin, (self._long_fit, self._short_fit), noise_var)
         self._windows.add_block(y, z, weight, twin, scores, self._blocks + 1)
@@ -692,12 +756,14 @@ class PceMlEstimator(BatchEstimator):
         lo, hi = cfg.mass_range
         edge = np.abs(xi[:, 0]) >= 0.999
         beyond = (raw < lo - 2.0 * std) | (raw > hi + 2.0 * std) | edge
-        self._mass[sel] = np.clip(raw, lo, hi)[sel]
-        self._mass_std[sel] = std[sel]
-        self.ready[sel] = judged.ready[sel]
-        self.out_of_prior[sel] = (beyond & judged.ready)[sel]
-        self.damping_ext[sel] = pmap.damping(xi[:, 1])[sel]
-        self.damping_cmp[sel] = pmap.damping(xi[:, 2])[sel]
+        # copyto with a mask, not boolean indexing: half the cost, every 0.1 s.
+        np.copyto(self._mass, np.clip(raw, lo, hi), where=sel)
+        np.copyto(self._mass_std, std, where=sel)
+        np.copyto(self.ready, judged.ready, where=sel)
+        np.copyto(self.out_of_prior, beyond & judged.ready, where=sel)
+        dampers = pmap.damping(xi[:, 1:])
+        np.copyto(self.damping_ext, dampers[:, 0], where=sel)
+        np.copyto(self.damping_cmp, dampers[:, 1], where=sel)
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:
@@ -796,7 +862,9 @@ def _scores(
 ) -> FloatArray:
     """``dJ_block / dxi`` at each window's current estimate, (2, count, 3): the block's scores."""
     basis = np.stack([np.concatenate((f.basis[:, None], f.basis_grad), axis=1) for f in fits])
-    model = np.einsum("cbq,wckq->wcbk", y, basis)  # (2, count, B, 4): output, sensitivities
+    # Batched matrix products rather than einsum: 13 against 31 us per four-corner block.
+    model = np.matmul(y, basis.transpose(0, 1, 3, 2))  # (2, count, B, 4): output, sensitivities
     resid = weight * (z - model[..., 0])
-    data = -2.0 * np.einsum("wcb,wcbi->wci", resid, model[..., 1:])
-    return np.asarray(data - noise_var[:, None] * np.einsum("wciq,cq->wci", basis[:, :, 1:], twin))
+    data = -2.0 * np.matmul(resid[..., None, :], model[..., 1:])[..., 0, :]
+    eiv = np.matmul(basis[:, :, 1:], twin[..., None])[..., 0]
+    return np.asarray(data - noise_var[:, None] * eiv)

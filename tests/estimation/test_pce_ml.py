@@ -7,11 +7,13 @@ import json
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from can_mass.errors import ConfigError, InputError, StateFileError
 from can_mass.estimation import PceMlConfig, PceMlEstimator
 from can_mass.estimation.collocation import tensor_value
 from can_mass.estimation.likelihood import node_values, value_only
+from can_mass.estimation.whitening import whitening_filter
 from can_mass.sim import LoadChange, Scenario, simulate
 
 TS = 0.005
@@ -41,9 +43,11 @@ def test_noise_free_masses_and_both_damper_branches(
     noise_free: tuple[np.ndarray, np.ndarray],
 ) -> None:
     res = PceMlEstimator(PceMlConfig(), count=4).run(*noise_free)
-    # The model carries the piecewise damper exactly (measured: < 0.1 % at 30 s and after).
-    np.testing.assert_allclose(res.mass[_at(30)], MASSES, rtol=0.003)
-    np.testing.assert_allclose(res.mass[-1], MASSES, rtol=0.002)
+    # The model carries the piecewise damper (measured: -0.32 % at 30 s and -0.34 % at 60 s at
+    # 950 kg, the rest within 0.18 %; unwhitened: 0.11 %). What is left is the sampled model's
+    # own error, which the whitening filter weights more (docs/ml_design.md, section 5).
+    np.testing.assert_allclose(res.mass[_at(30)], MASSES, rtol=0.004)
+    np.testing.assert_allclose(res.mass[-1], MASSES, rtol=0.004)
     np.testing.assert_allclose(res.damping_ext[-1], 3428.0, rtol=0.03)  # type: ignore[index]
     np.testing.assert_allclose(res.damping_cmp[-1], 10571.0, rtol=0.03)  # type: ignore[index]
     np.testing.assert_allclose(res.damping[-1], 7000.0, rtol=0.03)
@@ -67,19 +71,24 @@ def test_noisy_drive_is_accurate_and_its_confidence_covers_the_error(
     np.testing.assert_allclose(est.noise_std, 0.54, rtol=0.05)
 
 
+@pytest.mark.parametrize("ratio", [0.0, 1.5])
 def test_the_quadratic_form_is_the_exact_sum_of_squared_errors(
-    noise_free: tuple[np.ndarray, np.ndarray],
+    noise_free: tuple[np.ndarray, np.ndarray], ratio: float
 ) -> None:
-    """J at a node is that node's own summed squared output error, computed independently by a
-    scalar loop; between nodes, J is the same quadratic form of the interpolated model."""
+    """J at a node is that node's own summed squared output error (prewhitened by
+    scipy.signal.lfilter when the filter is on), computed independently by a scalar loop;
+    between nodes, J is the same quadratic form of the interpolated model."""
     zu, zs = (a[:800, 0] for a in noise_free)
-    cfg = PceMlConfig(input_noise_std=0.0, warmup_s=0.1, crossing_correction=False)
+    cfg = PceMlConfig(
+        input_noise_std=0.0, warmup_s=0.1, crossing_correction=False, whitening_ratio=ratio
+    )
     est = PceMlEstimator(cfg, count=1)
     est.run(zu, zs)
     bank = cfg.bank()
     q = 5  # any node
-    x = v = sse = 0.0
+    x = v = 0.0
     u_prev = zu[0]
+    outputs = np.empty(len(zu))
     for k in range(len(zu)):
         r = bank.step[0 if v > 0.0 else 1][:, q]
         x, v = (
@@ -87,9 +96,19 @@ def test_the_quadratic_form_is_the_exact_sum_of_squared_errors(
             r[4] * x + r[5] * v + r[6] * u_prev + r[7] * zu[k],
         )
         u_prev = zu[k]
-        y = -bank.mu[q] * (bank.ks * x + (bank.b_ext[q] if v > 0.0 else bank.b_cmp[q]) * v)
-        if k >= round(0.1 / TS):
-            sse += (zs[k] - y) ** 2
+        outputs[k] = -bank.mu[q] * (bank.ks * x + (bank.b_ext[q] if v > 0.0 else bank.b_cmp[q]) * v)
+    error = zs - outputs
+    if ratio:
+        lo, hi = cfg.mass_range
+        num, den = whitening_filter(
+            2.0 / (1.0 / lo + 1.0 / hi),
+            float(np.sqrt(np.prod(cfg.damping_range))),
+            cfg.spring_stiffness,
+            ratio,
+            TS,
+        )
+        error = signal.lfilter(num, den, error)
+    sse = float(np.sum(error[round(0.1 / TS) :] ** 2))
     sums = est._windows.long  # the test checks the internal sums themselves
     assert node_values(sums, np.zeros(1), bank.xi)[0, q] == pytest.approx(sse, rel=1e-10)
     xi = bank.xi[q : q + 1] * 0.5

@@ -10,6 +10,7 @@ table differ only in the choice they name. One table per choice:
 * ``nodes`` -- the collocation grid of ``(1/m, log b_ext, log b_cmp)``;
 * ``damping_axis`` -- damping nodes in ``log b`` against linear in ``b`` (:mod:`.variants`);
 * ``input_noise_compensation`` -- the errors-in-variables noise twins on or off;
+* ``whitening`` -- the prewhitening filter of the residual on or off (``estimation.whitening``);
 * ``crossing_correction`` -- the in-step damper-switch correction (noise-free: the model floor).
 """
 
@@ -32,7 +33,12 @@ from .galerkin import GalerkinMl
 from .variants import LinearDampingConfig, grid_name
 
 FloatArray = np.ndarray
-DEFAULT = "PCE-ML default: collocation (7, 4, 4), log b, noise twins on"
+#: The grid of the unwhitened estimator before the whitening filter (it paid for the filter).
+_UNWHITENED_NODES = (7, 4, 4)
+DEFAULT = (
+    f"PCE-ML default: collocation {grid_name(PceMlConfig().nodes)}, log b, noise twins on, "
+    f"whitened (r = {PceMlConfig().whitening_ratio:g})"
+)
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,17 @@ def choices(cfg: AccuracyConfig) -> dict[str, list[Variant]]:
             Variant(
                 "noise twins off (input_noise_std = 0)",
                 _pce_ml(PceMlConfig(input_noise_std=0.0), marks, noisy_only=True),
+            ),
+        ],
+        "whitening": [
+            default,
+            Variant(
+                "whitening off (whitening_ratio = 0)",
+                _pce_ml(PceMlConfig(whitening_ratio=0.0), marks),
+            ),
+            Variant(
+                f"whitening off, collocation {grid_name(_UNWHITENED_NODES)}",
+                _pce_ml(PceMlConfig(whitening_ratio=0.0, nodes=_UNWHITENED_NODES), marks),
             ),
         ],
         "crossing_correction": [

@@ -29,7 +29,7 @@ class AccuracyConfig:
     marks: tuple[float, ...] = (60.0, 120.0, 300.0)
     road_class: str = "D"  # the sinusoid road's ISO 8608 class
     road_speed: float = 8.0  # [m/s]
-    node_grids: tuple[Grid, ...] = ((7, 3, 3), (7, 4, 4), (7, 5, 5))
+    node_grids: tuple[Grid, ...] = ((6, 4, 4), (7, 3, 3), (7, 4, 4), (7, 5, 5))
     galerkin_order: int = 7  # S = 7: 72 states, the paper's
     galerkin_grid: int = 41  # points per axis of the Galerkin's coarse grid over xi
 

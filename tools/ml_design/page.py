@@ -80,17 +80,27 @@ SECTIONS: dict[str, tuple[str, str, str]] = {
             f"{_ACCURACY} Off is `input_noise_std = 0`: no compensation (on these drives, which "
             "never stop, the standstill test it also disables has nothing to hold). Noisy drives "
             "only: without noise the two coincide. The bias is isolated over noise realizations "
-            "in section 7."
+            "in section 8."
+        ),
+    ),
+    "whitening": (
+        "accuracy",
+        "5. Prewhitening of the residual on and off",
+        (
+            f"{_ACCURACY} `PceMlConfig(whitening_ratio=...)`: measurement and node outputs "
+            "filtered by `W = A / D` (`can_mass/estimation/whitening.py`), which whitens the "
+            "residual's input noise coloured by the suspension. Off, with the default grid and "
+            "with (7, 4, 4), the grid of the unwhitened estimator."
         ),
     ),
     "crossing_correction": (
         "accuracy",
-        "5. Crossing correction (the model floor)",
+        "6. Crossing correction (the model floor)",
         f"{_ACCURACY} Noise-free rows are the model's own bias, behind `model_floor`.",
     ),
     "interpolation": (
         "interpolation",
-        "6. The collocation model alone: interpolation error and bare-likelihood bias",
+        "7. The collocation model alone: interpolation error and bare-likelihood bias",
         (
             "Noise-free drives. Output rms error: the node outputs interpolated to the true "
             "parameters against the same discretized model simulated at them (relative rms), the "
@@ -102,7 +112,7 @@ SECTIONS: dict[str, tuple[str, str, str]] = {
     ),
     "input_noise_realizations": (
         "input_noise",
-        "7. The errors-in-variables bias over noise realizations",
+        "8. The errors-in-variables bias over noise realizations",
         (
             "One noise-free drive, several realizations of 0.54 m/s^2 sensor noise added to it: "
             "the mean over realizations is the bias, sd its spread. Noise on zu'' alone (sigma "
@@ -112,7 +122,7 @@ SECTIONS: dict[str, tuple[str, str, str]] = {
     ),
     "pooling": (
         "pooling",
-        "8. Damper pooling across a vehicle's corners",
+        "9. Damper pooling across a vehicle's corners",
         (
             "0.54 m/s^2 noise. `damper_group = 4` (default) pools the damper information of a "
             "vehicle's corners when their estimates agree; forced pooling ignores that test; 1 "
@@ -122,7 +132,7 @@ SECTIONS: dict[str, tuple[str, str, str]] = {
     ),
     "costs": (
         "costs",
-        "9. Cost per four-corner sample",
+        "10. Cost per four-corner sample",
         (
             "CPU time, best of the repeats, all rows measured back to back in one process: the "
             "ratios are the figures; the microseconds are this loaded machine's. The first two "
