@@ -1,4 +1,5 @@
-"""Digital filters shared by the simulator and the estimators: one biquad step.
+"""Digital filters shared by the simulator and the estimators: one biquad step, and a
+filter of any order applied to whole blocks of samples.
 
 A second-order section ``(b0, b1, b2, a1, a2)`` (``a0 == 1``) runs in transposed direct
 form II, the form :func:`scipy.signal.sosfilt` uses, with two state values per section:
@@ -9,13 +10,14 @@ form II, the form :func:`scipy.signal.sosfilt` uses, with two state values per s
 
 The step is elementwise, so ``x`` may be an array of any shape (a batch of channels) and
 the state carries that shape after its leading 2. Neutral ground: :mod:`can_mass.sim`
-(the anti-alias filter) and :mod:`can_mass.estimation` (the RLS high-pass) both import it,
-and it imports neither.
+(the anti-alias filter) and :mod:`can_mass.estimation` (the RLS high-pass, PCE-ML's
+whitening filter) import it, and it imports neither.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -82,3 +84,55 @@ def sos_step(sections: Sequence[Biquad], state: FloatArray, x: FloatArray) -> Fl
     for i, section in enumerate(sections):
         x = biquad_step(section, state[i], x)
     return x
+
+
+@dataclass(frozen=True)
+class BlockFilter:
+    """A linear filter applied to blocks of up to ``length`` samples along axis 1 of
+    ``(count, n, M)``.
+
+    The transposed direct form's state ``x`` (``order`` values per channel) follows
+    ``y_k = b0 u_k + x_1``, ``x' = F x + g u_k``; over a block of ``n`` samples
+    ``y = T_n u + O_n x0`` and ``x_n = P_n x0 + S_n u``, all four matrices precomputed.
+    """
+
+    toeplitz: FloatArray  # (L, L): T[k, j] = impulse response at k - j
+    observe: FloatArray  # (L, order): row k = C F^k
+    carry: tuple[FloatArray, ...]  # per n: (order, order + n) = [F^n, F^(n-1-j) g]
+
+    @classmethod
+    def of(cls, num: FloatArray, den: FloatArray, length: int) -> BlockFilter:
+        order = len(den) - 1
+        f = np.zeros((order, order))
+        f[:, 0] = -np.asarray(den[1:])
+        f[:-1, 1:] = np.eye(order - 1)
+        g = np.asarray(num[1:]) - np.asarray(den[1:]) * num[0]
+        c = np.eye(order)[0]
+        powers = [np.eye(order)]
+        for _ in range(length):
+            powers.append(f @ powers[-1])
+        impulse = np.array([num[0]] + [c @ powers[i] @ g for i in range(length - 1)])
+        idx = np.arange(length)
+        lag = idx[:, None] - idx[None, :]
+        toeplitz = np.where(lag >= 0, impulse[np.clip(lag, 0, None)], 0.0)
+        observe = np.array([c @ powers[i] for i in range(length)])
+        carry = tuple(
+            np.hstack([powers[n]] + [(powers[n - 1 - j] @ g)[:, None] for j in range(n)])
+            for n in range(length + 1)
+        )
+        return cls(toeplitz, observe, carry)
+
+    @property
+    def order(self) -> int:
+        return int(self.observe.shape[1])
+
+    def apply(self, u: FloatArray, state: FloatArray) -> FloatArray:
+        """Filter ``u`` (count, n, M) from ``state`` (count, order, M); ``state`` is updated in
+        place to the end of the block. Returns the filtered (count, n, M)."""
+        n = u.shape[1]
+        out = np.matmul(self.toeplitz[:n, :n], u)
+        out += np.matmul(self.observe[:n], state)
+        carry = self.carry[n]
+        k = self.order
+        state[...] = np.matmul(carry[:, :k], state) + np.matmul(carry[:, k:], u)
+        return np.asarray(out)

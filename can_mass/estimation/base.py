@@ -242,12 +242,23 @@ class BatchEstimator(ABC):
             :meth:`step` on each row.
         """
         zu, zs = as_series_pair(zu_dd, zs_dd, self._count)
-        first = self._snapshot()
-        history = np.empty((zu.shape[0], *first.shape))
+        current = self._snapshot()
+        history = np.empty((zu.shape[0], *current.shape))
+        version = self._estimates_version()
         for k in range(zu.shape[0]):
             self._step(zu[k], zs[k], None)
-            history[k] = self._snapshot()
+            now = self._estimates_version()
+            if now is None or now != version:
+                current, version = self._snapshot(), now
+            history[k] = current
         return self._estimates(history)
+
+    def _estimates_version(self) -> int | None:
+        """A number that changes whenever the recorded estimates may have changed, so that
+        ``run`` takes a snapshot only then (PCE-ML refreshes every 0.1 s: its snapshot per
+        sample was 15 % of a replay, ``python -m cProfile -m can_mass replay``); None: they may
+        change at every sample."""
+        return None
 
     def _put_sample(self, out: FloatArray, values: ArrayLike, name: str) -> bool:
         """Copy ``values`` into ``out`` (count,), checked for shape; True if also for NaN/inf.

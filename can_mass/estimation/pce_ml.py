@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from can_mass.dsp import BlockFilter
 from can_mass.errors import ConfigError, StateFileError
 
 from .base import (
@@ -58,7 +59,7 @@ from .base import (
 from .collocation import Axis, NodeBank, ParameterMap
 from .confidence import Judged, judge, pool_dampers
 from .likelihood import Fit, Sums, anchored_newton, evaluate, global_minimum
-from .whitening import BlockFilter, whitening_filter
+from .whitening import whitening_filter
 from .windows import Windows
 
 #: Samples per estimate refresh: 0.1 s at 200 Hz, the MassEst period.
@@ -398,6 +399,7 @@ class PceMlEstimator(BatchEstimator):
         self._confirm = np.zeros(c, dtype=np.int64)
         self._mass = np.zeros(c)
         self._mass_std = np.zeros(c)
+        self._published = 0  # counts the refreshes of the reported values
         self.damping_ext = np.zeros(c)
         self.damping_cmp = np.zeros(c)
         self.changes = np.zeros(c, dtype=np.int64)
@@ -588,6 +590,9 @@ class PceMlEstimator(BatchEstimator):
         white = self._whitener.apply(both, self._white)
         return white[:, :, :q], white[:, :, q : 2 * q], white[:, :, 2 * q]
 
+    def _estimates_version(self) -> int:
+        return self._published
+
     def _snapshot(self) -> FloatArray:
         return np.stack(
             (self._mass, self.damping, self._mass_std, self.damping_ext, self.damping_cmp)
@@ -756,6 +761,7 @@ class PceMlEstimator(BatchEstimator):
         lo, hi = cfg.mass_range
         edge = np.abs(xi[:, 0]) >= 0.999
         beyond = (raw < lo - 2.0 * std) | (raw > hi + 2.0 * std) | edge
+        self._published += 1
         # copyto with a mask, not boolean indexing: half the cost, every 0.1 s.
         np.copyto(self._mass, np.clip(raw, lo, hi), where=sel)
         np.copyto(self._mass_std, std, where=sel)

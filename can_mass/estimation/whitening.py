@@ -23,15 +23,14 @@ Measured (``python -m tools.compare_ml_methods``, docs/ml_design.md): at 1.5 m/s
 corner-runs at 30 s falls from 3.6 % to 2.1 % with ``r = 1.5``; at 8 m/s, where the model's own
 error dominates, it moves the mean bias by about -0.05 points.
 
-The filter runs on blocks (20 samples): the outputs of a block and the state after it are two
-small matrix products with the block's impulse-response (Toeplitz) matrix, instead of a Python
-loop over the samples (no ``scipy.signal``, which the replay start-up does not import).
+The filter runs on blocks (20 samples) as :class:`can_mass.dsp.BlockFilter`: small matrix
+products instead of a Python loop over the samples (no ``scipy.signal``, which the replay
+start-up does not import).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -80,55 +79,3 @@ def _bilinear(
 
     b, a = poly(num), poly(den)
     return b / a[0], a / a[0]
-
-
-@dataclass(frozen=True)
-class BlockFilter:
-    """A linear filter applied to blocks of up to ``length`` samples along axis 1 of
-    ``(count, n, M)``.
-
-    The transposed direct form's state ``x`` (``order`` values per channel) follows
-    ``y_k = b0 u_k + x_1``, ``x' = F x + g u_k``; over a block of ``n`` samples
-    ``y = T_n u + O_n x0`` and ``x_n = P_n x0 + S_n u``, all four matrices precomputed.
-    """
-
-    toeplitz: FloatArray  # (L, L): T[k, j] = impulse response at k - j
-    observe: FloatArray  # (L, order): row k = C F^k
-    carry: tuple[FloatArray, ...]  # per n: (order, order + n) = [F^n, F^(n-1-j) g]
-
-    @classmethod
-    def of(cls, num: FloatArray, den: FloatArray, length: int) -> BlockFilter:
-        order = len(den) - 1
-        f = np.zeros((order, order))
-        f[:, 0] = -np.asarray(den[1:])
-        f[:-1, 1:] = np.eye(order - 1)
-        g = np.asarray(num[1:]) - np.asarray(den[1:]) * num[0]
-        c = np.eye(order)[0]
-        powers = [np.eye(order)]
-        for _ in range(length):
-            powers.append(f @ powers[-1])
-        impulse = np.array([num[0]] + [c @ powers[i] @ g for i in range(length - 1)])
-        idx = np.arange(length)
-        lag = idx[:, None] - idx[None, :]
-        toeplitz = np.where(lag >= 0, impulse[np.clip(lag, 0, None)], 0.0)
-        observe = np.array([c @ powers[i] for i in range(length)])
-        carry = tuple(
-            np.hstack([powers[n]] + [(powers[n - 1 - j] @ g)[:, None] for j in range(n)])
-            for n in range(length + 1)
-        )
-        return cls(toeplitz, observe, carry)
-
-    @property
-    def order(self) -> int:
-        return int(self.observe.shape[1])
-
-    def apply(self, u: FloatArray, state: FloatArray) -> FloatArray:
-        """Filter ``u`` (count, n, M) from ``state`` (count, order, M); ``state`` is updated in
-        place to the end of the block. Returns the filtered (count, n, M)."""
-        n = u.shape[1]
-        out = np.matmul(self.toeplitz[:n, :n], u)
-        out += np.matmul(self.observe[:n], state)
-        carry = self.carry[n]
-        k = self.order
-        state[...] = np.matmul(carry[:, :k], state) + np.matmul(carry[:, k:], u)
-        return np.asarray(out)

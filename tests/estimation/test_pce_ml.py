@@ -131,10 +131,15 @@ def test_a_batch_equals_single_runs_and_step_equals_run(
         single = PceMlEstimator(cfg, count=1).run(zu[:, c], zs[:, c])
         np.testing.assert_allclose(single.mass[:, 0], batch.mass[:, c], rtol=1e-7)
         np.testing.assert_allclose(single.mass_std[:, 0], batch.mass_std[:, c], rtol=1e-6)
+    # run() snapshots only when the estimates are refreshed: every sample still equals step().
     stepped = PceMlEstimator(cfg, count=4)
+    seen = np.empty((zu.shape[0], 3, 4))
     for k in range(zu.shape[0]):
         stepped.step(zu[k], zs[k])
-    np.testing.assert_array_equal(stepped.mass, batch.mass[-1])
+        seen[k] = stepped.mass, stepped.mass_std, stepped.damping_ext
+    np.testing.assert_array_equal(seen[:, 0], batch.mass)
+    np.testing.assert_array_equal(seen[:, 1], batch.mass_std)
+    np.testing.assert_array_equal(seen[:, 2], batch.damping_ext)
 
 
 def test_masses_beyond_the_prior_are_reported_at_its_edge_and_flagged() -> None:

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from can_mass.dsp import BlockFilter, biquad_from_ba, biquad_step
 from can_mass.errors import ConfigError
 from can_mass.estimation import PceMlConfig
-from can_mass.estimation.whitening import BlockFilter, whitening_filter
+from can_mass.estimation.whitening import whitening_filter
 
 TS = 0.005
 
@@ -52,3 +53,16 @@ def test_ratio_zero_is_the_identity() -> None:
 def test_bad_whitening_settings_are_config_errors(field: str, value: float) -> None:
     with pytest.raises(ConfigError, match=field):
         PceMlConfig(**{field: value})
+
+
+def test_a_second_order_block_filter_is_the_biquad_step_over_a_block() -> None:
+    """Same transposed-direct-form state as :func:`can_mass.dsp.biquad_step`."""
+    num, den = whitening_filter(1100.0, 7000.0, 63528.0, 1.0, TS)
+    block = BlockFilter.of(num, den, 20)
+    u = np.random.default_rng(2).standard_normal((1, 20, 3))
+    state = np.zeros((1, 2, 3))
+    out = block.apply(u, state)
+    section, step_state = biquad_from_ba(num, den), np.zeros((2, 3))
+    stepped = np.array([biquad_step(section, step_state, u[0, k]) for k in range(20)])
+    np.testing.assert_allclose(out[0], stepped, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(state[0], step_state, rtol=0, atol=1e-12)
