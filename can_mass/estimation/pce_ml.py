@@ -128,7 +128,8 @@ class PceMlConfig(EstimatorConfig):
         discretization and collocation bias measured on noise-free 300 s drives, about -0.2 % on
         average at 8 m/s with the whitening filter (which weights the band where the model is
         least exact more). 0.002 puts the 8 m/s Monte Carlo in the calibration bands (1 sigma
-        59 %, 2 sigma 99.2 %; 0.0015 gave 42 % and 90 %) and keeps 3.2 m/s in them (78 %, 99.3 %).
+        59 %, 2 sigma 99.2 %; 0.0015 gave 42 % and 90 % with (7, 4, 4) nodes) and keeps 3.2 m/s
+        in them (78 %, 99.3 %).
     converged_rel_std : float
         ``mass_std / mass`` at or below which an estimate counts as converged.
     min_samples_s : float

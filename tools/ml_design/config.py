@@ -42,7 +42,7 @@ class InterpolationConfig:
     speeds: tuple[float, ...] = (3.2, 12.0)
     seeds: int = 1
     duration: float = 60.0
-    log_grids: tuple[Grid, ...] = ((7, 3, 3), (7, 4, 4), (7, 5, 5))
+    log_grids: tuple[Grid, ...] = ((6, 4, 4), (7, 3, 3), (7, 4, 4), (7, 5, 5))
     linear_grids: tuple[Grid, ...] = ((7, 4, 4), (7, 6, 6), (7, 8, 8))
 
 

@@ -57,6 +57,7 @@ def costs(cfg: CostConfig, grids: tuple[Grid, ...]) -> list[Table]:
         ("PCE-ML step, damping nodes linear in b", LinearDampingConfig()),
         ("PCE-ML step, noise twins off (input_noise_std = 0)", replace(ml, input_noise_std=0.0)),
         ("PCE-ML step, crossing correction on", replace(ml, crossing_correction=True)),
+        ("PCE-ML step, whitening off (whitening_ratio = 0)", replace(ml, whitening_ratio=0.0)),
     ]
     for label, config in configs:
         est = PceMlEstimator(config, count=4)
