@@ -90,7 +90,7 @@ class PceMlConfig(EstimatorConfig):
         Gauss-Legendre collocation nodes of ``1/m``, ``log b_ext`` and ``log b_cmp`` (chaos
         orders one less). (6, 4, 4): with the whitening filter, as accurate as (7, 4, 4) in the
         Monte Carlo of ``python -m tools.paper`` (worst at 30 s, 1.5 m/s: 2.2 % against 2.1 %;
-        noise-free bias at 8 m/s -0.19 % against -0.22 % on average) for 0.85x its cost, which
+        noise-free bias at 8 m/s -0.19 % against -0.22 % on average) for 0.89x its cost, which
         pays for the filter; (7, 3, 3) is worse under noise, (7, 5, 5) 1.5x the cost for no
         gain under noise (docs/ml_design.md).
     domain_margin : float

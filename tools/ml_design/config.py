@@ -75,8 +75,8 @@ class PoolingConfig:
 class CostConfig:
     """The per-sample costs, all measured in one run (compare them as ratios)."""
 
-    seconds: float = 20.0  # of a simulated four-corner drive
-    repeats: int = 3
+    seconds: float = 30.0  # of a simulated four-corner drive
+    repeats: int = 7  # 3 left rows that differ by 10 % within 2 % of each other
 
 
 @dataclass(frozen=True)
