@@ -71,6 +71,27 @@ def test_noisy_drive_is_accurate_and_its_confidence_covers_the_error(
     np.testing.assert_allclose(est.noise_std, 0.54, rtol=0.05)
 
 
+@pytest.mark.slow
+def test_a_slow_drive_meets_the_accuracy_rules_early() -> None:
+    """1.5 m/s, where the road excites the body least (issue 9's hardest case): two drives of
+    four corners across the prior. Measured: worst 1.42 / 0.80 / 0.48 % at 30 / 60 / 120 s, 2 sigma
+    covering the error 100 % of the time from 60 s on."""
+    masses = [(760.0, 1020.0, 1350.0, 1720.0), (1650.0, 1500.0, 900.0, 720.0)]
+    runs = [
+        simulate(Scenario(speed=1.5, duration=120.0, masses=m, seed=s))
+        for s, m in zip((21, 22), masses, strict=True)
+    ]
+    zu, zs, truth = (
+        np.concatenate([getattr(r, a) for r in runs], axis=1) for a in ("zu_dd", "zs_dd", "mass")
+    )
+    res = PceMlEstimator(PceMlConfig(), count=8).run(zu, zs)
+    err = np.abs(res.mass - truth) / truth
+    for t, bound in ((30, 0.03), (60, 0.02), (120, 0.015)):
+        assert err[_at(t)].max() < bound, (t, err[_at(t)])
+    z = (err * truth / res.mass_std)[_at(60) :]
+    assert (z <= 2.0).mean() >= 0.9
+
+
 @pytest.mark.parametrize("ratio", [0.0, 1.5])
 def test_the_quadratic_form_is_the_exact_sum_of_squared_errors(
     noise_free: tuple[np.ndarray, np.ndarray], ratio: float
