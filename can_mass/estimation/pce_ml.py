@@ -375,10 +375,7 @@ class PceMlEstimator(BatchEstimator):
         self._gated = False  # some gate or weight of the current block is not 1
         self._pos = 0
         self._blocks = 0
-        self._z_tail = np.zeros((c, 4))
-        self._tail_n = np.zeros(c, dtype=np.int64)
-        self._d4_sum = np.zeros(c)
-        self._d4_n = np.zeros(c)
+        self._allocate_noise_floor()
         cfg = self.config
         self._windows = Windows(
             c,
@@ -409,6 +406,17 @@ class PceMlEstimator(BatchEstimator):
         self.excited = np.zeros(c, dtype=bool)
         self.out_of_prior = np.zeros(c, dtype=bool)
         self.verifying = np.zeros(c, dtype=bool)
+
+    def _allocate_noise_floor(self) -> None:
+        """The sensor-noise estimate's arrays (:meth:`_update_noise`): the last 4 samples of
+        ``zs''`` and their gates (a difference spans blocks), the sums of squared differences."""
+        c = self.count
+        self._z_tail = np.zeros((c, 4))
+        self._gate_tail = np.ones((c, 4))
+        self._tail_gated = False  # some gate of the tail is 0
+        self._tail_n = np.zeros(c, dtype=np.int64)
+        self._d4_sum = np.zeros(c)
+        self._d4_n = np.zeros(c)
 
     def _centre_fit(self, sums: Sums) -> Fit:
         centre = np.tile(self._centre, (self.count, 1))
@@ -572,10 +580,18 @@ class PceMlEstimator(BatchEstimator):
         work[rows, 1, 0, cols] += dv
         work[rows, 0, 0, cols] += dv * rest / 3.0
 
-    def _outputs(self, states: FloatArray, z: FloatArray) -> tuple[FloatArray, ...]:
+    def _outputs(
+        self, states: FloatArray, z: FloatArray, gate: FloatArray | None
+    ) -> tuple[FloatArray, ...]:
         """Model outputs ``zs''_hat = -mu (k_s x + F(v))`` of the nodes and twins, (count, B, Q),
         from the buffered states (count, B, 2, 2, Q) (a twin takes its node's branch), and the
-        measurement ``z`` (count, B); all three prewhitened if configured."""
+        measurement ``z`` (count, B); all three prewhitened if configured.
+
+        A gated sample (``gate`` 0: not learnt from, e.g. a bridged gap whose ``zs''`` was not
+        measured and came as 0) enters the filter as the model's own output at the current
+        estimate, so that the filter's memory carries nothing of what was passed for it into
+        the samples after it.
+        """
         x, v = states[:, :, 0], states[:, :, 1]
         damping = np.where(v[:, :, :1] > 0.0, self._out_ext, self._out_cmp)
         if self._whitener is None:
@@ -588,6 +604,9 @@ class PceMlEstimator(BatchEstimator):
         np.multiply(x, self._out_spring, out=y)
         y += damping * v
         both[:, :, 2 * q] = z
+        if gate is not None and not gate.all():
+            predicted = np.matmul(y[:, :, 0], self._long_fit.basis[:, :, None])[:, :, 0]
+            both[:, :, 2 * q] = np.where(gate > 0.0, z, predicted)
         white = self._whitener.apply(both, self._white)
         return white[:, :, :q], white[:, :, q : 2 * q], white[:, :, 2 * q]
 
@@ -615,7 +634,7 @@ class PceMlEstimator(BatchEstimator):
         """Fold a block into the windows, refresh the estimates (every 0.1 s of sample time)."""
         n, buf = self._pos, self._buf
         z_raw, gate = self._buf_in[1, :, :n], buf["gate"][:, :n]
-        y, y_twin, z = self._outputs(self._buf_state[:, :n], z_raw)
+        y, y_twin, z = self._outputs(self._buf_state[:, :n], z_raw, gate if self._gated else None)
         self._update_noise(z_raw, gate)
         noise_var = self._noise_var()
         excited = self._update_excitation(self._buf_in[0, :, :n], noise_var)
@@ -641,16 +660,19 @@ class PceMlEstimator(BatchEstimator):
         """
         full = np.concatenate((self._z_tail, z), axis=1)
         d4 = np.diff(full, n=4, axis=1)
-        if gate.all() and self._tail_n.min() >= 4:
+        if gate.all() and not self._tail_gated and self._tail_n.min() >= 4:
             self._d4_sum += np.einsum("cb,cb->c", d4, d4)
             self._d4_n += z.shape[1]
         else:
-            gates = np.concatenate((np.ones((self.count, 4)), gate), axis=1)
+            # A gated sample (not measured) is in no difference, also from the next block.
+            gates = np.concatenate((self._gate_tail, gate), axis=1)
             window = np.lib.stride_tricks.sliding_window_view(gates, 5, axis=1)
             valid = window.prod(axis=2)
             valid *= np.arange(z.shape[1])[None, :] + self._tail_n[:, None] >= 4
             self._d4_sum += np.einsum("cb,cb->c", valid, d4 * d4)
             self._d4_n += valid.sum(axis=1)
+            self._gate_tail = gates[:, -4:].copy()
+            self._tail_gated = not self._gate_tail.all()
         self._z_tail = full[:, -4:]
         self._tail_n += z.shape[1]
 

@@ -93,6 +93,27 @@ def test_a_slow_drive_meets_the_accuracy_rules_early() -> None:
 
 
 @pytest.mark.parametrize("ratio", [0.0, 1.5])
+def test_what_is_passed_for_an_unlearnt_sample_does_not_reach_the_estimate(
+    noisy: tuple[np.ndarray, np.ndarray], ratio: float
+) -> None:
+    """A bridged gap's zs'' is not measured (the pipeline passes 0): neither through the
+    whitening filter's memory nor through the noise estimate's differences (which span block
+    boundaries) may it reach the samples after it."""
+    zu, zs = (a[:6000] for a in noisy)
+    gaps = np.zeros(zu.shape, dtype=bool)
+    gaps[1500::97, 1] = gaps[1501::97, 1] = gaps[2000::61, 3] = True
+    results = []
+    for fill in (None, 0.0):
+        est = PceMlEstimator(PceMlConfig(whitening_ratio=ratio), count=4)
+        zs_passed = zs if fill is None else np.where(gaps, fill, zs)
+        for k in range(zu.shape[0]):
+            est.step(zu[k], zs_passed[k], adapt=~gaps[k])
+        results.append((est.mass.copy(), est.mass_std.copy()))
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    np.testing.assert_array_equal(results[0][1], results[1][1])
+
+
+@pytest.mark.parametrize("ratio", [0.0, 1.5])
 def test_the_quadratic_form_is_the_exact_sum_of_squared_errors(
     noise_free: tuple[np.ndarray, np.ndarray], ratio: float
 ) -> None:
