@@ -144,9 +144,6 @@ class PceMlConfig(EstimatorConfig):
         value for equal sensors; 1.5 measured best at 1.5 m/s (worst of 80 corner-runs at 30 s:
         2.1 % against 3.0 % for 1 and 3.6 % for none, (7, 4, 4) nodes), for a mean bias about
         0.1 point more negative at 8 m/s (docs/ml_design.md).
-    whitening_cutoff_hz : float
-        A 2nd-order low-pass [Hz] on the whitening filter; 0: none. Measured: 15 or 25 Hz do not
-        reduce the 8 m/s bias (it lies in the 2-10 Hz band, not above the wheel hop).
     crossing_correction : bool
         Correct the steps in which a node's damper changes branch, as the simulator does. It
         removes about a third of the model's bias at high speed (noise-free 300 s, 8 m/s: -0.075 %
@@ -175,7 +172,6 @@ class PceMlConfig(EstimatorConfig):
     min_samples_s: float = 5.0
     damper_group: int = 4
     whitening_ratio: float = 1.5
-    whitening_cutoff_hz: float = 0.0
     crossing_correction: bool = False
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -195,7 +191,6 @@ class PceMlConfig(EstimatorConfig):
             "min_excitation",
             "model_floor",
             "whitening_ratio",
-            "whitening_cutoff_hz",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
@@ -218,11 +213,6 @@ class PceMlConfig(EstimatorConfig):
             raise ConfigError(f"change confirm {self.change_confirm!r} must be an integer >= 1")
         if not (isinstance(self.damper_group, int) and self.damper_group >= 1):
             raise ConfigError(f"damper group {self.damper_group!r} must be an integer >= 1")
-        if self.whitening_cutoff_hz >= 0.5 / self.sample_time:
-            raise ConfigError(
-                f"whitening_cutoff_hz {self.whitening_cutoff_hz!r} must be below the Nyquist "
-                f"frequency {0.5 / self.sample_time:g} Hz"
-            )
         if round(REFRESH_S / self.sample_time) < 1:
             raise ConfigError(f"sample time {self.sample_time} s exceeds the refresh period")
 
@@ -230,6 +220,18 @@ class PceMlConfig(EstimatorConfig):
     def block(self) -> int:
         """Samples per refresh (20 at 200 Hz)."""
         return max(1, round(REFRESH_S / self.sample_time))
+
+    @property
+    def centre_mass(self) -> float:
+        """The prior's centre [kg]: ``mu = 1 / m`` midway (the harmonic mean of the range)."""
+        lo, hi = self.mass_range
+        return 2.0 / (1.0 / lo + 1.0 / hi)
+
+    @property
+    def centre_damping(self) -> float:
+        """The damping prior's centre [N*s/m]: the geometric mean (``log b`` midway)."""
+        lo, hi = self.damping_range
+        return math.sqrt(lo * hi)
 
     @property
     def mass_domain(self) -> tuple[float, float]:
@@ -306,9 +308,7 @@ class PceMlEstimator(BatchEstimator):
         self._stop_blocks = round(cfg.stop_s / REFRESH_S)
         lo, hi = cfg.mass_range
         self._prior_std = (hi - lo) / math.sqrt(12.0)
-        self._centre = np.array(
-            [float(bank.pmap.xi_of_mass(2.0 / (1.0 / lo + 1.0 / hi))), 0.0, 0.0]
-        )
+        self._centre = np.array([float(bank.pmap.xi_of_mass(cfg.centre_mass)), 0.0, 0.0])
         self._allocate()
         self.reset()
 
@@ -335,18 +335,14 @@ class PceMlEstimator(BatchEstimator):
         self._coef = (np.ascontiguousarray(swapped), np.ascontiguousarray(both))
 
     def _make_whitener(self) -> BlockFilter:
-        """The prewhitening filter at the prior's centre: ``mu`` midway, damping the geometric
-        mean of its range (:mod:`.whitening`)."""
+        """The prewhitening filter at the prior's centre (:mod:`.whitening`)."""
         cfg = self.config
-        lo, hi = cfg.mass_range
-        damping = math.sqrt(cfg.damping_range[0] * cfg.damping_range[1])
         num, den = whitening_filter(
-            2.0 / (1.0 / lo + 1.0 / hi),
-            damping,
+            cfg.centre_mass,
+            cfg.centre_damping,
             cfg.spring_stiffness,
             cfg.whitening_ratio,
             cfg.sample_time,
-            cfg.whitening_cutoff_hz,
         )
         return BlockFilter.of(num, den, self._block)
 
@@ -603,10 +599,10 @@ class PceMlEstimator(BatchEstimator):
         y = both[:, :, : 2 * q].reshape(c, n, 2, q)
         np.multiply(x, self._out_spring, out=y)
         y += damping * v
-        both[:, :, 2 * q] = z
         if gate is not None and not gate.all():
             predicted = np.matmul(y[:, :, 0], self._long_fit.basis[:, :, None])[:, :, 0]
-            both[:, :, 2 * q] = np.where(gate > 0.0, z, predicted)
+            z = np.where(gate > 0.0, z, predicted)
+        both[:, :, 2 * q] = z
         white = self._whitener.apply(both, self._white)
         return white[:, :, :q], white[:, :, q : 2 * q], white[:, :, 2 * q]
 

@@ -43,27 +43,19 @@ def whitening_filter(
     stiffness: float,
     ratio: float,
     sample_time: float,
-    cutoff: float = 0.0,
 ) -> tuple[FloatArray, FloatArray]:
-    """Discrete ``W = A / D``, times a 2nd-order Butterworth low-pass at ``cutoff`` [Hz] if it
-    is positive, by the bilinear transform: (numerator, denominator), ``den[0] = 1``.
+    """Discrete ``W = A / D`` by the bilinear transform: (numerator, denominator), 3 each,
+    ``den[0] = 1``.
 
     Parameters: the nominal sprung mass [kg], linear damping [N*s/m] and spring rate [N/m]; the
-    noise ratio ``r = sigma_u / sigma_s`` (0: ``W = 1``); the sample time [s]. The low-pass
-    keeps ``W`` from weighting the band above the wheel hop, where the sampled model's own error
-    (the input's hold between samples) grows and the body carries little information.
+    noise ratio ``r = sigma_u / sigma_s`` (0: ``W = 1``); the sample time [s]. A low-pass on
+    ``W`` (15 or 25 Hz, tried) did not reduce the bias it adds on well-excited drives: that lies
+    in the 2-10 Hz band, not above the wheel hop.
     """
     d2, d0 = mass, math.sqrt(1.0 + ratio**2) * stiffness
     # |D(jw)|^2 = d2^2 w^4 + (d1^2 - 2 d0 d2) w^2 + d0^2 matched to |A|^2 + r^2 |B|^2.
     d1 = math.sqrt((1.0 + ratio**2) * damping**2 - 2.0 * stiffness * mass + 2.0 * d2 * d0)
-    num, den = _bilinear((mass, damping, stiffness), (d2, d1, d0), sample_time)
-    if cutoff > 0.0:
-        # Pre-warped, so that the -3 dB point is at ``cutoff`` after the transform.
-        wc = 2.0 / sample_time * math.tan(math.pi * cutoff * sample_time)
-        low_pass = (0.0, 0.0, wc * wc), (1.0, math.sqrt(2.0) * wc, wc * wc)
-        lp_num, lp_den = _bilinear(*low_pass, sample_time)
-        num, den = np.convolve(num, lp_num), np.convolve(den, lp_den)
-    return num, den
+    return _bilinear((mass, damping, stiffness), (d2, d1, d0), sample_time)
 
 
 def _bilinear(

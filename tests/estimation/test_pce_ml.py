@@ -141,13 +141,8 @@ def test_the_quadratic_form_is_the_exact_sum_of_squared_errors(
         outputs[k] = -bank.mu[q] * (bank.ks * x + (bank.b_ext[q] if v > 0.0 else bank.b_cmp[q]) * v)
     error = zs - outputs
     if ratio:
-        lo, hi = cfg.mass_range
         num, den = whitening_filter(
-            2.0 / (1.0 / lo + 1.0 / hi),
-            float(np.sqrt(np.prod(cfg.damping_range))),
-            cfg.spring_stiffness,
-            ratio,
-            TS,
+            cfg.centre_mass, cfg.centre_damping, cfg.spring_stiffness, ratio, TS
         )
         error = signal.lfilter(num, den, error)
     sse = float(np.sum(error[round(0.1 / TS) :] ** 2))

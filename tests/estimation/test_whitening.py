@@ -14,10 +14,14 @@ from can_mass.estimation.whitening import whitening_filter
 TS = 0.005
 
 
-@pytest.mark.parametrize("cutoff", [0.0, 15.0])
-def test_blocks_of_any_length_equal_one_lfilter_pass(cutoff: float) -> None:
-    num, den = whitening_filter(982.0, 5292.0, 63528.0, 1.5, TS, cutoff)
+@pytest.mark.parametrize("order", [2, 4])
+def test_blocks_of_any_length_equal_one_lfilter_pass(order: int) -> None:
+    num, den = whitening_filter(982.0, 5292.0, 63528.0, 1.5, TS)
+    if order == 4:  # a cascade with a low-pass: BlockFilter takes any order
+        lp_num, lp_den = signal.butter(2, 15.0, fs=1.0 / TS)
+        num, den = np.convolve(num, lp_num), np.convolve(den, lp_den)
     block = BlockFilter.of(num, den, 20)
+    assert block.order == order
     u = np.random.default_rng(1).standard_normal((3, 137, 5))
     state = np.zeros((3, block.order, 5))
     pieces, start = [], 0
@@ -48,7 +52,7 @@ def test_ratio_zero_is_the_identity() -> None:
 
 
 @pytest.mark.parametrize(
-    ("field", "value"), [("whitening_ratio", -1.0), ("whitening_cutoff_hz", float("nan"))]
+    ("field", "value"), [("whitening_ratio", -1.0), ("whitening_ratio", float("nan"))]
 )
 def test_bad_whitening_settings_are_config_errors(field: str, value: float) -> None:
     with pytest.raises(ConfigError, match=field):
