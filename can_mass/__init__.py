@@ -8,6 +8,7 @@ Layout (imports point down the list; the README's "What is where" has the files)
     estimation/  the estimator core: Galerkin PCE + MIT rule, RLS and EKF peers (pure numerics)
     sim/         vehicle simulator: quarter cars, ARIMA terrain, accelerometers (pure numerics)
     wire/        the contract: DBC (ICD v1), E2E, encoder and frame checker, logs, bus opening
+    vehicles/    vehicle profiles: the one description of a vehicle (TOML), read by all the above
     dsp.py       the biquad step the simulator and the RLS peer share (pure numerics)
     cli.py       the ``can-mass`` command
 
@@ -24,6 +25,7 @@ from can_mass.errors import (
     StateFileError,
     WireError,
 )
+from can_mass.vehicles import VehicleProfile
 
 __version__ = "0.1.0"
 
@@ -34,6 +36,7 @@ __all__ = [
     "InputError",
     "LogFileError",
     "StateFileError",
+    "VehicleProfile",
     "WireError",
     "__version__",
 ]

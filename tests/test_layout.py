@@ -5,9 +5,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1] / "can_mass"
 
-#: Leaf modules at the top that every package may import: the error hierarchy and the
-#: shared pure-numerics helpers (the biquad of the simulator and the RLS peer).
-SHARED = {"errors", "dsp"}
+#: Leaves at the top that every package may import: the error hierarchy, the shared
+#: pure-numerics helpers (the biquad of the simulator and the RLS peer) and the vehicle
+#: profiles (the one description of a vehicle).
+SHARED = {"errors", "dsp", "vehicles"}
 #: Package -> the can_mass packages it may import (besides itself, SHARED and the private
 #: helpers at the top, such as _blas).
 ALLOWED = {
@@ -43,9 +44,14 @@ def test_imports_point_one_way():
                     if target not in {package, *SHARED, *allowed} and not target.startswith("_"):
                         wrong.append(f"{path.relative_to(ROOT)} imports {name}")
     for leaf in SHARED:
-        for name in _imports(ROOT / f"{leaf}.py"):
-            if name.startswith("can_mass.") and name != "can_mass.errors":
-                wrong.append(f"{leaf}.py imports {name}")
+        paths = [ROOT / f"{leaf}.py"] if (ROOT / f"{leaf}.py").exists() else []
+        paths += sorted((ROOT / leaf).rglob("*.py")) if (ROOT / leaf).is_dir() else []
+        assert paths, f"shared leaf {leaf} is missing"
+        for path in paths:
+            for name in _imports(path):
+                inside = name.startswith(f"can_mass.{leaf}")
+                if name.startswith("can_mass.") and name != "can_mass.errors" and not inside:
+                    wrong.append(f"{path.relative_to(ROOT)} imports {name}")
     assert not wrong
 
 

@@ -38,13 +38,14 @@ import json
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from can_mass.errors import ConfigError, InputError, StateFileError
+from can_mass.vehicles import VehicleProfile
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -448,6 +449,12 @@ def check_nonnegative(name: str, value: float) -> None:
         raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
 
 
+#: The vehicle every per-corner estimator describes unless told otherwise: the paper's (Table I).
+DEFAULT_VEHICLE = VehicleProfile.named("hmmwv")
+#: The wire's sample period [s] (Table I's Ts, 200 Hz).
+SAMPLE_TIME = 0.005
+
+
 class EstimatorConfig:
     """Mixin for an estimator's frozen config dataclass: JSON form and fingerprint."""
 
@@ -472,6 +479,88 @@ def config_fingerprint(config: Any) -> str:
     """A short hash that changes whenever the configuration does (for saved states)."""
     text = json.dumps(config_dict(config), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class CornerModelConfig(EstimatorConfig):
+    """What every per-corner estimator knows of the quarter car it fits (base of their configs).
+
+    The defaults are the front axle and the corner prior of :data:`DEFAULT_VEHICLE` (the hmmwv
+    profile, Table I); :meth:`for_vehicle` takes them from another profile.
+
+    Parameters
+    ----------
+    spring_stiffness : float
+        Known suspension spring rate at the wheel ``k_s`` [N/m].
+    sample_time : float
+        ``Ts`` [s].
+    mass_range : (float, float)
+        Prior range of one corner's sprung mass [kg]: the profile's ``prior.corner_mass``.
+    converged_rel_std : float
+        ``mass_std / mass`` at or below which an estimate counts as converged.
+    """
+
+    spring_stiffness: float = DEFAULT_VEHICLE.front.spring_stiffness
+    sample_time: float = SAMPLE_TIME
+    mass_range: tuple[float, float] = DEFAULT_VEHICLE.prior.corner_mass
+    converged_rel_std: float = 0.05
+
+    #: Whether :meth:`for_vehicle` also takes the damping prior from the profile (the paper's
+    #: estimator keeps its own, Section III.C).
+    PROFILE_DAMPING: ClassVar[bool] = True
+
+    def check_corner_model(self) -> None:
+        """The checks of the fields above (each subclass's ``__post_init__`` calls it)."""
+        check_positive("spring_stiffness", self.spring_stiffness)
+        check_positive("sample_time", self.sample_time)
+        check_range("mass_range", self.mass_range)
+        check_positive("converged_rel_std", self.converged_rel_std)
+
+    def for_vehicle(self, profile: VehicleProfile, axle: int = 0) -> Any:
+        """This configuration on one axle (0 front, 1 rear) of another vehicle.
+
+        Takes the axle's spring rate, the profile's corner-mass prior and, where the estimator
+        has one and ``PROFILE_DAMPING``, its damping prior; everything else stays.
+        """
+        changes: dict[str, Any] = {
+            "spring_stiffness": profile.axle(axle).spring_stiffness,
+            "mass_range": profile.prior.corner_mass,
+        }
+        if self.PROFILE_DAMPING and hasattr(self, "damping_range"):
+            changes["damping_range"] = profile.prior.damping
+        return replace(self, **changes)  # type: ignore[type-var]
+
+
+@dataclass(frozen=True)
+class PeerConfig(CornerModelConfig):
+    """What the paper's peers (the RLS baseline and the joint EKF) share: a start and bounds.
+
+    Parameters
+    ----------
+    initial_mass, initial_damping : float
+        Initial estimate [kg], [N*s/m]. Default: the PCE prior means (1 / mu0 = 1008 kg,
+        b0 = 7000 N*s/m, paper Section III.C).
+    initial_mass_std, initial_damping_std : float
+        Their initial 1-sigma [kg], [N*s/m].
+    damping_range : (float, float)
+        Physical range [N*s/m] onto which the damping is projected or clipped: the paper's PCE
+        prior support, 2500-11500.
+    """
+
+    PROFILE_DAMPING: ClassVar[bool] = False
+
+    initial_mass: float = 1008.0
+    initial_damping: float = 7000.0
+    initial_mass_std: float = 300.0
+    initial_damping_std: float = 3000.0
+    damping_range: tuple[float, float] = (2500.0, 11500.0)
+
+    def check_peer_start(self) -> None:
+        """The checks of the corner model and of the fields above."""
+        self.check_corner_model()
+        check_range("damping_range", self.damping_range)
+        for name in ("initial_mass", "initial_damping", "initial_mass_std", "initial_damping_std"):
+            check_positive(name, getattr(self, name))
 
 
 # ---------------------------------------------------------------------- saved states

@@ -59,12 +59,11 @@ from can_mass.estimation.base import (
     BatchEstimator,
     BoolArray,
     EstimateRun,
-    EstimatorConfig,
     FloatArray,
+    PeerConfig,
     as_mask,
     check_nonnegative,
     check_positive,
-    check_range,
     state_field,
 )
 
@@ -72,20 +71,17 @@ __all__ = ["EkfConfig", "EkfEstimator"]
 
 
 @dataclass(frozen=True)
-class EkfConfig(EstimatorConfig):
+class EkfConfig(PeerConfig):
     """Configuration of the joint EKF.
 
     Attributes
     ----------
-    spring_stiffness : float
-        Known suspension spring stiffness k_s [N/m] (paper Table I: 63 528).
-    sample_time : float
-        Sample period Ts [s] (paper Table I: 0.005).
-    initial_mass, initial_damping : float
-        Initial estimates [kg], [N*s/m]. Default: the PCE prior means (1 / mu0 = 1008 kg,
-        b0 = 7000 N*s/m, paper Section III.C).
-    initial_mass_std, initial_damping_std : float
-        Their initial 1-sigma [kg], [N*s/m] (the mass one mapped to ``mu`` by the delta method).
+    spring_stiffness, sample_time, mass_range, converged_rel_std
+        The vehicle's corner (:class:`~.base.CornerModelConfig`); the parameters are projected
+        onto ``mass_range``.
+    initial_mass, initial_damping, initial_mass_std, initial_damping_std, damping_range
+        The start and bounds every peer shares (:class:`~.base.PeerConfig`; the mass 1-sigma is
+        mapped to ``mu`` by the delta method).
     initial_displacement_std, initial_velocity_std : float
         Initial 1-sigma of the suspension displacement x1 [m] and velocity x2 [m/s]
         (the initial state itself is 0).
@@ -99,45 +95,23 @@ class EkfConfig(EstimatorConfig):
         Random-walk intensity of the sprung mass [kg/sqrt(s)]: the filter's memory. >= 0.
     damping_walk_std : float
         Random-walk intensity of the damping [N*s/m/sqrt(s)]. >= 0.
-    mass_range, damping_range : tuple of float
-        Physical ranges (lower, upper) [kg], [N*s/m] onto which the parameters are projected
-        (the PCE's prior support: 700-1800 kg, 2500-11500 N*s/m).
-    converged_rel_std : float
-        ``mass_std / mass`` at or below which an estimate counts as converged.
     """
 
-    spring_stiffness: float = 63528.0
-    sample_time: float = 0.005
-    initial_mass: float = 1008.0
-    initial_damping: float = 7000.0
-    initial_mass_std: float = 300.0
-    initial_damping_std: float = 3000.0
     initial_displacement_std: float = 0.05
     initial_velocity_std: float = 0.5
     input_noise_std: float = 0.54
     measurement_noise_std: float = 0.54
     mass_walk_std: float = 0.5
     damping_walk_std: float = 5.0
-    mass_range: tuple[float, float] = (700.0, 1800.0)
-    damping_range: tuple[float, float] = (2500.0, 11500.0)
-    converged_rel_std: float = 0.05
 
     def __post_init__(self) -> None:
-        check_positive("spring_stiffness", self.spring_stiffness)
-        check_positive("sample_time", self.sample_time)
-        check_range("mass_range", self.mass_range)
-        check_range("damping_range", self.damping_range)
-        check_positive("initial_mass", self.initial_mass)
-        check_positive("initial_damping", self.initial_damping)
-        check_positive("initial_mass_std", self.initial_mass_std)
-        check_positive("initial_damping_std", self.initial_damping_std)
+        self.check_peer_start()
         check_positive("initial_displacement_std", self.initial_displacement_std)
         check_positive("initial_velocity_std", self.initial_velocity_std)
         check_positive("measurement_noise_std", self.measurement_noise_std)
         check_nonnegative("input_noise_std", self.input_noise_std)
         check_nonnegative("mass_walk_std", self.mass_walk_std)
         check_nonnegative("damping_walk_std", self.damping_walk_std)
-        check_positive("converged_rel_std", self.converged_rel_std)
 
 
 class EkfEstimator(BatchEstimator):

@@ -60,8 +60,8 @@ from can_mass.errors import ConfigError
 from .base import (
     BatchEstimator,
     BoolArray,
+    CornerModelConfig,
     EstimateRun,
-    EstimatorConfig,
     FloatArray,
     as_mask,
     check_positive,
@@ -73,24 +73,21 @@ from .discretize import HOLDS, discretize
 
 
 @dataclass(frozen=True)
-class PceConfig(EstimatorConfig):
+class PceConfig(CornerModelConfig):
     """Configuration of the PCE estimator. ``PceConfig()`` is the paper's Section III.C.
 
     Parameters
     ----------
     order : int
         Highest Legendre degree ``S`` (total degree of the 2-D basis), >= 1. Paper: 7.
-    spring_stiffness : float
-        Known suspension spring rate ``k_s`` [N/m]. Paper: 63 528.
-    mass_range : (float, float)
-        Prior range of the sprung mass [kg]; ``mu = 1/m_s`` is uniform on
-        ``[1/m_u, 1/m_l]``. Paper: 700-1800 kg, i.e. ``mu0 = 1/1008``, ``mu1 = 11/25200``.
+    spring_stiffness, sample_time, mass_range, converged_rel_std
+        From :class:`~.base.CornerModelConfig` (the vehicle profile): ``mu = 1/m_s`` is
+        uniform on ``[1/m_u, 1/m_l]`` of ``mass_range``; the paper's 700-1800 kg gives
+        ``mu0 = 1/1008``, ``mu1 = 11/25200``.
     damping_range : (float, float)
         Prior range of ``b_s`` [N*s/m]. Paper: ``b0 = 7000``, ``b1 = 4500``.
     gains : (float, float)
         MIT-rule gains ``(gamma1, gamma2)`` >= 0 [1/((m/s^2)^2 s)]. Paper: 0.1, 0.1.
-    sample_time : float
-        ``Ts`` [s]. Paper: 0.005.
     hold : {"foh", "zoh"}
         Inter-sample hold of ``zu''`` in the discretization (see :mod:`.discretize`).
     confidence_window : float
@@ -101,31 +98,26 @@ class PceConfig(EstimatorConfig):
         default 2 % was set on the default off-road scenario with the Table-I damper
         (seeds 10-14, 20 corners, 20-300 s): the error then lies within 1 sigma 74 % of
         the time and within 2 sigma 99 % (tests/estimation/test_pce_on_vehicle.py).
-    converged_rel_std : float
-        ``mass_std / mass`` at or below which an estimate counts as converged.
     """
 
+    #: The paper's own damping prior (Section III.C), not the profile's.
+    PROFILE_DAMPING: ClassVar[bool] = False
+
     order: int = 7
-    spring_stiffness: float = 63528.0
-    mass_range: tuple[float, float] = (700.0, 1800.0)
     damping_range: tuple[float, float] = (2500.0, 11500.0)
     gains: tuple[float, float] = (0.1, 0.1)
-    sample_time: float = 0.005
     hold: str = "foh"
     confidence_window: float = 10.0
     model_floor: float = 0.02
-    converged_rel_std: float = 0.05
     # Derived and cached; not part of the identity of a configuration.
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         check_order(self.order)
-        check_positive("spring stiffness", self.spring_stiffness)
-        check_range("mass range", self.mass_range)
+        self.check_corner_model()
         check_range("damping range", self.damping_range, positive=False)
         if self.damping_range[0] < 0:
             raise ConfigError(f"damping range lower bound {self.damping_range[0]} must be >= 0")
-        check_positive("sample time", self.sample_time)
         if len(self.gains) != 2:
             raise ConfigError(f"gains {self.gains!r} must be a pair (gamma1, gamma2)")
         for name, g in zip(("gamma1", "gamma2"), self.gains, strict=True):
@@ -136,7 +128,6 @@ class PceConfig(EstimatorConfig):
         check_positive("confidence window", self.confidence_window)
         if not (np.isfinite(self.model_floor) and self.model_floor >= 0):
             raise ConfigError(f"model floor {self.model_floor!r} must be finite and >= 0")
-        check_positive("converged relative std", self.converged_rel_std)
 
     @property
     def mu0(self) -> float:

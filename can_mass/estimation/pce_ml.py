@@ -46,10 +46,11 @@ from can_mass.dsp import BlockFilter
 from can_mass.errors import ConfigError, StateFileError
 
 from .base import (
+    DEFAULT_VEHICLE,
     BatchEstimator,
     BoolArray,
+    CornerModelConfig,
     EstimateRun,
-    EstimatorConfig,
     FloatArray,
     as_mask,
     check_positive,
@@ -70,22 +71,20 @@ TWIN_NOISE_LENGTH = 1 << 18
 
 
 @dataclass(frozen=True)
-class PceMlConfig(EstimatorConfig):
+class PceMlConfig(CornerModelConfig):
     """Configuration of the PCE maximum-likelihood estimator. Defaults: Table I's suspension.
 
     Parameters
     ----------
-    spring_stiffness : float
-        Known suspension spring rate ``k_s`` [N/m]. Paper Table I: 63 528.
-    sample_time : float
-        ``Ts`` [s]. Paper: 0.005.
-    mass_range : (float, float)
-        Prior range of the sprung mass per corner [kg]; ``mu = 1 / m_s`` uniform on it (paper
-        Section III.C: 700-1800 kg). Estimates are reported inside it; a mass beyond it is
-        reported at the edge and flagged ``out_of_prior``.
+    spring_stiffness, sample_time, mass_range
+        From :class:`~.base.CornerModelConfig` (the vehicle profile): ``mu = 1 / m_s`` is uniform
+        on ``mass_range`` (the hmmwv profile: the paper's 700-1800 kg, Section III.C). Estimates
+        are reported inside it; a mass beyond it is reported at the edge and flagged
+        ``out_of_prior``.
     damping_range : (float, float)
-        Prior range [N*s/m] of each damper branch (log-uniform). Covers Table I's 3 428
-        (extension) and 10 571 (compression) and a linear 7 000.
+        Prior range [N*s/m] of each damper branch (log-uniform): the profile's
+        ``prior.damping`` (hmmwv: 2000-14000, covering Table I's 3 428 in extension and 10 571
+        in compression and a linear 7 000).
     nodes : (int, int, int)
         Gauss-Legendre collocation nodes of ``1/m``, ``log b_ext`` and ``log b_cmp`` (chaos
         orders one less). (6, 4, 4): with the whitening filter, as accurate as (7, 4, 4) in the
@@ -151,10 +150,7 @@ class PceMlConfig(EstimatorConfig):
         daemon's budget does not have; off by default.
     """
 
-    spring_stiffness: float = 63528.0
-    sample_time: float = 0.005
-    mass_range: tuple[float, float] = (700.0, 1800.0)
-    damping_range: tuple[float, float] = (2000.0, 14000.0)
+    damping_range: tuple[float, float] = DEFAULT_VEHICLE.prior.damping
     nodes: tuple[int, int, int] = (6, 4, 4)
     domain_margin: float = 0.08
     input_noise_std: float | None = None
@@ -176,9 +172,7 @@ class PceMlConfig(EstimatorConfig):
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        check_positive("spring stiffness", self.spring_stiffness)
-        check_positive("sample time", self.sample_time)
-        check_range("mass range", self.mass_range)
+        self.check_corner_model()
         check_range("damping range", self.damping_range)
         if len(self.nodes) != 3 or not all(
             isinstance(n, int) and not isinstance(n, bool) and 2 <= n <= 12 for n in self.nodes

@@ -70,11 +70,10 @@ from can_mass.estimation.base import (
     BatchEstimator,
     BoolArray,
     EstimateRun,
-    EstimatorConfig,
     FloatArray,
+    PeerConfig,
     as_mask,
     check_positive,
-    check_range,
     state_field,
 )
 
@@ -82,15 +81,17 @@ __all__ = ["RlsConfig", "RlsEstimator"]
 
 
 @dataclass(frozen=True)
-class RlsConfig(EstimatorConfig):
+class RlsConfig(PeerConfig):
     """Configuration of the base-excitation RLS baseline.
 
     Attributes
     ----------
-    spring_stiffness : float
-        Known suspension spring stiffness k_s [N/m] (paper Table I: 63 528).
-    sample_time : float
-        Sample period Ts [s] (paper Table I: 0.005).
+    spring_stiffness, sample_time, mass_range, converged_rel_std
+        The vehicle's corner (:class:`~.base.CornerModelConfig`); reported estimates are
+        clipped to ``mass_range``.
+    initial_mass, initial_damping, initial_mass_std, initial_damping_std, damping_range
+        The start and bounds every peer shares (:class:`~.base.PeerConfig`); the 1-sigmas set
+        the initial covariance ``P_0`` (defaults here 500 kg and 5000 N*s/m).
     forgetting : float
         Exponential forgetting factor lambda in (0, 1]. The memory is about
         ``Ts / (1 - lambda)`` seconds (0.9998 -> 25 s).
@@ -103,40 +104,22 @@ class RlsConfig(EstimatorConfig):
         constant accelerometer bias.
     warmup : float
         Time after (re)start during which the filters settle and RLS does not update [s].
-    initial_mass, initial_damping : float
-        Initial estimate ``theta_0`` [kg], [N*s/m]. Default: the PCE prior means
-        (1 / mu0 = 1008 kg, b0 = 7000 N*s/m, paper Section III.C).
-    initial_mass_std, initial_damping_std : float
-        1-sigma of ``theta_0`` [kg], [N*s/m]; sets the initial covariance ``P_0``.
     residual_std : float
         Prior guess of the residual 1-sigma of the force balance [N]. ``P_0`` is the prior
         covariance divided by its square (RLS works with the normalized covariance), and it
         seeds the running residual variance as one pseudo-sample.
-    mass_range, damping_range : tuple of float
-        Physical ranges (lower, upper) [kg], [N*s/m] to which reported estimates are
-        clipped (the PCE's prior support: 700-1800 kg, 2500-11500 N*s/m).
-    converged_rel_std : float
-        ``mass_std / mass`` at or below which an estimate counts as converged.
     """
 
-    spring_stiffness: float = 63528.0
-    sample_time: float = 0.005
     forgetting: float = 0.9998
     highpass_hz: float = 0.3
     highpass_order: int = 3
     warmup: float = 10.0
-    initial_mass: float = 1008.0
-    initial_damping: float = 7000.0
     initial_mass_std: float = 500.0
     initial_damping_std: float = 5000.0
     residual_std: float = 100.0
-    mass_range: tuple[float, float] = (700.0, 1800.0)
-    damping_range: tuple[float, float] = (2500.0, 11500.0)
-    converged_rel_std: float = 0.05
 
     def __post_init__(self) -> None:
-        check_positive("spring_stiffness", self.spring_stiffness)
-        check_positive("sample_time", self.sample_time)
+        self.check_peer_start()
         lam = self.forgetting
         if not (isinstance(lam, int | float) and np.isfinite(lam) and 0.0 < lam <= 1.0):
             raise ConfigError(f"forgetting {lam!r} must lie in (0, 1]")
@@ -153,14 +136,7 @@ class RlsConfig(EstimatorConfig):
             isinstance(self.warmup, int | float) and np.isfinite(self.warmup) and self.warmup >= 0.0
         ):
             raise ConfigError(f"warmup {self.warmup!r} must be a finite number >= 0")
-        check_range("mass_range", self.mass_range)
-        check_range("damping_range", self.damping_range)
-        check_positive("initial_mass", self.initial_mass)
-        check_positive("initial_damping", self.initial_damping)
-        check_positive("initial_mass_std", self.initial_mass_std)
-        check_positive("initial_damping_std", self.initial_damping_std)
         check_positive("residual_std", self.residual_std)
-        check_positive("converged_rel_std", self.converged_rel_std)
 
 
 class RlsEstimator(BatchEstimator):

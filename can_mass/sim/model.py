@@ -30,11 +30,19 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import expm
 
 from can_mass.errors import ConfigError
+from can_mass.vehicles import AxleProfile, VehicleProfile
 
 FloatArray = NDArray[np.float64]
 
 #: Standard gravity [m/s^2].
 G = 9.80665
+
+#: The paper's sprung mass of one corner [kg] (Table I; the damping ratios 0.24 and 0.74 are
+#: quoted at it): the default load of a simulated corner, not a property of the vehicle.
+PAPER_CORNER_MASS = 803.0
+
+#: The paper's suspension, from the one place it is written down (the hmmwv profile).
+_TABLE_I = VehicleProfile.named("hmmwv").front
 
 #: Damper kinds.
 DAMPERS = ("piecewise", "linear")
@@ -42,7 +50,9 @@ DAMPERS = ("piecewise", "linear")
 
 @dataclass(frozen=True)
 class QuarterCarParams:
-    """Quarter-car parameters, defaults from the paper's Table I (HMMWV).
+    """Quarter-car parameters; defaults: the hmmwv profile's axle (the paper's Table I).
+
+    :meth:`from_axle` takes them from any vehicle profile's axle.
 
     Attributes
     ----------
@@ -62,13 +72,26 @@ class QuarterCarParams:
         Damping in compression [N*s/m].
     """
 
-    ms: float = 803.0
-    ks: float = 63528.0
-    mu: float = 98.0
-    ku: float = 204394.0
-    bu: float = 0.0
-    c_ext: float = 3428.0
-    c_cmp: float = 10571.0
+    ms: float = PAPER_CORNER_MASS
+    ks: float = _TABLE_I.spring_stiffness
+    mu: float = _TABLE_I.unsprung_mass
+    ku: float = _TABLE_I.tyre_stiffness
+    bu: float = _TABLE_I.tyre_damping
+    c_ext: float = _TABLE_I.damper_extension
+    c_cmp: float = _TABLE_I.damper_compression
+
+    @classmethod
+    def from_axle(cls, axle: AxleProfile, ms: float = PAPER_CORNER_MASS) -> QuarterCarParams:
+        """One corner of a profile's axle, at sprung mass ``ms`` [kg]."""
+        return cls(
+            ms=ms,
+            ks=axle.spring_stiffness,
+            mu=axle.unsprung_mass,
+            ku=axle.tyre_stiffness,
+            bu=axle.tyre_damping,
+            c_ext=axle.damper_extension,
+            c_cmp=axle.damper_compression,
+        )
 
     def __post_init__(self) -> None:
         for name in ("ms", "ks", "mu", "ku"):

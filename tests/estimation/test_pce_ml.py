@@ -247,9 +247,9 @@ def test_bad_samples_raise_and_change_nothing() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"mass_range": (900.0, 900.0)}, r"mass range lower bound 900.0 must be below"),
+        ({"mass_range": (900.0, 900.0)}, r"mass_range lower bound 900.0 must be below"),
         ({"damping_range": (0.0, 9000.0)}, r"damping range lower bound 0.0 must be > 0"),
-        ({"spring_stiffness": -1.0}, r"spring stiffness -1.0 must be a finite number > 0"),
+        ({"spring_stiffness": -1.0}, r"spring_stiffness -1.0 must be a finite number > 0"),
         ({"nodes": (7, 1, 4)}, r"nodes \(7, 1, 4\) must be three integers in \[2, 12\]"),
         ({"input_noise_std": -0.1}, r"input noise std -0.1 must be >= 0 or None"),
         ({"damper_group": 0}, r"damper group 0 must be an integer >= 1"),

@@ -1,0 +1,432 @@
+"""One description of a vehicle, read by the simulator and every estimator.
+
+A :class:`VehicleProfile` is what a user knows of a vehicle without weighing it: its geometry
+(wheelbase, track), per axle its suspension (spring, tyre, damper, anti-roll bar, unsprung
+mass, all per corner and at the wheel), and the prior ranges of what can-mass estimates (the
+total sprung mass and where its centre of gravity sits). It is read from TOML with the standard
+library's ``tomllib``; docs/vehicle.md has the schema, the axes and the corner order.
+
+Axes (ISO 8855): x forward, y to the left, z up. The corners are FL, FR, RL, RR (the wire's
+order). Positions are given from the front axle's centre: a corner's ``x`` is 0 (front) or
+``-wheelbase`` (rear); the centre of gravity is ``a`` behind the front axle and ``e`` to the
+left of the centre line. The accelerometers sit above the wheel centres.
+
+What the profile does not hold is what a user does not know: the load (mass, CG, inertias,
+the truth of a simulated drive) and the frame's torsional stiffness.
+
+This module is a leaf: it imports only the error hierarchy, so that ``sim``, ``estimation`` and
+the services can all read the same description.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from can_mass.errors import ConfigError
+
+#: Corner order of every per-corner array (the wire's, ``can_mass.wire.dbc.CORNERS``).
+CORNER_NAMES = ("FL", "FR", "RL", "RR")
+#: Axle of each corner (0 front, 1 rear) and its side (+1 left, -1 right).
+CORNER_AXLE = (0, 0, 1, 1)
+CORNER_SIDE = (1.0, -1.0, 1.0, -1.0)
+AXLES = ("front", "rear")
+
+
+def _number(where: str, key: str, value: Any, *, lower: float, strict: bool) -> float:
+    """A finite number ``> lower`` (``strict``) or ``>= lower``, else a ConfigError naming it."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where}{key} {value!r} must be a number")
+    number = float(value)
+    ok = math.isfinite(number) and (number > lower if strict else number >= lower)
+    if not ok:
+        bound = f"> {lower:g}" if strict else f">= {lower:g}"
+        raise ConfigError(f"{where}{key} {value!r} must be a finite number {bound}")
+    return number
+
+
+def _range(where: str, key: str, value: Any, *, positive: bool) -> tuple[float, float]:
+    """A ``[low, high]`` pair with ``low < high`` (and ``low > 0`` where ``positive``)."""
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise ConfigError(f"{where}{key} {value!r} must be a [low, high] pair")
+    lo = _number(where, f"{key}[0]", value[0], lower=0.0 if positive else -math.inf, strict=True)
+    hi = _number(where, f"{key}[1]", value[1], lower=-math.inf, strict=True)
+    if not lo < hi:
+        raise ConfigError(
+            f"{where}{key} {list(value)!r}: the low end {lo:g} must be below the high end {hi:g}"
+        )
+    return lo, hi
+
+
+def _check_keys(
+    where: str, table: Mapping[str, Any], required: set[str], optional: set[str]
+) -> None:
+    """Every required key present and no other key than the known ones (a typo must not pass)."""
+    for key in table:
+        if key not in required | optional:
+            known = ", ".join(sorted(required | optional))
+            raise ConfigError(f"{where}unknown key {key!r} (known keys: {known})")
+    for key in sorted(required):
+        if key not in table:
+            raise ConfigError(f"{where}missing key {key!r}")
+
+
+@dataclass(frozen=True)
+class AxleProfile:
+    """One axle's suspension, per corner (both corners of an axle are alike), at the wheel.
+
+    Attributes
+    ----------
+    spring_stiffness : float
+        Suspension spring rate at the wheel [N/m].
+    unsprung_mass : float
+        Unsprung mass of one corner (wheel, tyre, hub, half the axle) [kg].
+    tyre_stiffness : float
+        Vertical tyre stiffness of one corner [N/m] (twin tyres: both together).
+    damper_extension, damper_compression : float
+        Nominal damping of the piecewise-linear damper in extension (``zs' - zu' > 0``) and in
+        compression [N*s/m].
+    anti_roll_stiffness : float
+        Anti-roll bar rate at the wheel [N/m]: the bar pushes the left corner with
+        ``-k (x_L - x_R)`` and the right with ``+k (x_L - x_R)``, ``x`` the suspension
+        deflections. 0 = no bar.
+    tyre_damping : float
+        Tyre damping [N*s/m]; 0 by default (Table I).
+    track : float or None
+        This axle's track [m] where it differs from the vehicle's.
+    """
+
+    spring_stiffness: float
+    unsprung_mass: float
+    tyre_stiffness: float
+    damper_extension: float
+    damper_compression: float
+    anti_roll_stiffness: float = 0.0
+    tyre_damping: float = 0.0
+    track: float | None = None
+
+    REQUIRED = frozenset(
+        {"spring_stiffness", "unsprung_mass", "tyre_stiffness", "damper_extension",
+         "damper_compression"}
+    )  # fmt: skip
+    OPTIONAL = frozenset({"anti_roll_stiffness", "tyre_damping", "track"})
+
+    @classmethod
+    def from_dict(cls, table: Any, where: str) -> AxleProfile:
+        """Read an axle table; ``where`` prefixes every error (``'truck.toml [front] '``)."""
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{where}must be a table, not {type(table).__name__}")
+        _check_keys(where, table, set(cls.REQUIRED), set(cls.OPTIONAL))
+        values: dict[str, Any] = {}
+        for key in ("spring_stiffness", "unsprung_mass", "tyre_stiffness"):
+            values[key] = _number(where, key, table[key], lower=0.0, strict=True)
+        for key in ("damper_extension", "damper_compression"):
+            values[key] = _number(where, key, table[key], lower=0.0, strict=True)
+        for key in ("anti_roll_stiffness", "tyre_damping"):
+            if key in table:
+                values[key] = _number(where, key, table[key], lower=0.0, strict=False)
+        if "track" in table:
+            values["track"] = _number(where, "track", table["track"], lower=0.0, strict=True)
+        return cls(**values)
+
+    def to_dict(self) -> dict[str, float]:
+        """The table as TOML would hold it (optional keys only where set)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        if out["track"] is None:
+            del out["track"]
+        return out
+
+
+@dataclass(frozen=True)
+class PriorRanges:
+    """What can-mass may find: the ranges its estimators search (uniform priors).
+
+    Attributes
+    ----------
+    total_mass : (float, float)
+        Sprung mass of the whole vehicle [kg].
+    cg_from_front : (float, float)
+        Centre of gravity behind the front axle, ``a`` [m], inside the wheelbase.
+    cg_lateral : (float, float)
+        Centre of gravity to the left of the centre line, ``e`` [m].
+    corner_mass : (float, float)
+        Sprung mass of one corner [kg], the prior of the per-corner estimators. By default
+        the range of the static corner loads the three ranges above allow.
+    damping : (float, float)
+        Each damper branch of one corner [N*s/m]. By default half the smallest nominal to
+        1.5 times the largest.
+    """
+
+    total_mass: tuple[float, float]
+    cg_from_front: tuple[float, float]
+    cg_lateral: tuple[float, float]
+    corner_mass: tuple[float, float]
+    damping: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class VehicleProfile:
+    """A vehicle: geometry, the suspension of each axle, and the estimators' prior.
+
+    Build it with :meth:`from_toml`, :meth:`named` or :meth:`from_dict`; every value is checked
+    there, and a bad one raises one :class:`~can_mass.errors.ConfigError` naming the file, the
+    table, the key, the value and the bound.
+
+    Attributes
+    ----------
+    name : str
+        What the vehicle is called in listings and reports.
+    wheelbase : float
+        Front to rear axle [m].
+    track : float
+        Left to right wheel centres [m] (an axle's own ``track`` overrides it).
+    front, rear : AxleProfile
+    prior : PriorRanges
+    source : str
+        Where it was read from (a path, or ``"shipped:<name>"``); not part of its identity.
+    """
+
+    name: str
+    wheelbase: float
+    track: float
+    front: AxleProfile
+    rear: AxleProfile
+    prior: PriorRanges
+    source: str = field(default="", compare=False)
+
+    TOP_REQUIRED = frozenset({"name", "wheelbase", "track", "front", "rear", "prior"})
+    PRIOR_REQUIRED = frozenset({"total_mass", "cg_from_front", "cg_lateral"})
+    PRIOR_OPTIONAL = frozenset({"corner_mass", "damping"})
+
+    # -- reading --------------------------------------------------------------------------
+    @classmethod
+    def from_toml(cls, path: str | Path) -> VehicleProfile:
+        """Read a profile file (schema: docs/vehicle.md)."""
+        path = Path(path)
+        try:
+            with path.open("rb") as handle:
+                data = tomllib.load(handle)
+        except FileNotFoundError:
+            raise ConfigError(f"vehicle profile {str(path)!r} does not exist") from None
+        except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+            raise ConfigError(f"vehicle profile {str(path)!r} cannot be read: {err}") from err
+        return cls.from_dict(data, source=str(path))
+
+    @classmethod
+    def named(cls, name: str) -> VehicleProfile:
+        """A profile shipped in the package (``hmmwv``, ``truck``: :func:`shipped_profiles`)."""
+        if name not in shipped_profiles():
+            raise ConfigError(
+                f"no shipped vehicle profile {name!r} (shipped: {', '.join(shipped_profiles())})"
+            )
+        text = resources.files(__package__).joinpath(f"{name}.toml").read_text(encoding="utf-8")
+        return cls.from_dict(tomllib.loads(text), source=f"shipped:{name}")
+
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> VehicleProfile:
+        """``--vehicle NAME|FILE``: a shipped name, or else a TOML file."""
+        text = str(name_or_path)
+        if text in shipped_profiles():
+            return cls.named(text)
+        if not text.endswith(".toml") and not Path(text).exists():
+            raise ConfigError(
+                f"vehicle {text!r} is neither a shipped profile ({', '.join(shipped_profiles())}) "
+                "nor a .toml file"
+            )
+        return cls.from_toml(text)
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "") -> VehicleProfile:
+        """Check and build from the TOML tables (a dict as ``tomllib`` returns it)."""
+        where = f"vehicle profile {source!r}: " if source else "vehicle profile: "
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{where}must be a table, not {type(data).__name__}")
+        _check_keys(where, data, set(cls.TOP_REQUIRED), set())
+        name = data["name"]
+        if not isinstance(name, str) or not name.strip():
+            raise ConfigError(f"{where}name {name!r} must be a non-empty string")
+        wheelbase = _number(where, "wheelbase", data["wheelbase"], lower=0.0, strict=True)
+        track = _number(where, "track", data["track"], lower=0.0, strict=True)
+        front = AxleProfile.from_dict(data["front"], f"{where}[front] ")
+        rear = AxleProfile.from_dict(data["rear"], f"{where}[rear] ")
+        prior = cls._prior(data["prior"], f"{where}[prior] ", wheelbase, (front, rear), track)
+        return cls(name.strip(), wheelbase, track, front, rear, prior, source)
+
+    @staticmethod
+    def _prior(
+        table: Any, where: str, wheelbase: float, axles: tuple[AxleProfile, AxleProfile],
+        track: float,
+    ) -> PriorRanges:  # fmt: skip
+        if not isinstance(table, Mapping):
+            raise ConfigError(f"{where}must be a table, not {type(table).__name__}")
+        _check_keys(
+            where, table, set(VehicleProfile.PRIOR_REQUIRED), set(VehicleProfile.PRIOR_OPTIONAL)
+        )
+        total = _range(where, "total_mass", table["total_mass"], positive=True)
+        cg_x = _range(where, "cg_from_front", table["cg_from_front"], positive=True)
+        if cg_x[1] >= wheelbase:
+            raise ConfigError(
+                f"{where}cg_from_front {list(cg_x)!r}: the high end must be below the wheelbase "
+                f"{wheelbase:g} m (the centre of gravity lies between the axles)"
+            )
+        cg_y = _range(where, "cg_lateral", table["cg_lateral"], positive=False)
+        half = 0.5 * min(axle.track or track for axle in axles)
+        if max(abs(cg_y[0]), abs(cg_y[1])) >= half:
+            raise ConfigError(
+                f"{where}cg_lateral {list(cg_y)!r} must lie inside +-{half:g} m (half the track)"
+            )
+        if "corner_mass" in table:
+            corner = _range(where, "corner_mass", table["corner_mass"], positive=True)
+        else:
+            corner = _corner_load_range(total, cg_x, cg_y, wheelbase, axles, track)
+        if "damping" in table:
+            damping = _range(where, "damping", table["damping"], positive=True)
+        else:
+            nominal = [
+                c for axle in axles for c in (axle.damper_extension, axle.damper_compression)
+            ]
+            damping = (0.5 * min(nominal), 1.5 * max(nominal))
+        return PriorRanges(total, cg_x, cg_y, corner, damping)
+
+    # -- writing --------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML tables (``from_dict(p.to_dict())`` equals ``p`` but for ``source``)."""
+        prior = self.prior
+        return {
+            "name": self.name,
+            "wheelbase": self.wheelbase,
+            "track": self.track,
+            "front": self.front.to_dict(),
+            "rear": self.rear.to_dict(),
+            "prior": {
+                "total_mass": list(prior.total_mass),
+                "cg_from_front": list(prior.cg_from_front),
+                "cg_lateral": list(prior.cg_lateral),
+                "corner_mass": list(prior.corner_mass),
+                "damping": list(prior.damping),
+            },
+        }
+
+    def to_toml(self) -> str:
+        """The profile as a TOML text that :meth:`from_toml` reads back to an equal profile."""
+        data = self.to_dict()
+        lines = [f"name = {_toml_value(data['name'])}"]
+        lines += [f"{k} = {_toml_value(data[k])}" for k in ("wheelbase", "track")]
+        for table in ("front", "rear", "prior"):
+            lines += ["", f"[{table}]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in data[table].items()]
+        return "\n".join(lines) + "\n"
+
+    # -- what the profile implies ----------------------------------------------------------
+    def axle(self, index: int) -> AxleProfile:
+        """Axle 0 (front) or 1 (rear)."""
+        return (self.front, self.rear)[index]
+
+    @property
+    def corner_axles(self) -> tuple[AxleProfile, AxleProfile, AxleProfile, AxleProfile]:
+        """The axle profile of each corner, FL FR RL RR."""
+        return self.front, self.front, self.rear, self.rear
+
+    def axle_track(self, index: int) -> float:
+        """Track of axle 0 (front) or 1 (rear) [m]."""
+        own = self.axle(index).track
+        return self.track if own is None else own
+
+    def corner_positions(self) -> tuple[tuple[float, float], ...]:
+        """(x, y) of each corner's wheel centre from the front axle's centre [m], ISO 8855.
+
+        x is 0 at the front axle and ``-wheelbase`` at the rear; y is half the axle's track,
+        positive to the left. Shape (4, 2) as a tuple, FL FR RL RR.
+        """
+        return tuple(
+            (
+                -self.wheelbase if CORNER_AXLE[c] else 0.0,
+                0.5 * CORNER_SIDE[c] * self.axle_track(CORNER_AXLE[c]),
+            )
+            for c in range(4)
+        )
+
+    def corner_values(self, key: str) -> tuple[float, float, float, float]:
+        """One axle field per corner, FL FR RL RR (e.g. ``"spring_stiffness"``)."""
+        values = [float(getattr(axle, key)) for axle in self.corner_axles]
+        return values[0], values[1], values[2], values[3]
+
+    def static_corner_loads(
+        self, total_mass: float, cg_from_front: float, cg_lateral: float
+    ) -> tuple[float, float, float, float]:
+        """Static sprung load of each corner [kg], FL FR RL RR (docs/vehicle.md).
+
+        The front axle carries ``M b / L`` and the rear ``M a / L`` (``b = L - a``); each axle
+        splits it left and right as ``(t/2 + e) / t`` and ``(t/2 - e) / t`` with its own track
+        ``t``. The four loads sum to ``M`` and their moments put the centre at (a, e). The axle
+        loads are the statics of any body on two axles; the left/right split is the ICD's
+        definition: on four springs the statics are indeterminate, and a body with its CG off
+        the centre line shares the moment ``M g e`` between the axles by their roll stiffness,
+        which equals this split only when each axle's roll stiffness is in proportion to its
+        load (docs/vehicle.md).
+        """
+        axle_loads = self.static_axle_loads(total_mass, cg_from_front)
+        loads = []
+        for c in range(4):
+            t = self.axle_track(CORNER_AXLE[c])
+            share = 0.5 + CORNER_SIDE[c] * cg_lateral / t
+            loads.append(axle_loads[CORNER_AXLE[c]] * share)
+        return loads[0], loads[1], loads[2], loads[3]
+
+    def static_axle_loads(self, total_mass: float, cg_from_front: float) -> tuple[float, float]:
+        """Static sprung load of the front and the rear axle [kg]: ``M b / L`` and ``M a / L``."""
+        front = total_mass * (self.wheelbase - cg_from_front) / self.wheelbase
+        return front, total_mass - front
+
+
+def _corner_load_range(
+    total: tuple[float, float],
+    cg_x: tuple[float, float],
+    cg_y: tuple[float, float],
+    wheelbase: float,
+    axles: tuple[AxleProfile, AxleProfile],
+    track: float,
+) -> tuple[float, float]:
+    """Smallest and largest static corner load the prior's ranges allow [kg]."""
+    tracks = [axle.track or track for axle in axles]
+    shares = []
+    for axle in (0, 1):
+        for a in cg_x:
+            along = (wheelbase - a) / wheelbase if axle == 0 else a / wheelbase
+            for e in cg_y:
+                for side in (1.0, -1.0):
+                    shares.append(along * (0.5 + side * e / tracks[axle]))
+    return total[0] * min(shares), total[1] * max(shares)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(float(value))
+
+
+def shipped_profiles() -> tuple[str, ...]:
+    """Names of the profiles shipped in the package, sorted."""
+    folder = resources.files(__package__)
+    return tuple(
+        sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+    )
+
+
+__all__ = [
+    "AXLES",
+    "CORNER_AXLE",
+    "CORNER_NAMES",
+    "CORNER_SIDE",
+    "AxleProfile",
+    "PriorRanges",
+    "VehicleProfile",
+    "shipped_profiles",
+]

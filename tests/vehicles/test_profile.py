@@ -1,0 +1,154 @@
+"""Vehicle profiles: the shipped ones, a round trip through TOML, and each bad-profile error."""
+
+import copy
+import tomllib
+
+import pytest
+
+from can_mass import ConfigError, VehicleProfile
+from can_mass.vehicles import shipped_profiles
+
+
+def _hmmwv_tables():
+    return VehicleProfile.named("hmmwv").to_dict()
+
+
+def test_the_shipped_profiles_include_the_papers_vehicle_and_a_truck():
+    assert {"hmmwv", "truck"} <= set(shipped_profiles())
+    hmmwv = VehicleProfile.named("hmmwv")
+    assert hmmwv.front.spring_stiffness == 63528.0  # Table I
+    assert hmmwv.prior.corner_mass == (700.0, 1800.0)  # paper Section III.C
+    truck = VehicleProfile.named("truck")
+    assert truck.rear.spring_stiffness > truck.front.spring_stiffness
+    assert truck.front.anti_roll_stiffness > 0
+
+
+@pytest.mark.parametrize("name", shipped_profiles())
+def test_a_profile_goes_through_toml_and_back_unchanged(name, tmp_path):
+    profile = VehicleProfile.named(name)
+    path = tmp_path / f"{name}.toml"
+    path.write_text(profile.to_toml())
+    again = VehicleProfile.from_toml(path)
+    assert again == profile
+    assert again.source == str(path)
+    assert VehicleProfile.load(path) == profile
+    assert VehicleProfile.load(name) == profile
+
+
+def test_static_loads_sum_to_the_mass_and_put_the_centre_where_it_is():
+    profile = VehicleProfile.named("truck")
+    mass, a, e = 9000.0, 2.9, 0.12
+    loads = profile.static_corner_loads(mass, a, e)
+    assert sum(loads) == pytest.approx(mass)
+    x = [p[0] for p in profile.corner_positions()]
+    y = [p[1] for p in profile.corner_positions()]
+    assert sum(m * xi for m, xi in zip(loads, x, strict=True)) / mass == pytest.approx(-a)
+    assert sum(m * yi for m, yi in zip(loads, y, strict=True)) / mass == pytest.approx(e)
+    front, rear = profile.static_axle_loads(mass, a)
+    assert front == pytest.approx(loads[0] + loads[1])
+    assert rear == pytest.approx(loads[2] + loads[3])
+
+
+def test_the_corner_prior_defaults_to_the_loads_the_ranges_allow():
+    tables = _hmmwv_tables()
+    del tables["prior"]["corner_mass"]
+    profile = VehicleProfile.from_dict(tables)
+    lo, hi = profile.prior.corner_mass
+    # Lightest: the lightest vehicle, its CG at the far end and the far side.
+    assert lo == pytest.approx(2800.0 * (0.9 / 3.3) * (0.5 - 0.3 / 1.8))
+    assert hi == pytest.approx(7200.0 * (1 - 0.9 / 3.3) * (0.5 + 0.3 / 1.8))
+
+
+def _broken(change):
+    tables = _hmmwv_tables()
+    change(tables)
+    return tables
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda t: t["front"].pop("spring_stiffness"), r"\[front\] missing key 'spring_stiffness'"),
+        (lambda t: t.pop("prior"), r"missing key 'prior'"),
+        (
+            lambda t: t["rear"].__setitem__("spring_stiffnes", 1.0),
+            r"\[rear\] unknown key 'spring_stiffnes' \(known keys: .*spring_stiffness",
+        ),
+        (lambda t: t.__setitem__("wheel_base", 3.0), r"unknown key 'wheel_base'"),
+        (
+            lambda t: t["front"].__setitem__("spring_stiffness", -5.0),
+            r"\[front\] spring_stiffness -5.0 must be a finite number > 0",
+        ),
+        (
+            lambda t: t["rear"].__setitem__("anti_roll_stiffness", -1.0),
+            r"\[rear\] anti_roll_stiffness -1.0 must be a finite number >= 0",
+        ),
+        (
+            lambda t: t["front"].__setitem__("tyre_stiffness", "stiff"),
+            r"\[front\] tyre_stiffness 'stiff' must be a number",
+        ),
+        (
+            lambda t: t["prior"].__setitem__("total_mass", [7200.0, 2800.0]),
+            r"\[prior\] total_mass \[7200.0, 2800.0\]: the low end 7200 must be below the high "
+            r"end 2800",
+        ),
+        (
+            lambda t: t["prior"].__setitem__("cg_from_front", [0.5, 3.5]),
+            r"cg_from_front \[0.5, 3.5\]: the high end must be below the wheelbase 3.3 m",
+        ),
+        (
+            lambda t: t["prior"].__setitem__("cg_lateral", [-1.0, 0.3]),
+            r"cg_lateral \[-1.0, 0.3\] must lie inside \+-0.9 m",
+        ),
+        (lambda t: t["prior"].__setitem__("total_mass", [1.0]), r"must be a \[low, high\] pair"),
+        (lambda t: t.__setitem__("wheelbase", 0), r"wheelbase 0 must be a finite number > 0"),
+        (lambda t: t.__setitem__("name", ""), r"name '' must be a non-empty string"),
+    ],
+)
+def test_a_bad_profile_gets_one_error_naming_the_key_the_value_and_the_bound(change, message):
+    with pytest.raises(ConfigError, match=message):
+        VehicleProfile.from_dict(_broken(change), source="bad.toml")
+
+
+def test_a_file_error_names_the_file(tmp_path):
+    with pytest.raises(ConfigError, match=r"'nowhere.toml' does not exist"):
+        VehicleProfile.from_toml("nowhere.toml")
+    path = tmp_path / "broken.toml"
+    path.write_text("name = \n")
+    with pytest.raises(ConfigError, match=r"broken.toml' cannot be read"):
+        VehicleProfile.from_toml(path)
+    text = VehicleProfile.named("hmmwv").to_toml().replace("63528.0", "-63528.0", 1)
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r"broken.toml': \[front\] spring_stiffness -63528.0"):
+        VehicleProfile.from_toml(path)
+    with pytest.raises(ConfigError, match=r"no shipped vehicle profile 'tank'"):
+        VehicleProfile.named("tank")
+    with pytest.raises(ConfigError, match=r"'tank' is neither a shipped profile"):
+        VehicleProfile.load("tank")
+
+
+def test_every_corner_estimator_takes_its_vehicle_from_the_profile():
+    from can_mass.estimation import PceConfig, PceMlConfig
+    from can_mass.estimation.ekf import EkfConfig
+    from can_mass.estimation.rls import RlsConfig
+    from can_mass.sim import QuarterCarParams
+
+    hmmwv = VehicleProfile.named("hmmwv")
+    for config in (PceConfig(), PceMlConfig(), RlsConfig(), EkfConfig()):
+        assert config.spring_stiffness == hmmwv.front.spring_stiffness
+        assert config.mass_range == hmmwv.prior.corner_mass
+    assert QuarterCarParams() == QuarterCarParams.from_axle(hmmwv.front)
+    truck = VehicleProfile.named("truck")
+    rear = PceMlConfig().for_vehicle(truck, axle=1)
+    assert rear.spring_stiffness == truck.rear.spring_stiffness
+    assert rear.damping_range == truck.prior.damping
+    # The paper's estimator keeps the paper's damping prior.
+    assert PceConfig().for_vehicle(truck).damping_range == PceConfig().damping_range
+
+
+def test_the_tables_are_not_shared_between_profiles():
+    tables = _hmmwv_tables()
+    keep = copy.deepcopy(tables)
+    VehicleProfile.from_dict(tables)
+    assert tables == keep
+    assert tomllib.loads(VehicleProfile.named("hmmwv").to_toml()) == keep
