@@ -1,7 +1,9 @@
 """The vehicle simulator: pure numerics, no bus, no clock, no files.
 
-Four 2-DOF quarter cars (the paper's Table I, piecewise damper) on ARIMA(8,1,0)
-off-road terrain, with accelerometers as they reach the wire. Typical use::
+A vehicle on ARIMA(8,1,0) off-road terrain, with accelerometers as they reach the wire:
+by default one sprung body on four suspensions (the full-vehicle model, docs/vehicle.md),
+or, with ``model="quarter-car"``, four 2-DOF quarter cars (the paper's Table I, piecewise
+damper). Typical use::
 
     from can_mass.sim import Scenario, simulate, CORNERS
     res = simulate(Scenario(seed=1))      # calibrated default off-road drive, 300 s
@@ -10,13 +12,16 @@ off-road terrain, with accelerometers as they reach the wire. Typical use::
 See docs/simulator.md for the terrain fit and the calibration.
 """
 
+from can_mass.sim.body import BodyLoad, FullVehicleBank
 from can_mass.sim.model import G, QuarterCarBank, QuarterCarParams, damper_force, free_response
 from can_mass.sim.scenario import (
     CORNERS,
     DEFAULT_CLASS,
     DEFAULT_SPEED,
+    MODELS,
     TS,
     LoadChange,
+    Payload,
     Scenario,
     SensorFault,
 )
@@ -29,13 +34,17 @@ __all__ = [
     "DEFAULT_CLASS",
     "DEFAULT_SPEED",
     "ISO_CLASSES",
+    "MODELS",
     "RESOLUTION",
     "TS",
     "WIRE_MAX",
     "WIRE_MIN",
     "ArTerrainModel",
+    "BodyLoad",
+    "FullVehicleBank",
     "G",
     "LoadChange",
+    "Payload",
     "QuarterCarBank",
     "QuarterCarParams",
     "Scenario",

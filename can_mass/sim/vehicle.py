@@ -1,15 +1,18 @@
-"""Four quarter cars on two ARIMA terrain tracks, with accelerometers: batch and streaming.
+"""A vehicle on two ARIMA terrain tracks, with accelerometers: batch and streaming.
 
-One engine advances ``R`` runs x 4 corners as ``N = 4 R`` columns of a single
-:class:`~can_mass.sim.model.QuarterCarBank`. :func:`simulate` and
-:func:`simulate_many` run it for the whole scenario at once; :class:`VehicleStream`
-runs the *same* engine one 5 ms sample at a time, so both give identical numbers
-(the per-step arithmetic is the same, and every output is computed elementwise).
+One engine advances ``R`` runs x 4 corners as ``N = 4 R`` columns of one world
+(:mod:`can_mass.sim.worlds`): a full vehicle per run (:class:`~can_mass.sim.body.FullVehicleBank`,
+the default) or four quarter cars (:class:`~can_mass.sim.model.QuarterCarBank`).
+:func:`simulate` and :func:`simulate_many` run it for the whole scenario at once;
+:class:`VehicleStream` runs the *same* engine one 5 ms sample at a time, so both give
+identical numbers (the per-step arithmetic is the same, and every output is computed
+elementwise).
 
 Corner layout: column ``4 r + c`` is run ``r``, corner ``c`` of
 :data:`~can_mass.sim.scenario.CORNERS` (FL, FR, RL, RR). Left corners run on the
-left track, right on the right; a rear wheel sees the front profile of its side at
-distance ``s(t) - wheelbase``, i.e. delayed by ``wheelbase / speed`` at constant speed.
+left track, right on the right (``right = c left + sqrt(1 - c^2) independent``, ``c`` the
+track coherence); a rear wheel sees the front profile of its side at distance
+``s(t) - wheelbase``, i.e. delayed by ``wheelbase / speed`` at constant speed.
 """
 
 from __future__ import annotations
@@ -23,10 +26,10 @@ from numpy.typing import NDArray
 
 from can_mass.dsp import Biquad, biquad_from_ba, biquad_step
 from can_mass.errors import ConfigError, InputError
-from can_mass.sim.model import QuarterCarBank
 from can_mass.sim.scenario import CORNERS, TS, Scenario
 from can_mass.sim.sensors import WIRE_MAX, WIRE_MIN, butter2_lowpass, saturate_quantize
 from can_mass.sim.terrain import ArTerrainModel, class_gd0, load_default_ar_model
+from can_mass.sim.worlds import TRUTH_SCALARS, FullVehicleWorld, QuarterCarWorld, group_key
 from can_mass.wire.dbc import SensorStatus
 
 FloatArray = NDArray[np.float64]
@@ -46,7 +49,15 @@ class SimResult:
     zs_dd_true, zu_dd_true : ndarray, shape (T, 4)
         Noise-free true accelerations [m/s^2], gravity removed.
     mass : ndarray, shape (T, 4)
-        True sprung mass [kg].
+        True sprung mass of each corner [kg]: the quarter cars' masses, or the full body's
+        static corner loads (``VehicleProfile.static_corner_loads``).
+    total_mass, cg_from_front, cg_lateral : ndarray, shape (T,)
+        True load: M [kg], ``a`` behind the front axle and ``e`` to the left [m] (quarter-car
+        model: the sum and the centroid of the corner masses).
+    pitch_inertia, roll_inertia, product_inertia : ndarray, shape (T,)
+        Iyy, Ixx and ``integral dx dy dm`` about the CG [kg*m^2]; NaN for the quarter cars.
+    axle_loads : ndarray, shape (T, 2)
+        Static front and rear axle loads [kg].
     damping_force : ndarray, shape (T, 4)
         True damper force F(zs' - zu') [N].
     rel_velocity : ndarray, shape (T, 4)
@@ -76,13 +87,21 @@ class SimResult:
     speed: FloatArray
     distance: FloatArray
     scenario: Scenario
+    total_mass: FloatArray
+    cg_from_front: FloatArray
+    cg_lateral: FloatArray
+    pitch_inertia: FloatArray
+    roll_inertia: FloatArray
+    product_inertia: FloatArray
+    axle_loads: FloatArray
 
 
 @dataclass(frozen=True)
 class SimSample:
     """One 5 ms sample of a :class:`VehicleStream`; arrays have shape (4,).
 
-    Same meaning as the rows of :class:`SimResult` at ``sample_index``.
+    Same meaning as the rows of :class:`SimResult` at ``sample_index``; the load's
+    scalars are floats and ``axle_loads`` has shape (2,).
     """
 
     sample_index: int
@@ -97,17 +116,20 @@ class SimSample:
     road: FloatArray
     status: NDArray[np.uint8]
     present: NDArray[np.bool_]
+    total_mass: float
+    cg_from_front: float
+    cg_lateral: float
+    pitch_inertia: float
+    roll_inertia: float
+    product_inertia: float
+    axle_loads: FloatArray
 
 
 _CH = {"both": (0, 1), "sprung": (0,), "unsprung": (1,)}
 
 
-def _group_key(sc: Scenario) -> tuple[object, ...]:
-    return (sc.n_samples, sc.substeps, sc.params, sc.damper, sc.linear_damping, sc.antialias_hz)
-
-
 class _Engine:
-    """Advance ``R`` scenarios that share the integration settings (see ``_group_key``)."""
+    """Advance ``R`` scenarios that share the integration settings (``worlds.group_key``)."""
 
     def __init__(  # noqa: PLR0915  (see the docstring)
         self, scenarios: Sequence[Scenario], terrain: ArTerrainModel | None = None
@@ -115,11 +137,12 @@ class _Engine:
         """Over 50 lines on purpose: every per-column array of the batch is laid out here."""
         if not scenarios:
             raise ConfigError("no scenarios to simulate (need >= 1)")
-        keys = {_group_key(sc) for sc in scenarios}
+        keys = {group_key(sc) for sc in scenarios}
         if len(keys) != 1:
             raise ConfigError(
-                "scenarios simulated together must share duration, substeps, params, damper, "
-                f"linear_damping and antialias_hz; got {len(keys)} different settings"
+                "scenarios simulated together must share duration, substeps, model, damper, "
+                "linear_damping, antialias_hz and the vehicle (quarter-car: params; full: "
+                f"vehicle, frame_torsion); got {len(keys)} different settings"
             )
         first = scenarios[0]
         self.scenarios = tuple(scenarios)
@@ -140,8 +163,6 @@ class _Engine:
         self.range_hi = np.full(self.n, WIRE_MAX)
         self.speed = np.empty((self.t_samples, self.r))
         self.distance = np.empty((self.t_samples, self.r))
-        masses = np.empty(self.n)
-        self.events: dict[int, list[tuple[int, float]]] = {}
         # (kind, column, channels, start index, end index, reported)
         self.faults: list[tuple[str, int, tuple[int, ...], int, int, bool]] = []
         for r, sc in enumerate(scenarios):
@@ -151,14 +172,18 @@ class _Engine:
             self.distance[:, r] = s[:: self.sub][: self.t_samples]
             self.speed[:, r] = sc.speed_at(np.arange(self.t_samples) * TS)
             ds = model.ds
-            s_min = -sc.wheelbase - 2.0 * ds
+            wheelbase = sc.axle_distance
+            s_min = -wheelbase - 2.0 * ds
             n_prof = int(np.ceil((float(s[-1]) - s_min) / ds)) + 3
             grid = s_min + ds * np.arange(n_prof)
             rng = np.random.default_rng(terrain_ss)
             gd0 = class_gd0(sc.terrain_class)
             left = model.generate(rng, n_prof, gd0)
             right = model.generate(rng, n_prof, gd0)
-            s_rear = s - sc.wheelbase
+            c = sc.track_coherence
+            if c > 0.0:
+                right = c * left + np.sqrt(1.0 - c * c) * right
+            s_rear = s - wheelbase
             self.zg[:, 4 * r + 0] = np.interp(s, grid, left)
             self.zg[:, 4 * r + 1] = np.interp(s, grid, right)
             self.zg[:, 4 * r + 2] = np.interp(s_rear, grid, left)
@@ -172,11 +197,6 @@ class _Engine:
             if sc.accel_range is not None:
                 self.range_lo[cols] = -sc.accel_range
                 self.range_hi[cols] = sc.accel_range
-            masses[cols] = sc.masses
-            for ev in sc.load_changes:
-                corners = range(4) if ev.corner is None else (ev.corner,)
-                idx = sc.event_index(ev.time_s)
-                self.events.setdefault(idx, []).extend((4 * r + c, ev.mass) for c in corners)
             for f in sc.sensor_faults:
                 self.faults.append(
                     (
@@ -189,9 +209,9 @@ class _Engine:
                     )
                 )
         self.held: dict[int, FloatArray] = {}
-        self.bank = QuarterCarBank(first.params, masses, self.h, first.damper, first.linear_damping)
-        self.bank.set_initial(self.zg[0])
-        self.bu = first.params.bu
+        world = QuarterCarWorld if first.model == "quarter-car" else FullVehicleWorld
+        self.world: QuarterCarWorld | FullVehicleWorld = world(scenarios, self.h)
+        self.world.set_initial(self.zg[0])
         self.aa: Biquad | None = None
         if first.antialias_hz is not None:
             self.aa = biquad_from_ba(*butter2_lowpass(first.antialias_hz, 1.0 / self.h))
@@ -201,7 +221,7 @@ class _Engine:
 
     # -- the integration loop ---------------------------------------------
     def _zg_dot(self, k: NDArray[np.int_] | int) -> FloatArray:
-        if self.bu == 0.0:
+        if not self.world.tyre_damped:
             return np.zeros_like(self.zg[k])
         kk = np.minimum(np.asarray(k), self.zg.shape[0] - 2)
         return np.asarray((self.zg[kk + 1] - self.zg[kk]) / self.h)
@@ -212,11 +232,7 @@ class _Engine:
         return biquad_step(self.aa, self.aa_z, acc)
 
     def _raw_acc(self, k: int) -> FloatArray:
-        bank = self.bank
-        zs, zu, _ = bank.accelerations(
-            bank.w[:, :4], self.zg[k], self._zg_dot(k), bank.mass, bank.m0
-        )
-        return np.stack([zs, zu], axis=-1)
+        return self.world.raw_acc(self.zg[k], self._zg_dot(k))
 
     def advance(self, count: int) -> dict[str, NDArray[Any]]:
         """Produce the next ``count`` output samples; arrays (count, N[, ...])."""
@@ -225,40 +241,28 @@ class _Engine:
                 f"cannot advance {count} samples from sample {self.index}: the scenario has "
                 f"{self.t_samples} samples"
             )
-        bank, sub, zg = self.bank, self.sub, self.zg
+        world, sub, zg = self.world, self.sub, self.zg
         i0 = self.index
-        states = np.empty((count, self.n, 4))
-        mass = np.empty((count, self.n))
+        world.begin(count)
         filtered = np.empty((count, self.n, 2)) if self.aa is not None else None
         for i in range(count):
             idx = i0 + i
-            for col, m in self.events.get(idx, ()):
-                bank.set_mass(col, m)
-            states[i] = bank.w[:, :4]
-            mass[i] = bank.mass
+            world.record(i, idx)
             k = idx * sub
             if filtered is not None:
                 filtered[i] = self._filter(self._raw_acc(k))
             if idx + 1 == self.t_samples:
                 break  # the state after the last sample is never output
             for j in range(sub):
-                bank.step(zg[k + j], zg[k + j + 1])
+                world.step(zg[k + j], zg[k + j + 1])
                 if filtered is not None and j < sub - 1:
                     self._filter(self._raw_acc(k + j + 1))
         self.index = i0 + count
         ks = np.arange(i0, i0 + count) * sub
         road = zg[ks]
-        zs_t, zu_t, force = bank.accelerations(
-            states, road, self._zg_dot(ks), mass, bank.m0[None, :]
-        )
-        out = {
-            "zs_dd_true": zs_t,
-            "zu_dd_true": zu_t,
-            "damping_force": force,
-            "rel_velocity": states[..., 2] - states[..., 3],
-            "road": road,
-            "mass": mass,
-        }
+        out = world.finish(road, self._zg_dot(ks))
+        out["road"] = road
+        zs_t, zu_t = out["zs_dd_true"], out["zu_dd_true"]
         true = np.stack([zs_t, zu_t], axis=-1) if filtered is None else filtered
         out.update(self._sensors(i0, count, true))
         return out
@@ -345,6 +349,8 @@ def _result(engine: _Engine, out: dict[str, NDArray[Any]], r: int) -> SimResult:
         speed=engine.speed[:, r].copy(),
         distance=engine.distance[:, r].copy(),
         scenario=engine.scenarios[r],
+        axle_loads=out["axle_loads"][:, r].copy(),
+        **{name: out[name][:, r].copy() for name in TRUTH_SCALARS},
     )
 
 
@@ -367,7 +373,7 @@ def simulate_many(scenarios: Sequence[Scenario]) -> list[SimResult]:
     for i, sc in enumerate(scenarios):
         if not isinstance(sc, Scenario):
             raise ConfigError(f"scenario {i} is a {type(sc).__name__}, not a Scenario")
-        groups.setdefault(_group_key(sc), []).append(i)
+        groups.setdefault(group_key(sc), []).append(i)
     results: list[SimResult | None] = [None] * len(scenarios)
     for members in groups.values():
         engine = _Engine([scenarios[i] for i in members])
@@ -426,6 +432,8 @@ class VehicleStream:
             road=out["road"][0],
             status=np.asarray(out["sensor_status"][0], dtype=np.uint8),
             present=np.asarray(out["present"][0], dtype=bool),
+            axle_loads=out["axle_loads"][0, 0].copy(),
+            **{name: float(out[name][0, 0]) for name in TRUTH_SCALARS},
         )
 
     def __iter__(self) -> Iterator[SimSample]:

@@ -15,6 +15,7 @@ from can_mass.sim.scenario import (
     Scenario,
     SensorFault,
 )
+from can_mass.vehicles import VehicleProfile
 
 STOP = ((0.0, 3.0), (10.0, 3.0), (12.0, 0.0), (20.0, 0.0), (22.0, 3.0))
 
@@ -28,8 +29,9 @@ def test_defaults_are_the_calibrated_off_road_scenario():
     assert sc.masses == (803.0,) * 4
     assert sc.damper == "piecewise" and sc.linear_damping == 7000.0
     assert sc.noise_std == 0.54 and sc.bias == 0.0 and sc.antialias_hz is None
-    assert sc.wheelbase == 3.3
-    assert sc.params == QuarterCarParams()
+    assert sc.model == "full" and sc.vehicle == VehicleProfile.named("hmmwv")
+    assert sc.wheelbase is None and sc.axle_distance == 3.3
+    assert sc.params is None and sc.quarter_car_params == QuarterCarParams()
 
 
 def test_scenario_is_frozen_and_hashable():

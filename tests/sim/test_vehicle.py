@@ -1,4 +1,8 @@
-"""Vehicle: the calibrated default, four corners, events, faults, streaming == batch."""
+"""The quarter-car world: the calibrated default, four corners, events, faults, streaming == batch.
+
+Every scenario here asks for ``model="quarter-car"`` (the paper's world, whose numbers these
+tests pin); tests/sim/test_full_vehicle.py has the full model's.
+"""
 
 import numpy as np
 import pytest
@@ -20,12 +24,18 @@ from can_mass.sim import (
 from can_mass.sim.sensors import butter2_lowpass
 from can_mass.wire.dbc import SensorStatus
 
+
+def QuarterCarScenario(**fields):
+    """A Scenario of the quarter-car world."""
+    return Scenario(model="quarter-car", **fields)
+
+
 STOP = ((0.0, 3.0), (8.0, 3.0), (10.0, 0.0), (20.0, 0.0), (22.0, 3.0))
 
 
 @pytest.fixture(scope="module")
 def default_run():
-    return simulate(Scenario(seed=0))
+    return simulate(QuarterCarScenario(seed=0))
 
 
 def test_result_shapes_and_sample_times(default_run):
@@ -93,7 +103,7 @@ def test_left_and_right_tracks_are_independent(default_run):
 
 def test_rear_wheels_see_the_front_profile_delayed_by_wheelbase_over_speed():
     # 3.3 m at 3.3 m/s: exactly 1 s = 200 samples.
-    res = simulate(Scenario(duration=40.0, speed=3.3, seed=2))
+    res = simulate(QuarterCarScenario(duration=40.0, speed=3.3, seed=2))
     np.testing.assert_allclose(res.road[200:, 2], res.road[:-200, 0], atol=1e-12)
     np.testing.assert_allclose(res.road[200:, 3], res.road[:-200, 1], atol=1e-12)
     assert np.max(np.abs(res.road[200:, 2] - res.road[200:, 0])) > 1e-3
@@ -103,7 +113,7 @@ def test_rear_wheels_see_the_front_profile_delayed_by_wheelbase_over_speed():
 
 
 def test_rear_follows_the_front_track_in_distance_at_variable_speed():
-    res = simulate(Scenario(duration=30.0, speed_profile=STOP, seed=4))
+    res = simulate(QuarterCarScenario(duration=30.0, speed_profile=STOP, seed=4))
     s = res.distance
     late = s > 3.3 + 1.0
     front_at = np.interp(s[late] - 3.3, s, res.road[:, 0])
@@ -114,16 +124,16 @@ def test_rear_follows_the_front_track_in_distance_at_variable_speed():
 
 def test_standing_still_is_static_equilibrium():
     # At rest on the road (whose height under each tire is not 0): only rounding.
-    res = simulate(Scenario(duration=5.0, speed=0.0))
+    res = simulate(QuarterCarScenario(duration=5.0, speed=0.0))
     assert np.max(np.abs(res.road[0])) > 1e-4
     for arr in (res.zs_dd_true, res.zu_dd_true, res.damping_force):
         assert np.max(np.abs(arr)) < 1e-10
 
 
 def test_same_seed_same_numbers_other_seed_other_terrain_and_noise():
-    a = simulate(Scenario(duration=10.0, seed=7))
-    b = simulate(Scenario(duration=10.0, seed=7))
-    c = simulate(Scenario(duration=10.0, seed=8))
+    a = simulate(QuarterCarScenario(duration=10.0, seed=7))
+    b = simulate(QuarterCarScenario(duration=10.0, seed=7))
+    c = simulate(QuarterCarScenario(duration=10.0, seed=8))
     np.testing.assert_array_equal(a.zs_dd, b.zs_dd)
     np.testing.assert_array_equal(a.zu_dd_true, b.zu_dd_true)
     assert not np.allclose(a.road, c.road)
@@ -145,7 +155,7 @@ def _events_scenario(**kw):
         ),
     }
     base.update(kw)
-    return Scenario(**base)
+    return QuarterCarScenario(**base)
 
 
 @pytest.mark.parametrize("antialias_hz", [None, 40.0])
@@ -174,8 +184,8 @@ def test_streaming_equals_batch_exactly(antialias_hz):
 
 
 def test_simulate_many_equals_simulate_per_run():
-    scen = [Scenario(duration=20.0, seed=s) for s in range(3)]
-    scen.append(Scenario(duration=10.0, seed=9, damper="linear"))  # its own group
+    scen = [QuarterCarScenario(duration=20.0, seed=s) for s in range(3)]
+    scen.append(QuarterCarScenario(duration=10.0, seed=9, damper="linear"))  # its own group
     many = simulate_many(scen)
     assert [r.scenario for r in many] == scen
     for sc, r in zip(scen, many, strict=True):
@@ -242,7 +252,7 @@ def test_bias_shifts_the_measured_mean():
 
 
 def test_a_lower_range_saturates_and_says_so():
-    res = simulate(Scenario(duration=20.0, accel_range=10.0, seed=1))
+    res = simulate(QuarterCarScenario(duration=20.0, accel_range=10.0, seed=1))
     over = np.abs(res.zu_dd_true) > 10.0 + 6 * 0.54  # beyond the range whatever the noise
     assert over.sum() > 10
     assert np.max(np.abs(res.zu_dd)) == 10.0
@@ -252,7 +262,7 @@ def test_a_lower_range_saturates_and_says_so():
 
 
 def test_noise_free_measurement_is_the_quantized_truth():
-    res = simulate(Scenario(duration=10.0, noise_std=0.0, seed=3))
+    res = simulate(QuarterCarScenario(duration=10.0, noise_std=0.0, seed=3))
     assert np.max(np.abs(res.zs_dd - res.zs_dd_true)) <= 0.0025 + 1e-12
     assert np.max(np.abs(res.zu_dd - res.zu_dd_true)) <= 0.0025 + 1e-12
 
@@ -260,7 +270,7 @@ def test_noise_free_measurement_is_the_quantized_truth():
 def test_antialias_filter_is_the_same_butterworth_on_both_channels():
     # With one substep the filter runs at the output rate, so it can be checked
     # against scipy's lfilter on the true signals.
-    sc = Scenario(duration=10.0, noise_std=0.0, substeps=1, antialias_hz=5.0, seed=6)
+    sc = QuarterCarScenario(duration=10.0, noise_std=0.0, substeps=1, antialias_hz=5.0, seed=6)
     res = simulate(sc)
     b, a = butter2_lowpass(5.0, 200.0)
     for meas, true in ((res.zs_dd, res.zs_dd_true), (res.zu_dd, res.zu_dd_true)):
@@ -271,22 +281,22 @@ def test_antialias_filter_is_the_same_butterworth_on_both_channels():
 
 
 def test_linear_damper_option():
-    res = simulate(Scenario(duration=10.0, damper="linear", seed=1))
+    res = simulate(QuarterCarScenario(duration=10.0, damper="linear", seed=1))
     np.testing.assert_allclose(res.damping_force, 7000.0 * res.rel_velocity, rtol=1e-14)
 
 
 def test_integration_converges_with_substeps():
-    coarse = simulate(Scenario(duration=20.0, seed=1, noise_std=0.0))
-    fine = simulate(Scenario(duration=20.0, seed=1, noise_std=0.0, substeps=16))
+    coarse = simulate(QuarterCarScenario(duration=20.0, seed=1, noise_std=0.0))
+    fine = simulate(QuarterCarScenario(duration=20.0, seed=1, noise_std=0.0, substeps=16))
     for a, b in ((coarse.zs_dd_true, fine.zs_dd_true), (coarse.zu_dd_true, fine.zu_dd_true)):
         rms = np.sqrt(np.mean((a - b) ** 2, axis=0))
         assert np.all(rms < 0.01 * b.std(axis=0))
 
 
 def test_tire_damping_option_changes_only_the_vehicle_response():
-    base = simulate(Scenario(duration=20.0, seed=2, noise_std=0.0))
+    base = simulate(QuarterCarScenario(duration=20.0, seed=2, noise_std=0.0))
     damped = simulate(
-        Scenario(duration=20.0, seed=2, noise_std=0.0, params=QuarterCarParams(bu=500.0))
+        QuarterCarScenario(duration=20.0, seed=2, noise_std=0.0, params=QuarterCarParams(bu=500.0))
     )
     assert np.isfinite(damped.zu_dd_true).all()
     assert damped.zu_dd_true.std() != base.zu_dd_true.std()
