@@ -1,9 +1,12 @@
 """``can-mass simulate``: the vehicle simulator process, SuspAccel frames at 200 Hz.
 
-Four corners of the quarter-car simulator (:mod:`can_mass.sim`) are sampled every 5 ms
-and put on the bus as SuspAccel_FL/FR/RL/RR (ICD v1), paced against absolute deadlines
+The four corners of a simulated vehicle (:mod:`can_mass.sim`: by default one sprung body on
+four suspensions, ``--model quarter-car`` the paper's four quarter cars) are sampled every
+5 ms and put on the bus as SuspAccel_FL/FR/RL/RR (ICD v1), paced against absolute deadlines
 so the stream does not drift; ``--speedup K`` runs K times faster than real time, and
 ``--log FILE`` writes the frames to a log as fast as the machine allows, without a bus.
+``--vehicle NAME|FILE`` drives a shipped profile or one described in a TOML file
+(docs/vehicle.md).
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ from can_mass.commands._output import say
 from can_mass.errors import ConfigError
 from can_mass.services.signals import graceful_stop
 from can_mass.services.simulator import send_paced, write_scenario_log
-from can_mass.sim import CORNERS, TS, LoadChange, Scenario, SensorFault
+from can_mass.sim import CORNERS, MODELS, TS, LoadChange, Payload, Scenario, SensorFault
+from can_mass.vehicles import VehicleProfile
 from can_mass.wire.bus import NO_FRAMES, close_bus
 
 EXAMPLES = """\
@@ -28,6 +32,11 @@ examples:
   can-mass simulate --log drive.log --duration 300 --seed 3
   can-mass simulate --log stop.log --stop 100 30 --load-change 110 all 1200
   can-mass simulate --log faults.log --fault dropout FR 50 52 --fault saturation RL 80 81
+  can-mass simulate --vehicle truck.toml --log drive.log
+  can-mass simulate --log heavy.log --total-mass 5200 --cg 1.9 0.08 --pitch-index 0.9
+  can-mass simulate --log load.log --stop 100 30 --payload 110 800 2.4 -0.3
+  can-mass simulate --log twist.log --vehicle truck --frame-torsion 3e5 --coherence 0.5
+  can-mass simulate --log paper.log --model quarter-car --masses 803 880 1100 1250
 """
 
 #: Time [s] the speed profile takes to slow down into, and to pull away from, a stop.
@@ -62,10 +71,13 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
         "--masses",
         type=float,
         nargs=4,
-        default=list(sc.masses),
+        default=None,
         metavar=("FL", "FR", "RL", "RR"),
-        help="sprung mass per corner [kg]",
+        help="sprung mass per corner [kg] (default "
+        + " ".join(f"{m:g}" for m in sc.masses)
+        + "); the full model takes their sum and centroid as its load",
     )
+    add_vehicle_arguments(parser)
     g.add_argument(
         "--noise",
         type=float,
@@ -105,6 +117,96 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
         metavar=("KIND", "CORNER", "FROM_S", "TO_S"),
         help="sensor fault: dropout, stuck or saturation (repeatable)",
     )
+
+
+def add_vehicle_arguments(parser: argparse.ArgumentParser) -> None:
+    """The vehicle, the world and the load (over 50 lines only because it declares ten)."""
+    sc = Scenario()
+    g = parser.add_argument_group("vehicle and load (docs/vehicle.md)")
+    g.add_argument(
+        "--vehicle",
+        default="hmmwv",
+        metavar="NAME|FILE",
+        help="a shipped vehicle profile (can-mass vehicles) or a .toml file (default hmmwv)",
+    )
+    g.add_argument(
+        "--model",
+        choices=MODELS,
+        default=sc.model,
+        help="one sprung body on four suspensions (full, the default) or four independent "
+        "quarter cars (quarter-car, the paper's world)",
+    )
+    g.add_argument(
+        "--total-mass",
+        type=float,
+        default=None,
+        metavar="KG",
+        help="full model: sprung mass of the body [kg] (default: the sum of --masses; with "
+        "another --vehicle and no --masses, the middle of its prior)",
+    )
+    g.add_argument(
+        "--cg",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("X", "Y"),
+        help="full model: centre of gravity X m behind the front axle, Y m to the left "
+        "(default: the centroid of --masses, or mid-wheelbase on the centre line)",
+    )
+    g.add_argument(
+        "--pitch-index",
+        type=float,
+        default=sc.pitch_index,
+        metavar="I",
+        help=f"full model: Iyy / (M a b) (default {sc.pitch_index:g}: the axles decouple)",
+    )
+    g.add_argument(
+        "--roll-index",
+        type=float,
+        default=sc.roll_index,
+        metavar="I",
+        help=f"full model: Ixx / (M d_L d_R) (default {sc.roll_index:g}: the sides decouple)",
+    )
+    g.add_argument(
+        "--coherence",
+        type=float,
+        default=sc.track_coherence,
+        metavar="C",
+        help="coherence of the left and right tracks, 0 (independent, the default) to 1 "
+        "(identical)",
+    )
+    g.add_argument(
+        "--frame-torsion",
+        type=float,
+        default=None,
+        metavar="NM_PER_RAD",
+        help="full model: torsional stiffness of a frame between the front and rear body "
+        "halves [N*m/rad] (default: a rigid body)",
+    )
+    g.add_argument(
+        "--payload",
+        nargs=4,
+        action="append",
+        default=[],
+        metavar=("AT_S", "KG", "X", "Y"),
+        help="full model, while stopped: put KG kg (negative: take off) at X m behind the "
+        "front axle, Y m to the left (repeatable)",
+    )
+
+
+def _load_from_args(
+    args: argparse.Namespace, vehicle: VehicleProfile
+) -> tuple[tuple[float, float, float, float], float | None, float | None, float | None]:
+    """The load of the Scenario: masses, total_mass, cg_from_front, cg_lateral."""
+    masses = Scenario().masses if args.masses is None else tuple(args.masses)
+    total, cg_x, cg_y = args.total_mass, None, None
+    known_only_by_its_file = vehicle != Scenario().vehicle and args.masses is None
+    if total is None and known_only_by_its_file and args.model == "full":
+        total = 0.5 * sum(vehicle.prior.total_mass)  # the middle of its prior
+        cg_x, cg_y = 0.5 * sum(vehicle.prior.cg_from_front), 0.0
+    if args.cg is not None:
+        cg_x, cg_y = args.cg
+    return masses, total, cg_x, cg_y
 
 
 def _corner(name: str) -> int | None:
@@ -163,17 +265,38 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
             raise ConfigError("a sensor fault names one corner, not all")
         start_s, end_s = _number(start, "fault start"), _number(end, "fault end")
         faults.append(SensorFault(kind, c, start_s, end_s))
+    payloads = tuple(
+        Payload(
+            _number(at, "payload time"),
+            _number(mass, "payload mass"),
+            _number(x, "payload x"),
+            _number(y, "payload y"),
+        )
+        for at, mass, x, y in args.payload
+    )
+    vehicle = VehicleProfile.load(args.vehicle)
+    masses, total, cg_x, cg_y = _load_from_args(args, vehicle)
     return Scenario(
         duration=args.duration,
         speed=args.speed,
         speed_profile=speed_profile(args.speed, args.stop, args.duration),
         terrain_class=args.terrain_class.upper(),
-        masses=tuple(args.masses),
         damper=args.damper,
         noise_std=args.noise,
         seed=args.seed,
         load_changes=loads,
         sensor_faults=tuple(faults),
+        vehicle=vehicle,
+        model=args.model,
+        track_coherence=args.coherence,
+        frame_torsion=args.frame_torsion,
+        payloads=payloads,
+        masses=masses,
+        total_mass=total,
+        cg_from_front=cg_x,
+        cg_lateral=cg_y,
+        pitch_index=args.pitch_index,
+        roll_index=args.roll_index,
     )
 
 
@@ -210,12 +333,36 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_do_simulate)
 
 
+def describe(scenario: Scenario) -> str:
+    """What is simulated, in one line: the vehicle, the world and its load."""
+    name = scenario.vehicle.name
+    if scenario.model == "quarter-car":
+        masses = " ".join(f"{m:g}" for m in scenario.masses)
+        return f"{name}, four quarter cars, masses {masses} kg"
+    load = scenario.body_load
+    corners = scenario.vehicle.static_corner_loads(
+        load.total_mass, load.cg_from_front, load.cg_lateral
+    )
+    frame = (
+        "rigid" if scenario.frame_torsion is None else f"frame {scenario.frame_torsion:g} N*m/rad"
+    )
+    return (
+        f"{name}, one body ({frame}): {load.total_mass:.6g} kg, CG {load.cg_from_front:.4g} m "
+        f"behind the front axle and {load.cg_lateral:.3f} m left, pitch index "
+        f"{load.pitch_index(scenario.vehicle):.3g}, roll index "
+        f"{load.roll_index(scenario.vehicle):.3g}; static corner loads "
+        + " ".join(f"{m:.1f}" for m in corners)
+        + " kg"
+    )
+
+
 def _do_simulate(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.speedup) and args.speedup > 0):
         raise ConfigError(f"speedup {args.speedup} must be > 0")
     if args.start_index < 0:
         raise ConfigError(f"start index {args.start_index} must be >= 0")
     scenario = scenario_from_args(args)
+    say("simulate", describe(scenario))
     if args.log:
         t0 = time.perf_counter()
         count = write_scenario_log(args.log, scenario, args.start_index)
@@ -226,8 +373,7 @@ def _do_simulate(args: argparse.Namespace) -> int:
         )
         return 0
     bus = open_bus_from_args(args, consumes=NO_FRAMES)  # it only sends
-    masses = " ".join(f"{m:g}" for m in scenario.masses)
-    say("simulate", f"{scenario.duration:g} s at {args.speedup:g}x real time, masses {masses} kg")
+    say("simulate", f"{scenario.duration:g} s at {args.speedup:g}x real time")
     with graceful_stop() as stop:
         try:
             report = send_paced(bus, scenario, args.speedup, args.start_index, stop)

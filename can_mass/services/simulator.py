@@ -1,9 +1,10 @@
 """The vehicle simulator as a sender: SuspAccel frames at 200 Hz, on a bus or to a log.
 
-Four corners of the quarter-car simulator (:mod:`can_mass.sim`) are sampled every 5 ms
-and encoded as SuspAccel_FL/FR/RL/RR (ICD v1). :func:`send_paced` paces them against
-absolute deadlines so the stream does not drift, ``speedup`` times faster than real
-time; :func:`write_scenario_log` writes them to a log as fast as the machine allows.
+The four corners of the simulated vehicle (:mod:`can_mass.sim`: the full-vehicle model or
+the quarter cars, as the scenario says) are sampled every 5 ms and encoded as
+SuspAccel_FL/FR/RL/RR (ICD v1). :func:`send_paced` paces them against absolute deadlines
+so the stream does not drift, ``speedup`` times faster than real time;
+:func:`write_scenario_log` writes them to a log as fast as the machine allows.
 """
 
 from __future__ import annotations

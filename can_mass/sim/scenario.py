@@ -9,6 +9,7 @@ paper's world: four independent quarter cars, bit for bit the simulator before t
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -446,14 +447,15 @@ class Scenario:
             return self.params
         return QuarterCarParams.from_axle(self.vehicle.front)
 
-    def _load_of_corners(self, masses: ArrayLike) -> BodyLoad:
+    def _load_of_corners(self, masses: Sequence[float]) -> BodyLoad:
         """The body whose CG is the centroid of corner masses, inertias at the indices."""
         veh = self.vehicle
-        m = np.asarray(masses, dtype=np.float64)
-        y = np.array([p[1] for p in veh.corner_positions()])
-        total = float(m.sum())
-        a = veh.wheelbase * float(m[2] + m[3]) / total
-        e = float(m @ y) / total
+        m = [float(x) for x in masses]
+        total = sum(m)
+        a = veh.wheelbase * (m[2] + m[3]) / total
+        # the lateral moment per axle, so that equal sides give e = 0 exactly
+        e = 0.5 * veh.axle_track(0) * (m[0] - m[1]) + 0.5 * veh.axle_track(1) * (m[2] - m[3])
+        e /= total
         return BodyLoad.from_indices(veh, total, a, e, self.pitch_index, self.roll_index)
 
     @property
