@@ -2,12 +2,14 @@
 
 Usage::
 
-    python tools/bench_sim.py [--duration 300] [--runs 10] [--stream-samples 2000]
+    python tools/bench_sim.py [--duration 300] [--runs 10] [--stream-samples 2000] [--repeat 3]
 
-Prints the wall time of one default four-corner scenario, of ``--runs`` seeds as
-one vectorized integration (simulate_many), of the streaming path per sample, and
-the noise-free standard deviations of the default scenario (the calibration
-targets 3.6 and 9.3 m/s^2).
+Prints the wall time of one default scenario in both worlds, side by side in this one run
+(the full vehicle and the quarter cars, alternating ``--repeat`` times, the best of each)
+and their ratio (issue 18: at most 2); then, for the quarter cars, of ``--runs`` seeds as one
+vectorized integration (simulate_many), of the streaming path per sample, and the
+noise-free standard deviations of the default scenario (the calibration targets 3.6 and
+9.3 m/s^2); and the full vehicle's streaming path.
 """
 
 from __future__ import annotations
@@ -31,21 +33,29 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--stream-samples", type=int, default=2000, help="samples timed on the streaming path"
     )
+    parser.add_argument("--repeat", type=int, default=3, help="side-by-side repetitions")
     args = parser.parse_args(argv)
 
-    t0 = time.perf_counter()
-    res = simulate(Scenario(duration=args.duration))
-    single = time.perf_counter() - t0
-    print(
-        f"simulate: {args.duration:g} s x 4 corners in {single:.2f} s wall "
-        f"({args.duration / single:.0f}x real time)"
-    )
-    s_s = res.zs_dd_true.std(axis=0)
-    s_u = res.zu_dd_true.std(axis=0)
-    print(f"  seed 0 noise-free std zs_dd per corner {np.round(s_s, 3)} (target 3.6 m/s^2)")
-    print(f"  seed 0 noise-free std zu_dd per corner {np.round(s_u, 3)} (target 9.3 m/s^2)")
+    best = {"full": np.inf, "quarter-car": np.inf}
+    results = {}
+    for _ in range(args.repeat):
+        for model in ("quarter-car", "full"):
+            t0 = time.perf_counter()
+            results[model] = simulate(Scenario(duration=args.duration, model=model))
+            best[model] = min(best[model], time.perf_counter() - t0)
+    for model, wall in best.items():
+        print(
+            f"simulate --model {model}: {args.duration:g} s in {wall:.2f} s wall "
+            f"({args.duration / wall:.0f}x real time), best of {args.repeat}"
+        )
+    print(f"  full / quarter-car: {best['full'] / best['quarter-car']:.2f}x")
+    for model, res in results.items():
+        s_s = res.zs_dd_true.std(axis=0)
+        s_u = res.zu_dd_true.std(axis=0)
+        print(f"  {model}: seed 0 noise-free std zs_dd per corner {np.round(s_s, 3)} (target 3.6)")
+        print(f"  {model}: seed 0 noise-free std zu_dd per corner {np.round(s_u, 3)} (target 9.3)")
 
-    scen = [Scenario(duration=args.duration, seed=s) for s in range(args.runs)]
+    scen = [Scenario(duration=args.duration, seed=s, model="quarter-car") for s in range(args.runs)]
     t0 = time.perf_counter()
     many = simulate_many(scen)
     multi = time.perf_counter() - t0
@@ -64,18 +74,19 @@ def main(argv: list[str] | None = None) -> int:
         f"[{zu.min():.3f}, {zu.max():.3f}] m/s^2"
     )
 
-    t0 = time.perf_counter()
-    stream = VehicleStream(Scenario(duration=args.duration))
-    setup = time.perf_counter() - t0
-    n = min(args.stream_samples, stream.n_samples)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        stream.step()
-    per = (time.perf_counter() - t0) / n
-    print(
-        f"VehicleStream: setup {setup:.2f} s, {per * 1e6:.0f} us per 5 ms sample "
-        f"({0.005 / per:.0f}x real time)"
-    )
+    for model in ("quarter-car", "full"):
+        t0 = time.perf_counter()
+        stream = VehicleStream(Scenario(duration=args.duration, model=model))
+        setup = time.perf_counter() - t0
+        n = min(args.stream_samples, stream.n_samples)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            stream.step()
+        per = (time.perf_counter() - t0) / n
+        print(
+            f"VehicleStream --model {model}: setup {setup:.2f} s, {per * 1e6:.0f} us per 5 ms "
+            f"sample ({0.005 / per:.0f}x real time)"
+        )
     return 0
 
 

@@ -24,7 +24,12 @@ from can_mass.sim import Scenario, simulate_many  # noqa: E402
 
 def main() -> int:
     runs = simulate_many(
-        [Scenario(seed=s, noise_std=0.0, damper="linear", linear_damping=7000.0) for s in (0, 1)]
+        [
+            Scenario(
+                model="quarter-car", seed=s, noise_std=0.0, damper="linear", linear_damping=7000.0
+            )
+            for s in (0, 1)
+        ]
     )
     zu = np.concatenate([r.zu_dd for r in runs], axis=1)
     zs = np.concatenate([r.zs_dd for r in runs], axis=1)

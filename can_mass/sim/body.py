@@ -305,6 +305,7 @@ class FullVehicleBank:
         self.mu = np.array(vehicle.corner_values("unsprung_mass"))
         self.ku = np.array(vehicle.corner_values("tyre_stiffness"))
         self.bu = np.array(vehicle.corner_values("tyre_damping"))
+        self.tyre_damped = bool(np.any(self.bu != 0.0))
         self.k_arb = np.array([vehicle.front.anti_roll_stiffness, vehicle.rear.anti_roll_stiffness])
         self.r = len(loads)
         self.loads = list(loads)
@@ -313,7 +314,9 @@ class FullVehicleBank:
         self.w = np.zeros((self.r, 2 * self.n + 9))
         self.w[:, -1] = 1.0
         self.v = np.zeros((self.r, 4))
+        self._rows = np.arange(self.r)
         self._cache: dict[tuple[int, BodyLoad], dict[str, FloatArray]] = {}
+        self._maps: dict[tuple[BodyLoad, ...], dict[str, FloatArray]] = {}
         n2 = 2 * self.n
         self._mats = np.zeros((self.r, 16, n2 + 4, n2 + 9))
         self._impulse = np.zeros((self.r, n2 + 4, 4))
@@ -350,11 +353,12 @@ class FullVehicleBank:
             spring[right, right] += k
             spring[left, right] -= k
             spring[right, left] -= k
-        stiff = d.T @ spring @ d
-        stiff[nb:, nb:] += np.diag(self.ku)
+        frame = np.zeros((n, n))  # the frame's torsion between the halves' rolls
         if self.frame:
             kt = float(self.frame_torsion)  # type: ignore[arg-type]
-            stiff[2:4, 2:4] += kt * np.array([[1.0, -1.0], [-1.0, 1.0]])
+            frame[2:4, 2:4] = kt * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        stiff = d.T @ spring @ d + frame
+        stiff[nb:, nb:] += np.diag(self.ku)
         grav = np.zeros(n)
         grav[:nb] = body_gravity(self.vehicle, load, self.origins[r], self.frame) - body_gravity(
             self.vehicle, self.ref[r], self.origins[r], self.frame
@@ -374,16 +378,24 @@ class FullVehicleBank:
         impulse[n:n2] = push
         impulse[:n] = push  # scaled by rest/3 for the positions, below
         impulse[n2:] = d @ push
+        # the outputs as linear maps (the damper force aside): body accelerations above the
+        # wheels, G M_b^-1 (f_grav - D_b^T (S D q + F) - K_frame q), and the wheels'
         gm = d[:, :nb] @ minv[:nb, :nb]
+        tyre = np.zeros((4, n))
+        tyre[:, nb:] = np.diag(self.ku)
         out = {
             "mats": mats,
             "impulse": impulse,
             "d": d,
-            "gm": gm,
-            "stiff_frame": stiff[:nb, :nb] - (d.T @ spring @ d)[:nb, :nb],
+            "stiff": stiff,
+            "frame": frame,
             "grav": grav[:nb],
             "spring": spring,
             "mass": mass,
+            "body_q": -gm @ (d[:, :nb].T @ spring @ d + frame[:nb]),
+            "body_f": -gm @ d[:, :nb].T,
+            "body_c": gm @ grav[:nb],
+            "wheel_q": (spring @ d - tyre) / self.mu[:, None],
         }
         self._cache[key] = out
         return out
@@ -430,21 +442,13 @@ class FullVehicleBank:
         n = self.n
         zg = np.asarray(zg, dtype=np.float64).reshape(self.r, 4)
         for r in range(self.r):
-            k = self._stiffness(r)
+            k = self._out[r]["stiff"]
             force = np.zeros(n)
             force[self.nb :] = self.ku * zg[r]
             force[: self.nb] += self._out[r]["grav"]
             self.w[r, :n] = np.linalg.solve(k, force)
         self.w[:, n : 2 * n] = 0.0
         self.v[:] = 0.0
-
-    def _stiffness(self, r: int) -> FloatArray:
-        m = self._out[r]
-        d = m["d"]
-        stiff = d.T @ m["spring"] @ d
-        stiff[self.nb :, self.nb :] += np.diag(self.ku)
-        stiff[: self.nb, : self.nb] += m["stiff_frame"]
-        return np.asarray(stiff)
 
     def set_load(self, index: int, load: BodyLoad) -> None:
         """Change run ``index``'s load, conserving the body's generalized momentum ``M_b q_b'``."""
@@ -465,14 +469,13 @@ class FullVehicleBank:
         w[:, n2 : n2 + 4] = zg0
         w[:, n2 + 4 : n2 + 8] = zg1
         ext = self.v > 0.0
-        sel = self._mats[np.arange(self.r), ext.astype(np.intp) @ _BITS]
+        sel = self._mats[self._rows, ext @ _BITS]
         y1 = np.matmul(sel, w[:, :, None])[:, :, 0]
         v1 = y1[:, n2:]
         crossed = (v1 > 0.0) != ext
         if self.switching and crossed.any():
             v0 = self.v
-            with np.errstate(divide="ignore", invalid="ignore"):
-                theta = np.where(crossed, v0 / (v0 - v1), 1.0)
+            theta = np.where(crossed, v0, 0.0) / np.where(crossed, v0 - v1, 1.0)
             rest = (1.0 - theta) * self.h
             dc = np.where(ext, self.c_cmp - self.c_ext, self.c_ext - self.c_cmp)
             impulse = np.where(crossed, dc * v1 * rest * 0.5, 0.0)
@@ -508,35 +511,30 @@ class FullVehicleBank:
             ``rel_velocity`` (..., R, 4) [m/s]; all gravity removed.
         """
         n, nb = self.n, self.nb
-        mats = [self._run_matrices(r, ld) for r, ld in enumerate(loads or self.loads)]
-        d = np.stack([m["d"] for m in mats])  # (R, 4, n)
-        gm = np.stack([m["gm"] for m in mats])  # (R, 4, nb)
-        spring = np.stack([m["spring"] for m in mats])  # (R, 4, 4)
-        kframe = np.stack([m["stiff_frame"] for m in mats])  # (R, nb, nb)
-        grav = np.stack([m["grav"] for m in mats])  # (R, nb)
+        maps = self._output_maps(tuple(self.loads if loads is None else loads))
         q, qd = y[..., :n], y[..., n : 2 * n]
-        x = _lincomb(d, q)
-        v = _lincomb(d, qd)
+        v = _lincomb(maps["d"], qd)
         force = np.where(v > 0.0, self.c_ext, self.c_cmp) * v
-        susp = _lincomb(spring, x) + force
-        # generalized force on the body: -D_b^T susp - K_frame q_b + gravity change
-        qb = grav + 0.0 * q[..., :nb]
-        for j in range(nb):
-            acc = qb[..., j]
-            for c in range(4):
-                acc = acc - d[:, c, j] * susp[..., c]
-            for k in range(nb):
-                acc = acc - kframe[:, j, k] * q[..., k]
-            qb[..., j] = acc
-        body = _lincomb(gm, qb)
-        tyre = self.ku * (q[..., nb:] - zg) + self.bu * (qd[..., nb:] - zg_dot)
-        unsprung = (susp - tyre) / self.mu
+        body = _lincomb(maps["body_q"], q) + _lincomb(maps["body_f"], force) + maps["body_c"]
+        wheel = _lincomb(maps["wheel_q"], q) + (force + self.ku * zg) / self.mu
+        if self.tyre_damped:
+            wheel = wheel + self.bu * (zg_dot - qd[..., nb:]) / self.mu
         return {
             "body_acc": body,
-            "unsprung_acc": unsprung,
+            "unsprung_acc": wheel,
             "damping_force": force,
             "rel_velocity": v,
         }
+
+    def _output_maps(self, loads: tuple[BodyLoad, ...]) -> dict[str, FloatArray]:
+        """The runs' output maps stacked (R, ...), for these loads (cached)."""
+        if loads not in self._maps:
+            mats = [self._run_matrices(r, ld) for r, ld in enumerate(loads)]
+            self._maps[loads] = {
+                key: np.stack([m[key] for m in mats])
+                for key in ("d", "body_q", "body_f", "body_c", "wheel_q")
+            }
+        return self._maps[loads]
 
     def energy(self, y: FloatArray, zg: FloatArray) -> FloatArray:
         """Mechanical energy [J] (R,) of states ``y`` (R, 2n) over roads ``zg`` (R, 4).
@@ -555,21 +553,20 @@ class FullVehicleBank:
                 0.5 * qd @ m["mass"] @ qd
                 + 0.5 * x @ m["spring"] @ x
                 + 0.5 * tyre @ (self.ku * tyre)
-                + 0.5 * q[:nb] @ m["stiff_frame"] @ q[:nb]
+                + 0.5 * q @ m["frame"] @ q
             )
         return out
 
 
 def _lincomb(coef: FloatArray, x: FloatArray) -> FloatArray:
-    """``out[..., r, i] = sum_j coef[r, i, j] x[..., r, j]``, elementwise in a fixed order."""
-    rows, cols = coef.shape[1], coef.shape[2]
-    out = np.empty((*x.shape[:-1], rows))
-    for i in range(rows):
-        acc = coef[:, i, 0] * x[..., 0]
-        for j in range(1, cols):
-            acc = acc + coef[:, i, j] * x[..., j]
-        out[..., i] = acc
-    return out
+    """``out[..., r, i] = sum_j coef[r, i, j] x[..., r, j]``, elementwise in a fixed order.
+
+    No BLAS: each element is the same sum in the same order whatever the leading shape.
+    """
+    out = coef[:, :, 0] * x[..., 0:1]
+    for j in range(1, coef.shape[2]):
+        out = out + coef[:, :, j] * x[..., j : j + 1]
+    return np.asarray(out)
 
 
 __all__ = [

@@ -133,7 +133,7 @@ class FullVehicleWorld:
             first.linear_damping,
             first.frame_torsion,
         )
-        self.tyre_damped = bool(np.any(self.bank.bu != 0.0))
+        self.tyre_damped = self.bank.tyre_damped
         self._truth = self._truth_arrays(first.n_samples, schedules)
 
     def _truth_arrays(

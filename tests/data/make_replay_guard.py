@@ -42,6 +42,7 @@ def _sample_index(k: int, t: float) -> int:
 
 def _frames() -> list[can.Message]:
     scenario = Scenario(
+        model="quarter-car",  # the world the frozen log was made in
         duration=30.0,
         masses=(803.0, 880.0, 1100.0, 1250.0),
         seed=5,

@@ -90,11 +90,14 @@ def simulated(
     runs = simulate_many(
         [
             Scenario(
-                duration=duration,
-                speed=speed,
-                seed=s,
-                masses=corner_masses(s, inside),
-                **scenario,
+                **{
+                    "model": "quarter-car",  # the design choices were measured in this world
+                    "duration": duration,
+                    "speed": speed,
+                    "seed": s,
+                    "masses": corner_masses(s, inside),
+                    **scenario,
+                }
             )
             for s in range(first_seed, first_seed + seeds)
         ]
@@ -169,7 +172,7 @@ def on_sinusoid_road(
     samples = round(duration / TS)
     h = TS / substeps
     s = np.asarray(speed * h * np.arange(samples * substeps + 1), dtype=np.float64)
-    wheelbase = Scenario().wheelbase
+    wheelbase = Scenario().axle_distance
     left, right = (sinusoid_road(terrain_class, s, rng) for _ in range(2))
     rear_s = s - wheelbase
     road = np.stack([left, right, _delayed(left, s, rear_s), _delayed(right, s, rear_s)], axis=1)

@@ -50,7 +50,11 @@ class Runs:
 
 
 def scenarios(drives: Drives, **kw: Any) -> list[Scenario]:
-    """One scenario per seed of ``drives``; ``kw`` are further Scenario fields."""
+    """One scenario per seed of ``drives``; ``kw`` are further Scenario fields.
+
+    The paper's world: four quarter cars (``model="quarter-car"``) unless ``kw`` says otherwise.
+    """
+    kw = {"model": "quarter-car", **kw}
     return [Scenario(seed=s, duration=drives.duration, **kw) for s in drives.seeds]
 
 

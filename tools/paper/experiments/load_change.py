@@ -54,6 +54,7 @@ def scenario(cfg: LoadChangeConfig, seed: int) -> Scenario:
         (go + cfg.ramp_s, cfg.speed),
     )
     return Scenario(
+        model="quarter-car",  # the paper's world
         seed=seed,
         duration=cfg.duration,
         speed_profile=profile,

@@ -119,7 +119,7 @@ def plan_drives(cfg: MonteCarloConfig) -> list[Drive]:
     masses = drawn_masses(cfg)
     out = []
     for speed in cfg.speeds:
-        base = Scenario(speed=speed, duration=cfg.duration)
+        base = Scenario(model="quarter-car", speed=speed, duration=cfg.duration)
         for seed, m in zip(cfg.seeds, masses, strict=True):
             out.append(Drive(replace(base, seed=seed, masses=tuple(m)), speed, None))
         for edge in cfg.edge_masses:
