@@ -106,7 +106,12 @@ def test_quick_tables_are_finite(quick: Path) -> None:
     summary = tables["summary"]
     names = [r[0] for r in summary["rows"]]
     assert names == [
-        "PCE-ML", "PCE", "RLS (chosen)", "RLS (defaults)", "RLS (defaults, unclamped)", "EKF"
+        "PCE-ML",
+        "PCE",
+        "RLS (chosen)",
+        "RLS (defaults)",
+        "RLS (defaults, unclamped)",
+        "EKF",
     ]
     # Every estimator table has one row (group) per registered estimator, in registry order.
     registered = [e["name"] for e in data["estimators"]]
@@ -193,7 +198,7 @@ def test_montecarlo_tiny_run_measures_each_group(tmp_path: Path) -> None:
     stats = res.stats["PCE"][3.2]
     # The same drives, simulated and estimated alone: the batch bookkeeping put each column in
     # its group (the edge drive at 1800 kg is the third).
-    base = Scenario(speed=3.2, duration=40.0, seed=5)
+    base = Scenario(model="quarter-car", speed=3.2, duration=40.0, seed=5)
     drives = [replace(base, masses=tuple(masses[0])), replace(base, masses=(1800.0,) * 4)]
     for sim, group in zip(simulate_many(drives), (stats.random, stats.edges[1800.0]), strict=True):
         est = PceEstimator(PceConfig(), count=4).run(sim.zu_dd, sim.zs_dd)

@@ -27,14 +27,16 @@ def _at(t: float) -> int:
 @pytest.fixture(scope="module")
 def noise_free() -> tuple[np.ndarray, np.ndarray]:
     """Table-I piecewise damper, no sensor noise, 60 s, the prior's edges and two inside."""
-    res = simulate(Scenario(duration=60.0, masses=MASSES, noise_std=0.0, seed=3))
+    res = simulate(
+        Scenario(model="quarter-car", duration=60.0, masses=MASSES, noise_std=0.0, seed=3)
+    )
     return res.zu_dd, res.zs_dd
 
 
 @pytest.fixture(scope="module")
 def noisy() -> tuple[np.ndarray, np.ndarray]:
     """The default off-road drive (0.54 m/s^2 noise), 120 s."""
-    res = simulate(Scenario(duration=120.0, masses=MASSES, seed=11))
+    res = simulate(Scenario(model="quarter-car", duration=120.0, masses=MASSES, seed=11))
     return res.zu_dd, res.zs_dd
 
 
@@ -78,7 +80,7 @@ def test_a_slow_drive_meets_the_accuracy_rules_early() -> None:
     covering the error 100 % of the time from 60 s on."""
     masses = [(760.0, 1020.0, 1350.0, 1720.0), (1650.0, 1500.0, 900.0, 720.0)]
     runs = [
-        simulate(Scenario(speed=1.5, duration=120.0, masses=m, seed=s))
+        simulate(Scenario(model="quarter-car", speed=1.5, duration=120.0, masses=m, seed=s))
         for s, m in zip((21, 22), masses, strict=True)
     ]
     zu, zs, truth = (
@@ -180,7 +182,9 @@ def test_a_batch_equals_single_runs_and_step_equals_run(
 
 
 def test_masses_beyond_the_prior_are_reported_at_its_edge_and_flagged() -> None:
-    res = simulate(Scenario(duration=40.0, masses=(2300.0, 560.0, 1000.0, 1000.0), seed=5))
+    res = simulate(
+        Scenario(model="quarter-car", duration=40.0, masses=(2300.0, 560.0, 1000.0, 1000.0), seed=5)
+    )
     est = PceMlEstimator(PceMlConfig(damper_group=1), count=4)
     est.run(res.zu_dd, res.zs_dd)
     np.testing.assert_array_equal(est.mass[:2], [1800.0, 700.0])
@@ -194,7 +198,14 @@ def test_a_parked_vehicle_holds_and_cargo_loaded_at_a_stop_is_relearnt() -> None
     loads = (LoadChange(110.0, 2, 1250.0), LoadChange(110.0, 3, 1250.0))
     masses = (850.0, 850.0, 900.0, 900.0)
     res = simulate(
-        Scenario(duration=185.0, speed_profile=stop, masses=masses, load_changes=loads, seed=8)
+        Scenario(
+            model="quarter-car",
+            duration=185.0,
+            speed_profile=stop,
+            masses=masses,
+            load_changes=loads,
+            seed=8,
+        )
     )
     est = PceMlEstimator(PceMlConfig(), count=4)
     standing, excited = [], []
@@ -219,8 +230,8 @@ def test_a_parked_vehicle_holds_and_cargo_loaded_at_a_stop_is_relearnt() -> None
 @pytest.mark.slow
 def test_a_load_change_while_moving_is_followed() -> None:
     """Two drives joined without a stop: the mass jumps by a third under way."""
-    first = simulate(Scenario(duration=60.0, masses=(900.0,) * 4, seed=21))
-    second = simulate(Scenario(duration=75.0, masses=(1200.0,) * 4, seed=22))
+    first = simulate(Scenario(model="quarter-car", duration=60.0, masses=(900.0,) * 4, seed=21))
+    second = simulate(Scenario(model="quarter-car", duration=75.0, masses=(1200.0,) * 4, seed=22))
     zu = np.concatenate([first.zu_dd, second.zu_dd])
     zs = np.concatenate([first.zs_dd, second.zs_dd])
     est = PceMlEstimator(PceMlConfig(), count=4)

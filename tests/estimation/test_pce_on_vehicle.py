@@ -12,7 +12,7 @@ TS = 0.005
 @pytest.fixture(scope="module")
 def five_seeds():
     """Default off-road scenario (Table-I damper, 0.54 m/s^2 noise), 5 seeds x 4 corners."""
-    runs = simulate_many([Scenario(seed=s) for s in range(5)])
+    runs = simulate_many([Scenario(model="quarter-car", seed=s) for s in range(5)])
     zu = np.concatenate([r.zu_dd for r in runs], axis=1)
     zs = np.concatenate([r.zs_dd for r in runs], axis=1)
     assert np.isfinite(zu).all() and np.isfinite(zs).all()  # no dropouts by default
@@ -47,6 +47,7 @@ def test_cargo_loaded_at_a_stop_is_relearnt_and_flagged_meanwhile():
     runs = simulate_many(
         [
             Scenario(
+                model="quarter-car",
                 seed=s,
                 duration=240.0,
                 speed_profile=profile,
