@@ -25,8 +25,13 @@ MASSES = (803.0, 880.0, 1100.0, 1250.0)
 
 
 def drive(duration: float = 125.0, seed: int = 7, **kw: object) -> list[can.Message]:
-    """The SuspAccel frames of a default off-road drive with four different loads."""
-    return list(log_frames(Scenario(duration=duration, masses=MASSES, seed=seed, **kw)))
+    """The SuspAccel frames of a default off-road drive with four different loads.
+
+    Four quarter cars (``model="quarter-car"``, unless ``kw`` says otherwise): the services'
+    tests check the per-corner estimates against ``MASSES``, the truth of that world.
+    """
+    fields = {"model": "quarter-car", "duration": duration, "masses": MASSES, "seed": seed, **kw}
+    return list(log_frames(Scenario(**fields)))  # type: ignore[arg-type]
 
 
 def accel_frame(encoder: Encoder, index: int) -> can.Message:

@@ -175,6 +175,11 @@ class DemoRig:
             f"{s.duration_s:g}",
             "--speedup",
             f"{s.speedup:g}",
+            # Four quarter cars until a full-vehicle estimator exists: on the full vehicle
+            # (the simulator's default world) the per-corner estimators read 20-26 % heavy,
+            # the baseline of issue 18.
+            "--model",
+            "quarter-car",
             "--masses",
             *(f"{m:g}" for m in s.masses),
             "--seed",

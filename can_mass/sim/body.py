@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 from scipy.linalg import expm
 
 from can_mass.errors import ConfigError
-from can_mass.sim.model import DAMPERS, G
+from can_mass.sim.model import G, check_integration
 from can_mass.vehicles import CORNER_AXLE, VehicleProfile
 
 FloatArray = NDArray[np.float64]
@@ -277,12 +277,7 @@ class FullVehicleBank:
         linear_damping: float = 7000.0,
         frame_torsion: float | None = None,
     ) -> None:
-        if damper not in DAMPERS:
-            raise ConfigError(f"damper {damper!r} must be one of {DAMPERS}")
-        if not (np.isfinite(h) and h > 0):
-            raise ConfigError(f"internal step h {h!r} s must be > 0")
-        if not (np.isfinite(linear_damping) and linear_damping >= 0):
-            raise ConfigError(f"linear_damping {linear_damping!r} N*s/m must be >= 0")
+        check_integration(damper, h, linear_damping)
         if frame_torsion is not None and not (np.isfinite(frame_torsion) and frame_torsion > 0):
             raise ConfigError(f"frame_torsion {frame_torsion!r} N*m/rad must be > 0 (None = rigid)")
         if not loads:

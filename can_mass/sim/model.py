@@ -125,6 +125,16 @@ def damper_force(v: FloatArray, c_ext: FloatArray | float, c_cmp: FloatArray | f
     return np.asarray(np.where(v > 0.0, c_ext, c_cmp) * v)
 
 
+def check_integration(damper: str, h: float, linear_damping: float) -> None:
+    """The settings every bank checks: a known damper, a step > 0, a damping >= 0."""
+    if damper not in DAMPERS:
+        raise ConfigError(f"damper {damper!r} must be one of {DAMPERS}")
+    if not (np.isfinite(h) and h > 0):
+        raise ConfigError(f"internal step h {h!r} s must be > 0")
+    if not (np.isfinite(linear_damping) and linear_damping >= 0):
+        raise ConfigError(f"linear_damping {linear_damping!r} N*s/m must be >= 0")
+
+
 def _branch_matrix(p: QuarterCarParams, ms: float, m0: float, c: float, h: float) -> FloatArray:
     """Exact step matrix (4, 7) acting on ``[zs, zu, vs, vu, zg0, zg1, 1]``.
 
@@ -189,12 +199,7 @@ class QuarterCarBank:
         damper: str = "piecewise",
         linear_damping: float = 7000.0,
     ) -> None:
-        if damper not in DAMPERS:
-            raise ConfigError(f"damper {damper!r} must be one of {DAMPERS}")
-        if not (np.isfinite(h) and h > 0):
-            raise ConfigError(f"internal step h {h!r} s must be > 0")
-        if not (np.isfinite(linear_damping) and linear_damping >= 0):
-            raise ConfigError(f"linear_damping {linear_damping!r} N*s/m must be >= 0")
+        check_integration(damper, h, linear_damping)
         self.params = params
         self.h = float(h)
         if damper == "linear":

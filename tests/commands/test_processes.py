@@ -46,6 +46,8 @@ def test_simulate_estimate_gateway_as_three_processes(tmp_path):
                 "125",
                 "--speedup",
                 SPEEDUP,
+                "--model",
+                "quarter-car",  # the per-corner estimator's world
                 "--masses",
                 *map(str, MASSES),
                 "--seed",
@@ -103,6 +105,8 @@ def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
                 "150",
                 "--speedup",
                 SPEEDUP,
+                "--model",
+                "quarter-car",  # the per-corner estimator's world
                 "--masses",
                 *map(str, MASSES),
                 "--seed",
