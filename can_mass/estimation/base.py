@@ -528,7 +528,7 @@ class CornerModelConfig(EstimatorConfig):
         }
         if self.PROFILE_DAMPING and hasattr(self, "damping_range"):
             changes["damping_range"] = profile.prior.damping
-        return replace(self, **changes)  # type: ignore[type-var]
+        return replace(self, **changes)
 
 
 @dataclass(frozen=True)

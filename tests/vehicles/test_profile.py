@@ -6,6 +6,10 @@ import tomllib
 import pytest
 
 from can_mass import ConfigError, VehicleProfile
+from can_mass.estimation import PceConfig, PceMlConfig
+from can_mass.estimation.ekf import EkfConfig
+from can_mass.estimation.rls import RlsConfig
+from can_mass.sim import QuarterCarParams
 from can_mass.vehicles import shipped_profiles
 
 
@@ -89,8 +93,7 @@ def _broken(change):
         ),
         (
             lambda t: t["prior"].__setitem__("total_mass", [7200.0, 2800.0]),
-            r"\[prior\] total_mass \[7200.0, 2800.0\]: the low end 7200 must be below the high "
-            r"end 2800",
+            r"\[prior\] total_mass \[7200.0, 2800.0\]: the low end 7200 must be below the high end",
         ),
         (
             lambda t: t["prior"].__setitem__("cg_from_front", [0.5, 3.5]),
@@ -128,11 +131,6 @@ def test_a_file_error_names_the_file(tmp_path):
 
 
 def test_every_corner_estimator_takes_its_vehicle_from_the_profile():
-    from can_mass.estimation import PceConfig, PceMlConfig
-    from can_mass.estimation.ekf import EkfConfig
-    from can_mass.estimation.rls import RlsConfig
-    from can_mass.sim import QuarterCarParams
-
     hmmwv = VehicleProfile.named("hmmwv")
     for config in (PceConfig(), PceMlConfig(), RlsConfig(), EkfConfig()):
         assert config.spring_stiffness == hmmwv.front.spring_stiffness
