@@ -95,14 +95,18 @@ class _Metrics:
             states=STATUS_NAMES,
             registry=registry,
         )
+        # Counters (exposed with the _total suffix), so that rate() and increase() apply:
+        # the node's counts only grow, from the first start on (they survive restarts).
         self.diag = {
-            name: p.Gauge(
+            name: p.Counter(
                 f"can_mass_diag_{_snake(name)}",
-                f"EstimatorDiag counter {name} (cumulative)",
+                f"EstimatorDiag counter {name} (cumulative since the first start)",
                 registry=registry,
             )
             for name in DIAG_COUNTERS
         }
+        #: What each diag counter was last set to (a Counter is only ever increased).
+        self.diag_seen = dict.fromkeys(DIAG_COUNTERS, 0)
         self.rate = p.Gauge(
             "can_mass_frames_per_second", "Frames per second", ["direction"], registry=registry
         )
@@ -189,7 +193,9 @@ class MetricsExporter:
             _set(m.total_std, after.vehicle.std)
             m.total_status.state(after.vehicle.status)
         for name, value in after.counters.items():
-            m.diag[name].set(value)
+            # The node's counts never go down; were one to, the counter keeps its value.
+            m.diag[name].inc(max(0, value - m.diag_seen[name]))
+            m.diag_seen[name] = max(value, m.diag_seen[name])
         rx, tx = rates(before, after)
         m.rate.labels("received").set(rx)
         m.rate.labels("sent").set(tx)

@@ -65,8 +65,8 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
             assert (
                 200 < rx <= 1700
             )  # at most the simulator's 4 x 200 Hz at 2x (a busy machine lags)
-            assert samples[("can_mass_diag_rx_frames", ())] > 1000
-            assert samples[("can_mass_diag_crc_errors", ())] == 0
+            assert samples[("can_mass_diag_rx_frames_total", ())] > 1000
+            assert samples[("can_mass_diag_crc_errors_total", ())] == 0
             assert 100 < samples[("can_mass_corner_mass_kg", (("corner", "RL"),))] < 3000
             assert samples[("can_mass_latency_seconds_count", ())] > 10
             sim.wait(30)

@@ -78,8 +78,9 @@ def test_a_scrape_serves_what_the_daemon_did(fed_daemon):
         metric = "can_mass_diag_" + "".join(
             "_" + ch.lower() if ch.isupper() else ch for ch in name
         ).lstrip("_")
-        assert got[(metric, ())] == value, name
-    assert got[("can_mass_diag_rx_frames", ())] == 24000
+        assert got[(metric + "_total", ())] == value, name
+        assert f"# TYPE {metric}_total counter" in text
+    assert got[("can_mass_diag_rx_frames_total", ())] == 24000
     report = fed_daemon.report
     assert got[("can_mass_latency_seconds_count", ())] == report.latency_count == 300
     assert got[("can_mass_vehicle_mass_kg", ())] == st.vehicle.mass
@@ -115,3 +116,19 @@ def test_no_frame_yet_is_503_and_a_busy_port_is_a_config_error():
                 MetricsExporter(daemon, port=first.port).start()
     finally:
         bus.shutdown()
+
+
+def test_diag_counters_are_prometheus_counters_that_follow_the_node(fed_daemon, frames):
+    pytest.importorskip("prometheus_client")
+    exporter = MetricsExporter(fed_daemon, port=0)
+    exporter.update(now=time.monotonic())
+    for msg in frames[30 * 800 : 31 * 800]:  # one more second of the drive
+        fed_daemon.on_message_received(msg)
+    exporter.update(now=time.monotonic())
+    exporter.update(now=time.monotonic())  # taking the same counts twice adds nothing
+    with exporter:
+        _, text = http_get(f"http://127.0.0.1:{exporter.port}/metrics")
+    got = _samples(text)
+    assert "# TYPE can_mass_diag_rx_frames_total counter" in text
+    assert got[("can_mass_diag_rx_frames_total", ())] == 31 * 800
+    assert ("can_mass_diag_rx_frames", ()) not in got  # no Gauge of that name is left
