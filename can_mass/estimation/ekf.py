@@ -303,7 +303,8 @@ class EkfEstimator(BatchEstimator):
         x = self._x
         x1n, x2n, big_f = self._predict(x, u0, zu)
         p = x[:, 2]
-        cov = big_f @ self._cov @ big_f.mT + self._q
+        # swapaxes, not .mT: numpy 1.26 (the lowest supported, tested in CI) has no .mT.
+        cov = big_f @ self._cov @ big_f.swapaxes(-1, -2) + self._q
         cov[:, 2, 2] += self._qp_scale * (p * p) ** 2
         state, cov_new = self._update(x, x1n, x2n, cov, zs)
         if gate is not None:
@@ -344,8 +345,8 @@ class EkfEstimator(BatchEstimator):
         state += gain * innov[:, None]
         # Joseph form: (I - K H) P (I - K H)^T + K R K^T, then symmetrized.
         ikh = self._eye - gain[:, :, None] * hx[:, None, :]
-        cov = ikh @ cov @ ikh.mT + self._r * (gain[:, :, None] * gain[:, None, :])
-        cov = 0.5 * (cov + cov.mT)
+        cov = ikh @ cov @ ikh.swapaxes(-1, -2) + self._r * (gain[:, :, None] * gain[:, None, :])
+        cov = 0.5 * (cov + cov.swapaxes(-1, -2))
         state[:, 2] = np.minimum(np.maximum(state[:, 2], self._p_bounds[0]), self._p_bounds[1])
         state[:, 3] = np.minimum(np.maximum(state[:, 3], self._q_bounds[0]), self._q_bounds[1])
         return state, cov
