@@ -149,10 +149,29 @@ def _sigterm_as_interrupt() -> Iterator[None]:
             signal.signal(sig, handler)
 
 
+#: Subcommands that read and write no log file: python-can's MF4 reader is of no use to them.
+NO_LOG_FILES = frozenset({"command", "bus", "dbc"})
+
+
+def _without_log_backends(command: str) -> None:
+    """Keep ``import can`` from importing asammdf (and with it pandas and numpy: 0.6 s of
+    a 0.8 s import here, seconds under load) in a process that handles no log file.
+
+    python-can imports every log format's optional backend when it is imported
+    (``can.io.mf4`` tries asammdf); a None in :data:`sys.modules` makes that import fail
+    as if asammdf were not installed, which python-can handles. Only in a process that
+    has not imported python-can yet (a fresh ``can-mass command``), where the one
+    command is all it will run.
+    """
+    if command in NO_LOG_FILES and "can" not in sys.modules:
+        sys.modules.setdefault("asammdf", None)  # type: ignore[arg-type]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     with _sigterm_as_interrupt():
         try:
             words = sys.argv[1:] if argv is None else argv
+            _without_log_backends(_command_of(words))
             parser = build_parser(_command_of(words))
             args = parser.parse_args(words)
             try:

@@ -15,19 +15,23 @@ import argparse
 import contextlib
 import sys
 import textwrap
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 import can.cli
 
 from can_mass.commands import SUBCOMMANDS
-from can_mass.core.j1939 import J1939Config, J1939Publisher
-from can_mass.core.pipeline import PipelineConfig
 from can_mass.errors import ConfigError
-from can_mass.estimation import DEFAULT_METHOD, METHODS, PceConfig, PceMlConfig
 from can_mass.wire.bus import DEFAULT_REMOTE_URL, CanFilter, open_bus
 from can_mass.wire.dbc import signal_range
 from can_mass.wire.j1939 import DEFAULT_SOURCE_ADDRESS
+
+if TYPE_CHECKING:
+    # Imported where used: the estimator brings numpy and scipy (seconds under load),
+    # which `can-mass command` and `can-mass bus` do not need (tests/commands/test_startup.py).
+    from can_mass.core.j1939 import J1939Publisher
+    from can_mass.core.pipeline import PipelineConfig
+    from can_mass.estimation import PceConfig, PceMlConfig
 
 #: The options :func:`can.cli.add_bus_arguments` adds, by ``dest``, as
 #: :func:`can.cli.create_bus_from_namespace` reads them.
@@ -142,6 +146,13 @@ def add_estimator_options(parser: argparse.ArgumentParser) -> None:
     Unset options take the chosen method's defaults: PCE maximum likelihood (``ml``), or the
     paper's Section III.C (``paper``).
     """
+    from can_mass.estimation import (  # noqa: PLC0415  (lazy: see the imports above)
+        DEFAULT_METHOD,
+        METHODS,
+        PceConfig,
+        PceMlConfig,
+    )
+
     ml, paper = PceMlConfig(), PceConfig()
     g = parser.add_argument_group("estimator")
     g.add_argument(
@@ -234,6 +245,8 @@ _FIELDS = {
 def estimator_config_from_args(args: argparse.Namespace) -> PceMlConfig | PceConfig:
     """The estimator configuration of :func:`add_estimator_options`; ConfigError if bad,
     naming an option the chosen method does not take."""
+    from can_mass.estimation import DEFAULT_METHOD, METHODS  # noqa: PLC0415  (lazy: above)
+
     method = getattr(args, "method", DEFAULT_METHOD)
     fields = _FIELDS[method]
     given = {
@@ -255,6 +268,8 @@ def _all_fields() -> list[str]:
 
 def pipeline_config_from_args(args: argparse.Namespace) -> PipelineConfig:
     """The :class:`PipelineConfig` of :func:`add_estimator_options`; ConfigError if bad."""
+    from can_mass.core.pipeline import PipelineConfig  # noqa: PLC0415  (lazy: above)
+
     estimator = estimator_config_from_args(args)
     # Every estimate must fit the wire: refuse a prior that could not be sent.
     for signal_name, bound, what in (
@@ -298,6 +313,8 @@ def add_j1939_options(parser: argparse.ArgumentParser, sending: bool = True) -> 
     )
     if not sending:
         return
+    from can_mass.core.j1939 import J1939Config  # noqa: PLC0415  (lazy: above)
+
     cfg = J1939Config()
     g.add_argument(
         "--j1939-unsprung-mass",
@@ -329,6 +346,8 @@ def j1939_from_args(args: argparse.Namespace) -> J1939Publisher | None:
     """The publisher of :func:`add_j1939_options`, None without ``--j1939``."""
     if not args.j1939:
         return None
+    from can_mass.core.j1939 import J1939Config, J1939Publisher  # noqa: PLC0415  (lazy: above)
+
     return J1939Publisher(
         J1939Config(
             source_address=args.j1939_source_address,

@@ -64,3 +64,29 @@ def test_replay_imports_no_simulator(short_log):
 def test_replay_imports_no_scipy_signal(short_log):
     status, modules = _imported("replay", str(short_log), "--method", "paper")
     assert status == 0 and not _under(modules, ("scipy.signal",))
+
+
+NUMERICS = (
+    "numpy", "scipy", "pandas", "can_mass.estimation", "can_mass.core.pipeline", "can_mass.sim"
+)
+
+
+def test_command_writes_a_key_without_numpy_scipy_or_the_estimator(tmp_path):
+    status, modules = _imported("command", "--new-key", str(tmp_path / "cmd.key"))
+    assert status == 0 and (tmp_path / "cmd.key").exists()
+    assert not _under(modules, NUMERICS)
+
+
+def test_command_sends_a_frame_without_numpy_scipy_or_the_estimator(tmp_path):
+    status, modules = _imported(
+        "command", "hold", "--insecure", "--interface", "virtual", "--channel", "startup"
+    )
+    assert status == 0 and "can_mass.services.command_sender" in modules
+    assert not _under(modules, NUMERICS)
+
+
+def test_a_command_process_still_reads_mf4_when_it_handles_logs(short_log):
+    # Only the subcommands without log files leave python-can's MF4 backend out.
+    pytest.importorskip("asammdf")
+    status, modules = _imported("replay", str(short_log), "--method", "paper")
+    assert status == 0 and "asammdf" in modules
