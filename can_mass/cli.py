@@ -14,6 +14,7 @@ limit_blas_threads()  # before anything imports numpy
 import argparse  # noqa: E402
 import importlib  # noqa: E402
 import logging  # noqa: E402
+import re  # noqa: E402
 import signal  # noqa: E402
 import sys  # noqa: E402
 import threading  # noqa: E402
@@ -62,7 +63,35 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     for subparser in subparsers.choices.values():
         # Also after the subcommand; unset there, so the value given before it stands.
         _add_logging_options(subparser, dict.fromkeys(LOG_DEFAULTS, argparse.SUPPRESS))
+        _as_plain_text(subparser)
     return parser
+
+
+#: reST markup of the docstrings that are also the subcommands' help: a cross-reference
+#: role (``:mod:`can_mass.sim```, ``:class:`~a.B```) and a literal (double backquotes).
+_ROLE = re.compile(r":[a-z]+:`(~?)([^`]+)`")
+_LITERAL = re.compile(r"``(.+?)``", flags=re.DOTALL)
+
+
+def plain_text(text: str) -> str:
+    """``text`` without its reST markup, for a terminal: a role becomes its target (the
+    last name of a ``~`` one), a literal its content."""
+    text = _ROLE.sub(lambda m: m.group(2).rsplit(".", 1)[-1] if m.group(1) else m.group(2), text)
+    return _LITERAL.sub(r"\1", text)
+
+
+def _as_plain_text(parser: argparse.ArgumentParser) -> None:
+    """The help of ``parser`` (its description, epilog and options) in plain text."""
+    if parser.description:
+        parser.description = plain_text(parser.description)
+    if parser.epilog:
+        parser.epilog = plain_text(parser.epilog)
+    for action in parser._actions:
+        if isinstance(action.help, str):
+            action.help = plain_text(action.help)
+    for group in parser._action_groups:
+        if group.description:
+            group.description = plain_text(group.description)
 
 
 def _command_of(argv: Sequence[str]) -> str:

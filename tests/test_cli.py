@@ -1,7 +1,10 @@
+import re
+
 import pytest
 
 from can_mass import ConfigError, InputError, WireError
-from can_mass.cli import main
+from can_mass.cli import main, plain_text
+from can_mass.commands import SUBCOMMANDS
 from can_mass.errors import CanMassError
 
 
@@ -38,3 +41,19 @@ def test_a_subcommands_log_option_is_not_taken_for_the_logging_options(tmp_path,
     assert main(["--log-level", "WARNING", "simulate", "--log", str(log), "--duration", "1"]) == 0
     assert log.stat().st_size > 0
     assert "ambiguous" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", [*SUBCOMMANDS, None])
+def test_help_is_plain_text_without_rest_markup(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"] if command is None else [command, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "``" not in out and not re.search(r":(mod|class|func|meth|data|attr):`", out), out
+    if command is not None:
+        assert out.count(f"can-mass {command}") >= 1  # the docstring's first line, unmarked
+
+
+def test_plain_text_keeps_the_words_of_roles_and_literals():
+    text = "simulator (:mod:`can_mass.sim`, :class:`~can_mass.sim.Scenario`); ``--format\njson``"
+    assert plain_text(text) == "simulator (can_mass.sim, Scenario); --format\njson"
