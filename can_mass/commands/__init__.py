@@ -39,6 +39,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "can_mass.commands.bus",
         "serve the loopback remote CAN bus (python-can-remote on 127.0.0.1)",
     ),
+    "dbc": (
+        "can_mass.commands.dbc",
+        "print the paths of the installed DBC files (the wire contract), for cantools",
+    ),
 }
 #: Modules that contribute a subcommand, in the order ``can-mass --help`` lists them.
 SUBCOMMAND_MODULES: tuple[str, ...] = tuple(module for module, _ in SUBCOMMANDS.values())
