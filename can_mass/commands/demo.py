@@ -125,7 +125,7 @@ def _do_demo(args: argparse.Namespace) -> int:
         print(
             f"simulator: {settings.duration_s:g} s of off-road driving at "
             f"{settings.speedup:g}x real time, true masses {masses} kg; "
-            "estimator: the paper's PCE, S = 7"
+            f"estimator: {rig.estimator_description}"
         )
         with graceful_stop() as stop:
             rig.watch(view, stop, lambda v: _draw(v, live), 0.5 if live else 10.0)

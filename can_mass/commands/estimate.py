@@ -43,6 +43,7 @@ from can_mass.commands._options import (
 from can_mass.commands._output import say
 from can_mass.core.state import StateStore
 from can_mass.errors import ConfigError, StateFileError
+from can_mass.estimation import describe
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.signals import graceful_stop
 from can_mass.services.systemd import SystemdNotifier
@@ -52,7 +53,7 @@ EXAMPLES = """\
 examples:
   can-mass estimate --interface remote --channel ws://127.0.0.1:54701/
   can-mass estimate -i socketcan -c vcan0 --state /var/lib/can-mass/state.json
-  can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --order 5
+  can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --method paper --order 5
   can-mass estimate -i socketcan -c vcan0 --cmd-key-file /etc/can-mass/cmd.key  # obeys commands
   CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ can-mass estimate --no-state
   can-mass estimate -i socketcan -c can0 --metrics-port 9640   # curl 127.0.0.1:9640/health
@@ -170,6 +171,8 @@ def _do_estimate(args: argparse.Namespace) -> int:
         cleanup.callback(systemd.stopping)
         resumed = daemon.resume()
         say("estimate", resumed)
+        # The demo's banner repeats this line: it names the estimator that really runs.
+        say("estimate", f"estimator: {describe(config.estimator)}")
         _monitor(daemon, args, systemd, cleanup)
         systemd.ready(resumed)
         report = daemon.run(stop, args.duration)

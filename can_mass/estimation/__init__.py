@@ -21,7 +21,7 @@ All of them run ``count`` estimators as one batch behind the same interface (``s
 
 from .base import BatchEstimator, EstimateRun, Estimator
 from .ekf import EkfConfig, EkfEstimator
-from .methods import DEFAULT_METHOD, METHODS, estimator_for, method_of
+from .methods import DEFAULT_METHOD, METHODS, describe, estimator_for, method_of
 from .pce import PceConfig, PceEstimator
 from .pce_ml import PceMlConfig, PceMlEstimator
 from .rls import RlsConfig, RlsEstimator
@@ -40,6 +40,7 @@ __all__ = [
     "PceMlEstimator",
     "RlsConfig",
     "RlsEstimator",
+    "describe",
     "estimator_for",
     "method_of",
 ]

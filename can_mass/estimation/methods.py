@@ -37,3 +37,22 @@ def method_of(config: EstimatorConfigs) -> str:
         if type(config) is config_class:
             return name
     raise ConfigError(f"no estimation method takes a {type(config).__name__}")
+
+
+def describe(config: EstimatorConfigs) -> str:
+    """One line for people: which estimator ``config`` makes, with what sets it apart.
+
+    What ``can-mass estimate`` says when it starts, and the demo repeats: so a banner
+    never names another estimator than the one that runs.
+    """
+    lo, hi = config.mass_range
+    if isinstance(config, PceConfig):
+        g1, g2 = config.gains
+        return (
+            f"the paper's PCE with its MIT rule (--method paper), S = {config.order}, "
+            f"gains {g1:g} {g2:g}, prior {lo:g}-{hi:g} kg"
+        )
+    return (
+        f"PCE-ML (--method {method_of(config)}): the likelihood's global maximum over the "
+        f"prior {lo:g}-{hi:g} kg, the damper's two branches"
+    )

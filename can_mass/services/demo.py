@@ -34,6 +34,8 @@ from can_mass.wire.secoc import write_new_key
 DEFAULT_MASSES = (803.0, 880.0, 1100.0, 1250.0)
 #: Seconds the gateway view goes on after the simulator has finished.
 GRACE_S = 1.5
+#: What ``can-mass estimate`` says first, once its bus is open: which estimator runs.
+ESTIMATOR_LINE = "can-mass estimate: estimator: "
 
 
 @dataclass(frozen=True)
@@ -123,6 +125,7 @@ class DemoRig:
         self.bus: can.BusABC | None = None
         self.interface: str | None = settings.interface
         self.channel: str | None = settings.channel
+        self.estimator_description = ""
 
     def start_bus(self) -> str:
         """vcan0, the given interface, or a loopback remote bus; says which."""
@@ -161,7 +164,10 @@ class DemoRig:
         # The simulator runs sped up: so may the estimate frames.
         argv += ["--speedup", f"{self.settings.speedup:g}"]
         self.estimator = _spawn(argv, log)
-        _wait_for_line(log, "can-mass estimate:", self.estimator, 30.0)
+        _wait_for_line(log, ESTIMATOR_LINE, self.estimator, 30.0)
+        said = log.read_text(errors="replace").split(ESTIMATOR_LINE, 1)[1]
+        #: Which estimator the daemon runs, as it said when it started (its first line).
+        self.estimator_description = said.splitlines()[0].strip()
 
     def start_simulator(self) -> None:
         """The gateway's bus, then the simulator (so the view misses no frame)."""

@@ -57,3 +57,12 @@ def test_command_keys_are_refused_unless_0600_and_insecure_commands_warn(
     monkeypatch.delenv("CAN_MASS_CMD_KEY")
     assert main([*argv, "--insecure-commands"]) == 0
     assert "warning: --insecure-commands: anyone on the bus can RESET" in capsys.readouterr().err
+
+
+def test_the_daemon_says_which_estimator_it_runs(capsys):
+    argv = ["estimate", "-i", "virtual", "-c", "t-est-which", "--duration", "0.2", "--no-state"]
+    assert main(argv) == 0
+    assert "can-mass estimate: estimator: PCE-ML (--method ml)" in capsys.readouterr().err
+    assert main([*argv, "--method", "paper", "--order", "5"]) == 0
+    err = capsys.readouterr().err
+    assert "estimator: the paper's PCE with its MIT rule (--method paper), S = 5" in err

@@ -189,6 +189,8 @@ def test_demo_runs_end_to_end(tmp_path):
         stop(proc)
     assert proc.returncode == 0, out + err
     assert "within 10% from" in out and "total" in out
+    # The banner names the estimator the daemon said it runs (it was hard-coded "PCE, S = 7").
+    assert "estimator: PCE-ML (--method ml): the likelihood's global maximum" in out
     assert (tmp_path / "convergence.png").stat().st_size > 10_000
     rows = (tmp_path / "estimates.csv").read_text().splitlines()
     assert rows[0] == "time_s,corner,mass_kg,damping_Nspm,mass_std_kg,status"
