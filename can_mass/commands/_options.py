@@ -13,24 +13,30 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import sys
 import textwrap
+from collections.abc import Callable
 from typing import Any
 
 import can
 import can.cli
 
 from can_mass.commands import SUBCOMMANDS
+from can_mass.commands._output import say
 from can_mass.core.j1939 import J1939Config, J1939Publisher
 from can_mass.core.pipeline import PipelineConfig
-from can_mass.errors import ConfigError
+from can_mass.errors import BusError, ConfigError
 from can_mass.estimation import DEFAULT_METHOD, METHODS, PceConfig, PceMlConfig
-from can_mass.wire.bus import DEFAULT_REMOTE_URL, CanFilter, open_bus
+from can_mass.wire.bus import DEFAULT_REMOTE_URL, CanFilter, open_bus, open_bus_waiting
 from can_mass.wire.dbc import signal_range
 from can_mass.wire.j1939 import DEFAULT_SOURCE_ADDRESS
 
 #: The options :func:`can.cli.add_bus_arguments` adds, by ``dest``, as
 #: :func:`can.cli.create_bus_from_namespace` reads them.
+#: Default of ``--connect-timeout`` [s] (issue 22).
+DEFAULT_CONNECT_TIMEOUT_S = 10.0
+
 BUS_OPTIONS = (
     "channel",
     "interface",
@@ -83,6 +89,14 @@ def add_bus_options(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="python-can config file to read instead of the default locations",
     )
+    group.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=DEFAULT_CONNECT_TIMEOUT_S,
+        metavar="S",
+        help="wait up to S seconds for the bus at start, with back-off, while it refuses "
+        f"(a `can-mass bus` still starting; default {DEFAULT_CONNECT_TIMEOUT_S:g}; 0: one try)",
+    )
 
 
 def _adapt(action: argparse.Action) -> None:
@@ -117,10 +131,11 @@ def bus_config_from_args(args: argparse.Namespace) -> dict[str, Any]:
     return given
 
 
-def open_bus_from_args(
+def bus_opener_from_args(
     args: argparse.Namespace, consumes: list[CanFilter] | None = None, **kwargs: Any
-) -> can.BusABC:
-    """Open the bus of :func:`add_bus_options`, layered with the environment and files.
+) -> Callable[[], can.BusABC]:
+    """A function that opens the bus of :func:`add_bus_options` once, layered with the
+    environment and files (the daemon and the simulator open it again after a loss).
 
     Not :func:`can.cli.create_bus_from_namespace`: that one cannot read ``--bus-config``
     (it calls :class:`can.Bus`, which reads only the default config files) and turns
@@ -128,11 +143,33 @@ def open_bus_from_args(
     :func:`~can_mass.wire.bus.open_bus` says in one line what is wrong, with a hint.
     ``consumes``: the frames the process takes, as python-can filters, narrowed by a
     ``--filter`` (:func:`~can_mass.wire.bus.narrowed_filters`); they go to the kernel
-    on SocketCAN (:func:`~can_mass.wire.bus.open_bus` says why not elsewhere).
+    on SocketCAN and to the loopback bus server on ``remote``
+    (:func:`~can_mass.wire.bus.open_bus` says why not elsewhere).
     ``kwargs`` are the program's own options for the bus (they win).
     """
-    config = bus_config_from_args(args)
-    return open_bus(config_file=args.bus_config, consumes=consumes, **{**config, **kwargs})
+    config = {**bus_config_from_args(args), **kwargs}
+
+    def opener() -> can.BusABC:
+        return open_bus(config_file=args.bus_config, consumes=consumes, **config)
+
+    return opener
+
+
+def open_bus_from_args(
+    args: argparse.Namespace, consumes: list[CanFilter] | None = None, **kwargs: Any
+) -> can.BusABC:
+    """The bus of :func:`bus_opener_from_args`, waited for up to ``--connect-timeout``
+    with back-off (:func:`~can_mass.wire.bus.open_bus_waiting`), saying once that it
+    waits: no "connection refused" when ``can-mass bus &`` is slow to start."""
+    timeout = getattr(args, "connect_timeout", DEFAULT_CONNECT_TIMEOUT_S)
+    if not 0 <= timeout < math.inf:  # also refuses NaN
+        raise ConfigError(f"connect timeout {timeout} s must be >= 0 and finite")
+
+    def waiting(err: BusError, timeout_s: float | None) -> None:
+        say(getattr(args, "command", "bus"), f"waiting up to {timeout_s:g} s for the bus: {err}")
+
+    opener = bus_opener_from_args(args, consumes, **kwargs)
+    return open_bus_waiting(opener, timeout, on_wait=waiting)
 
 
 # ---------------------------------------------------------------------- estimator

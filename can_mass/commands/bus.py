@@ -25,8 +25,9 @@ examples:
   can-mass bus --port 0            pick a free port (printed on the first line)
   can-mass simulate --interface remote --channel ws://127.0.0.1:{DEFAULT_REMOTE_PORT}/
 
-A client that does not read (its queue of --client-queue frames is full) is dropped
-and logged, so it cannot make the server's memory grow.
+Each client gets only the frames its filters ask for (a sender asks for none). A
+client that reads too slowly loses the oldest of its --client-queue frames, counted
+and logged, never its connection, so it cannot make the server's memory grow.
 The server listens on 127.0.0.1 only. It ignores CAN_INTERFACE / CAN_CHANNEL and
 python-can config files (those configure its clients). SIGINT or SIGTERM stops it
 (exit 0).
@@ -69,7 +70,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=DEFAULT_CLIENT_QUEUE,
         metavar="N",
-        help=f"frames queued for a client before it is dropped for not reading "
+        help=f"frames queued for a client before its oldest are dropped "
         f"(default {DEFAULT_CLIENT_QUEUE})",
     )
     parser.set_defaults(func=_do_bus)
@@ -93,7 +94,8 @@ def _do_bus(args: argparse.Namespace) -> int:
         while not stop.wait(0.5):
             pass
         print(
-            f"can-mass bus: stopping ({server.dropped_clients} clients dropped for not reading)",
+            f"can-mass bus: stopping ({server.dropped_frames} frames dropped for clients "
+            "that read too slowly)",
             file=sys.stderr,
             flush=True,
         )

@@ -10,25 +10,40 @@ Pitfalls of python-can-remote 0.3 handled here (measured on this machine):
 * Its ``send_periodic`` runs on the server with a frozen payload (no
   ``modifier_callback``), so E2E counters and CRCs would not roll: send cyclic
   frames client-side, against absolute deadlines.
-* Its server sends each client's frames from one thread that reads the carried bus and
-  blocks in ``socket.sendall``: behind a client that does not read (``can-mass
-  simulate`` only sends), the carried virtual bus's unbounded queue grew by 1.4 MB/s
-  at 5k frames/s (issue 11). Here each client has a bounded queue
-  (:data:`DEFAULT_CLIENT_QUEUE` frames) between the bus and a writer thread, and a
-  client whose queue is full is dropped, logged and counted
-  (:attr:`RemoteBusServer.dropped_clients`). The kernel's send buffer per client is
-  bounded too (:data:`CLIENT_SNDBUF`), so at most a few hundred kB wait for a client.
+* It gives every client every frame: python-can's filters apply on SocketCAN only, and
+  a client's carried virtual bus copies (``deepcopy``) each frame into an unbounded
+  queue. A client that only sends (``can-mass simulate``) never read them, and one
+  that fell behind filled its queue; issue 21 saw the simulator dropped at 4 000
+  frames/s of other IDs and the daemon at 20 000/s. Here, with the ``virtual``
+  interface, the server passes each client's frames to the others itself, through
+  the filters each client asked for (``can_filters`` of its bus request, which
+  :func:`~can_mass.wire.bus.open_bus` sends for ``remote``): a client that only sends
+  asks for no frame (:data:`~can_mass.wire.bus.NO_FRAMES`) and is given none.
+* Its server sends each client's frames from one thread that blocks in
+  ``socket.sendall``. Here each client has a bounded queue
+  (:data:`DEFAULT_CLIENT_QUEUE` frames) before a writer thread: a client that falls
+  behind loses its *oldest* frames, counted (:attr:`RemoteBusServer.dropped_frames`)
+  and logged, never its connection; memory stays bounded (issue 11). The kernel's
+  send buffer per client is bounded too (:data:`CLIENT_SNDBUF`).
+* Its websocket reads a frame with four ``recv`` calls and unmasks it byte by byte in
+  Python: here reads are buffered and unmasking is one integer XOR, so one server
+  thread takes a storm of some 20 000 frames/s (``python tools/soak.py --storm``).
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
-import queue
 import socket
+import struct
 import threading
+import time
 import uuid
+from collections import deque
+from collections.abc import Callable
 from typing import Any, Self
+
+import can
 
 from can_mass.errors import BusError
 from can_mass.wire.bus import DEFAULT_REMOTE_PORT, LOOPBACK_HOST, describe_bus, one_line
@@ -37,9 +52,14 @@ log = logging.getLogger(__name__)
 
 #: Virtual channel the ``can-mass bus`` server carries by default.
 DEFAULT_SERVER_CHANNEL = "can-mass"
-#: Frames queued for one client before it counts as not reading and is dropped: 10 s of
-#: the four corners at 200 Hz, 2 s of a 5k frames/s storm (a frame is some 400 bytes).
+#: Frames queued for one client before its oldest are dropped: 10 s of the four corners
+#: at 200 Hz, 0.4 s of a 20k frames/s storm that its filters let through (a queued frame
+#: is some 400 bytes).
 DEFAULT_CLIENT_QUEUE = 8192
+#: Bytes read from a client's socket at once.
+_READ_CHUNK = 65536
+#: Seconds between two warnings about one client's dropped frames.
+_DROP_LOG_EVERY_S = 10.0
 #: Kernel send buffer [bytes] of each client's socket (Linux doubles it): some 5 000
 #: frames of 25 bytes, so a stalled client cannot hide megabytes in the kernel either.
 CLIENT_SNDBUF = 65536
@@ -47,34 +67,78 @@ CLIENT_SNDBUF = 65536
 _CLOSE_WAIT_S = 0.2
 
 
-def _loopback_server_class() -> type:  # noqa: C901  (three small classes of one library)
-    """python-can-remote's server with a bounded queue per client (over 50 lines: it
-    subclasses the library's server, its request handler and its protocol together)."""
+def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one library)
+    """python-can-remote's server with filtered fan-out and a bounded queue per client
+    (over 50 lines: it subclasses the library's server, its request handler, its
+    protocol and its websocket together)."""
     try:
         from can_remote.server import (  # noqa: PLC0415  (optional extra)
             ClientRequestHandler,
             RemoteServer,
             RemoteServerProtocol,
         )
-        from can_remote.websocket import WebSocket, get_accept_key  # noqa: PLC0415
+        from can_remote.websocket import WebSocket, WebsocketClosed, get_accept_key  # noqa: PLC0415
     except ImportError as err:
         raise BusError(
             "the remote bus needs python-can-remote: pip install 'can-mass[remote]'"
         ) from err
 
-    class BoundedProtocol(RemoteServerProtocol):
-        """One client: the carried bus -> a bounded queue -> a writer thread -> the socket.
+    class BufferedWebSocket(WebSocket):  # type: ignore[misc]
+        """The library's websocket, reading the socket in large chunks and unmasking a
+        frame with one XOR (its own code makes four ``recv`` calls and a Python loop
+        over the bytes of every frame: the server's ceiling under a storm)."""
 
-        The library's own ``_send_to_client`` blocks in ``sendall`` while the bus queue
-        behind it grows; here the bus is always drained into :attr:`outbox`, and a full
-        outbox drops the client.
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            self._buffer = bytearray()
+
+        def wait(self, timeout: float | None = None) -> bool:
+            return bool(self._buffer) or super().wait(timeout)
+
+        def _read_exactly(self, n: int) -> bytearray:
+            buffer = self._buffer
+            while len(buffer) < n:
+                chunk = self.socket.recv(_READ_CHUNK)
+                if not chunk:
+                    raise WebsocketClosed(1006, "Socket closed unexpectedly")
+                buffer += chunk
+            out = buffer[:n]
+            del buffer[:n]
+            return out
+
+        def read_frame(self) -> tuple[int, bytearray]:
+            b1, b2 = self._read_exactly(2)
+            length = b2 & 0x7F
+            if length == 126:
+                (length,) = struct.unpack(">H", self._read_exactly(2))
+            elif length == 127:
+                (length,) = struct.unpack(">Q", self._read_exactly(8))
+            mask = self._read_exactly(4) if b2 & 0x80 else None
+            data = self._read_exactly(length)
+            if mask is not None and length:
+                key = (bytes(mask) * (length // 4 + 1))[:length]
+                plain = int.from_bytes(data, "big") ^ int.from_bytes(key, "big")
+                data = bytearray(plain.to_bytes(length, "big"))
+            return b1 & 0xF, data
+
+    class BoundedProtocol(RemoteServerProtocol):  # type: ignore[misc]
+        """One client: frames for it -> a bounded queue -> a writer thread -> the socket.
+
+        Frames reach :meth:`offer` from the other clients (the server's fan-out) or from
+        the carried bus; a full queue loses its oldest frame, counted in
+        :attr:`dropped_frames`.
         """
 
         def __init__(self, server: Any, websocket: Any, address: str) -> None:
             super().__init__(server.config, websocket)
             self.address = address
-            self.outbox: queue.Queue[Any] = queue.Queue(maxsize=server.client_queue)
-            self._on_full = server.drop_client
+            self._server = server
+            self._matches = _filter_matcher(self.config.get("can_filters"))
+            self.outbox: deque[Any] = deque(maxlen=server.client_queue)
+            self._outbox_lock = threading.Lock()
+            self._ready = threading.Event()
+            self.dropped_frames = 0
+            self._next_report_s = 0.0
             self._writer = threading.Thread(
                 target=self._write_to_client, name=f"{threading.current_thread().name}-writer"
             )
@@ -85,10 +149,37 @@ def _loopback_server_class() -> type:  # noqa: C901  (three small classes of one
                 super().run()
             finally:
                 self.running = False
+                self._ready.set()
                 self._writer.join(3)
 
+        def offer(self, msg: Any) -> None:
+            """Queue ``msg`` if this client asked for it (its filters); never blocks."""
+            if not self._matches(msg):
+                return
+            with self._outbox_lock:
+                full = len(self.outbox) == self.outbox.maxlen
+                self.outbox.append(msg)  # a full deque drops its oldest
+                if full:
+                    self.dropped_frames += 1
+                    self.report_drops()
+            self._ready.set()
+
+        def report_drops(self) -> None:
+            """Log this client's lost frames, at most every :data:`_DROP_LOG_EVERY_S`."""
+            now = time.monotonic()
+            if now < self._next_report_s:
+                return
+            self._next_report_s = now + _DROP_LOG_EVERY_S
+            log.warning(
+                "warning: remote bus client %s reads too slowly: its oldest frames are "
+                "dropped (%d so far; queue of %d frames)",
+                self.address,
+                self.dropped_frames,
+                self.outbox.maxlen,
+            )
+
         def _send_to_client(self) -> None:
-            """The library's send thread: from the bus into the outbox, never blocking."""
+            """The library's send thread: from the carried bus into the outbox."""
             try:
                 while self.running:
                     try:
@@ -96,29 +187,53 @@ def _loopback_server_class() -> type:  # noqa: C901  (three small classes of one
                     except Exception:  # the carried bus failed: end this client
                         log.debug("carried bus failed for client %s", self.address, exc_info=True)
                         break
-                    if msg is None:
-                        continue
-                    try:
-                        self.outbox.put_nowait(msg)
-                    except queue.Full:
-                        self._on_full(self)
-                        break
+                    if msg is not None:
+                        self.offer(msg)
             finally:
                 self.running = False
+                self._ready.set()
                 self.bus.shutdown()
 
-        def _write_to_client(self) -> None:
+        def _receive_from_client(self) -> None:
+            """The library's loop, with the server's fan-out instead of the carried bus
+            for a virtual one, and no server-side periodic sends (see the module doc)."""
+            fan_out = self._server.fan_out if self._server.fans_out else None
             while self.running:
                 try:
-                    msg = self.outbox.get(timeout=0.5)
-                except queue.Empty:
+                    event = self.recv()
+                except WebsocketClosed as exc:
+                    log.debug("remote bus client %s closed: %s", self.address, exc)
+                    break
+                if event is None:
+                    continue
+                if isinstance(event, can.Message):
+                    if fan_out is None:
+                        self.bus.send(event)
+                    else:
+                        fan_out(self, event)
+                elif event.get("type") in ("periodic_start", "periodic_stop"):
+                    log.warning(
+                        "warning: remote bus client %s asked for a periodic send on the "
+                        "server; ignored (send cyclic frames client-side)",
+                        self.address,
+                    )
+
+        def _write_to_client(self) -> None:
+            outbox, ready = self.outbox, self._ready
+            while self.running:
+                try:
+                    msg = outbox.popleft()
+                except IndexError:
+                    ready.clear()
+                    if not outbox:
+                        ready.wait(0.5)
                     continue
                 try:
                     self.send_msg(msg)
-                except OSError:  # the client went away, or was dropped
+                except OSError:  # the client went away
                     self.running = False
 
-    class BoundedHandler(ClientRequestHandler):
+    class BoundedHandler(ClientRequestHandler):  # type: ignore[misc]
         """The library's ``start_websocket`` with :class:`BoundedProtocol` (the same steps)."""
 
         def start_websocket(self) -> None:
@@ -133,18 +248,19 @@ def _loopback_server_class() -> type:  # noqa: C901  (three small classes of one
             protocol_name = "can.binary+json.v1" if binary else "can.json.v1"
             self.send_header("Sec-WebSocket-Protocol", protocol_name)
             self.end_headers()
-            websocket = WebSocket(None, protocol_name, sock=self.request)
+            websocket = BufferedWebSocket(None, protocol_name, sock=self.request)
             host, port = self.client_address[:2]
             address = f"{host}:{port}"
             protocol = BoundedProtocol(self.server, websocket, address)
-            self.server.clients.append(protocol)
+            self.server.add_client(protocol)
             try:
                 protocol.run()
             finally:
-                self.server.clients.remove(protocol)
+                self.server.remove_client(protocol)
 
-    class LoopbackServer(RemoteServer):
-        """RemoteServer that bounds each client's queue and tracks its connections."""
+    class LoopbackServer(RemoteServer):  # type: ignore[misc]
+        """RemoteServer that fans frames out through each client's filters, bounds each
+        client's queue and tracks its connections."""
 
         # Non-daemon handler threads: server_close() joins them, so a stopped
         # server has shut down every bus it opened.
@@ -155,9 +271,36 @@ def _loopback_server_class() -> type:  # noqa: C901  (three small classes of one
             self._requests: set[socket.socket] = set()
             self._requests_lock = threading.Lock()
             self.client_queue = client_queue
-            self.dropped_clients = 0
+            self._dropped_by_gone = 0  # frames lost by clients no longer connected
+            # A private virtual channel: the server passes frames between its clients
+            # itself (one shared, filtered hand-over instead of a deepcopy per client).
+            self.fans_out = kwargs.get("interface") == "virtual"
+            self._receivers: tuple[Any, ...] = ()
             super().__init__(*args, **kwargs)
             self.RequestHandlerClass = BoundedHandler
+
+        def add_client(self, protocol: BoundedProtocol) -> None:
+            with self._requests_lock:
+                self.clients.append(protocol)
+                self._receivers = tuple(self.clients)
+
+        def remove_client(self, protocol: BoundedProtocol) -> None:
+            with self._requests_lock:
+                self.clients.remove(protocol)
+                self._receivers = tuple(self.clients)
+                self._dropped_by_gone += protocol.dropped_frames
+
+        @property
+        def dropped_frames(self) -> int:
+            with self._requests_lock:
+                return self._dropped_by_gone + sum(c.dropped_frames for c in self.clients)
+
+        def fan_out(self, sender: BoundedProtocol, msg: can.Message) -> None:
+            """``msg`` from ``sender`` to every other client that asked for it."""
+            msg.timestamp = time.time()  # as the carried virtual bus stamped it
+            for client in self._receivers:
+                if client is not sender:
+                    client.offer(msg)
 
         def process_request(self, request: socket.socket, client_address: Any) -> None:
             with contextlib.suppress(OSError):
@@ -174,20 +317,6 @@ def _loopback_server_class() -> type:  # noqa: C901  (three small classes of one
         def handle_error(self, request: Any, client_address: Any) -> None:
             # A client that vanishes is routine; socketserver would print a traceback.
             log.debug("remote bus client %s ended with an error", client_address, exc_info=True)  # noqa: LOG014
-
-        def drop_client(self, protocol: BoundedProtocol) -> None:
-            """A client whose queue is full: cut its connection (both its threads end)."""
-            self.dropped_clients += 1
-            log.warning(
-                "warning: remote bus client %s did not read %d frames queued for it; "
-                "dropped (%d so far)",
-                protocol.address,
-                self.client_queue,
-                self.dropped_clients,
-            )
-            protocol.running = False
-            with contextlib.suppress(OSError):
-                protocol._ws.socket.shutdown(socket.SHUT_RDWR)
 
         def close_connections(self) -> None:
             for protocol in list(self.clients):
@@ -207,6 +336,25 @@ def _loopback_server_class() -> type:  # noqa: C901  (three small classes of one
     return LoopbackServer
 
 
+def _filter_matcher(filters: Any) -> Callable[[can.Message], bool]:
+    """python-can's filter matching (``BusABC._matches_filters``) for one client's
+    ``can_filters``; no filters: every frame."""
+    if not filters:
+        return lambda msg: True
+    rules = [(int(f["can_id"]), int(f["can_mask"]), f.get("extended")) for f in filters]
+
+    def matches(msg: can.Message) -> bool:
+        fid, extended = msg.arbitration_id, msg.is_extended_id
+        for can_id, can_mask, ext in rules:
+            if ext is not None and ext != extended:
+                continue
+            if not (fid ^ can_id) & can_mask:
+                return True
+        return False
+
+    return matches
+
+
 class RemoteBusServer:
     """python-can-remote's server on 127.0.0.1, carrying one bus, in a thread.
 
@@ -222,7 +370,7 @@ class RemoteBusServer:
     interface, channel
         The bus carried. Default: a virtual channel private to this server.
     client_queue
-        Frames queued for a client before it counts as not reading and is dropped.
+        Frames queued for a client; past it, its oldest are dropped (and counted).
     **bus_kwargs
         Further options for the carried bus (e.g. ``bitrate``).
 
@@ -288,9 +436,10 @@ class RemoteBusServer:
         return len(self._server.clients) if self._server is not None else 0
 
     @property
-    def dropped_clients(self) -> int:
-        """Clients dropped since start because they did not read (see the module doc)."""
-        return self._server.dropped_clients if self._server is not None else self._dropped
+    def dropped_frames(self) -> int:
+        """Frames dropped since start for clients that read too slowly (the oldest of
+        each one's queue; see the module doc)."""
+        return self._server.dropped_frames if self._server is not None else self._dropped
 
     def start(self) -> Self:
         """Bind 127.0.0.1:port and serve in a background thread.
@@ -340,7 +489,7 @@ class RemoteBusServer:
             self._server = self._thread = None
         if server is None:
             return
-        self._dropped = server.dropped_clients
+        self._dropped = server.dropped_frames
         server.shutdown()  # ends serve_forever: no new clients
         server.close_connections()
         server.server_close()  # joins the client threads, which shut their buses down

@@ -26,7 +26,9 @@ from __future__ import annotations
 import errno
 import http.client
 import logging
-from collections.abc import Iterable
+import threading
+import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -189,9 +191,17 @@ def resolve_bus_config(
     return config
 
 
-#: Interfaces whose ``can_filters`` the kernel applies, so that a process never sees
-#: the frames it does not take.
-KERNEL_FILTERED = frozenset({"socketcan"})
+#: Interfaces whose ``can_filters`` are applied before the process: by the kernel
+#: (SocketCAN), or by the loopback bus server (``remote``: the filters go in the bus
+#: request, :mod:`~can_mass.services.bus_server` applies them), so that a process never
+#: sees the frames it does not take. python-can's ``remote`` client does not filter
+#: again on its side.
+FILTERED_AT_SOURCE = frozenset({"socketcan", "remote"})
+#: Seconds of the first wait between two tries to open a bus; it doubles up to
+#: :data:`RETRY_MAX_S`.
+RETRY_FIRST_S = 0.1
+#: Longest wait [s] between two tries to open a bus.
+RETRY_MAX_S = 2.0
 
 
 def open_bus(
@@ -216,7 +226,7 @@ def open_bus(
     consumes
         The frames the process takes (python-can filters), narrowed by the configured
         ``can_filters`` (a ``--filter``; :func:`narrowed_filters`). Given to the bus on
-        :data:`KERNEL_FILTERED` interfaces only: elsewhere python-can filters in Python,
+        :data:`FILTERED_AT_SOURCE` interfaces only: elsewhere python-can filters in Python,
         in ``recv``, and its ``recv(timeout=0)`` then returns None at the first frame it
         drops, with frames still queued behind it, so a receive loop that drains the
         queue would stop at every foreign frame and fall behind on a busy bus (``python
@@ -242,7 +252,7 @@ def open_bus(
     )
     if consumes is not None:
         wanted = narrowed_filters(consumes, config.get("can_filters"))
-        if config["interface"] in KERNEL_FILTERED:
+        if config["interface"] in FILTERED_AT_SOURCE:
             config["can_filters"] = wanted
     where = describe_bus(config.get("interface"), config.get("channel"))
     try:
@@ -251,6 +261,78 @@ def open_bus(
         raise BusError(
             f"cannot open CAN bus ({where}): {one_line(err)}{_open_hint(config, err)}"
         ) from err
+
+
+def open_bus_waiting(
+    opener: Callable[[], can.BusABC],
+    timeout_s: float | None,
+    *,
+    stop: threading.Event | None = None,
+    on_wait: Callable[[BusError, float | None], object] | None = None,
+) -> can.BusABC:
+    """``opener()``, tried again with back-off while the bus is not there yet.
+
+    A bus server slow to start (``can-mass bus &`` then a client, on a loaded machine)
+    or restarting refuses connections for a while: :func:`retryable` failures are tried
+    again after :data:`RETRY_FIRST_S`, doubling up to :data:`RETRY_MAX_S`, until
+    ``timeout_s`` [s] has passed (None: until ``stop`` is set). Any other failure, and
+    the last one, is raised.
+
+    Parameters
+    ----------
+    opener
+        Opens the bus (:func:`open_bus` with its arguments); raises BusError.
+    timeout_s
+        Longest wait [s]; 0: one try; None: no bound.
+    stop
+        Set: give up at once (a SIGTERM while waiting), raising the last failure.
+    on_wait
+        Called once, at the first retryable failure, with it and ``timeout_s``: so
+        that the program says it waits.
+    """
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    pause = RETRY_FIRST_S
+    told = False
+    while True:
+        try:
+            return opener()
+        except BusError as err:
+            left = None if deadline is None else deadline - time.monotonic()
+            if not retryable(err) or (left is not None and left <= 0):
+                raise
+            if stop is not None and stop.is_set():
+                raise
+            if not told and on_wait is not None:
+                on_wait(err, timeout_s)
+            told = True
+            wait = pause if left is None else min(pause, left)
+            if stop is not None:
+                stop.wait(wait)
+            else:
+                time.sleep(wait)
+            pause = min(2 * pause, RETRY_MAX_S)
+
+
+#: errno values of a bus that may come: a server not listening yet, or one that went
+#: away, a network interface not up yet.
+_TRANSIENT_ERRNOS = frozenset(
+    {errno.ECONNREFUSED, errno.ECONNRESET, errno.ECONNABORTED, errno.ENETDOWN, errno.ENODEV}
+)
+
+
+def retryable(err: BaseException) -> bool:
+    """True when opening a bus failed for a reason that may pass: the connection was
+    refused or reset, the interface is not up (in ``err`` or what it was raised from)."""
+    seen: BaseException | None = err
+    for _ in range(8):  # an exception's chain, bounded
+        if seen is None:
+            return False
+        if isinstance(seen, OSError) and seen.errno in _TRANSIENT_ERRNOS:
+            return True
+        if type(seen).__name__ in ("WebsocketClosed", "RemoteError"):
+            return True  # can_remote: a server stopping, or not answering yet
+        seen = seen.__cause__ or seen.__context__
+    return False
 
 
 def _open_hint(config: dict[str, Any], err: BaseException) -> str:

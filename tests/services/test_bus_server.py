@@ -9,13 +9,15 @@ import threading
 import time
 from pathlib import Path
 
+import can
 import pytest
 
 from can_mass.errors import BusError
 from can_mass.services.bus_server import RemoteBusServer
 from can_mass.services.receive import ReceiveLoop
-from can_mass.wire.bus import BUS_FAULTS, close_bus, open_bus
+from can_mass.wire.bus import BUS_FAULTS, NO_FRAMES, close_bus, open_bus
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass
+from can_mass.wire.dbc import MESSAGE_IDS
 from tests.support import accel_frame
 
 REPO = Path(__file__).resolve().parents[2]
@@ -130,10 +132,10 @@ def test_two_processes_exchange_over_the_loopback_remote_bus(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_client_that_does_not_read_is_dropped_not_buffered(caplog):
-    """Issue 11: behind a client that never reads, the server's memory grew without bound
-    (+1.4 MB/s at 5k frames/s). Its queue is bounded now: the client is dropped, logged and
-    counted, and a client that reads gets every frame."""
+def test_a_client_that_does_not_read_loses_its_oldest_frames_not_its_connection(caplog):
+    """Issue 11 bounded the server's memory behind a client that never reads; issue 21:
+    by dropping that client's oldest frames (counted, logged), not the client. A client
+    that reads gets every frame."""
     enc = Encoder()
     total = 20_000
     with RemoteBusServer(port=0, client_queue=1024) as server:
@@ -155,12 +157,48 @@ def test_a_client_that_does_not_read_is_dropped_not_buffered(caplog):
                 if k % 8 == 7:
                     time.sleep(0.001)  # at most 8k frames/s: the reader keeps up
             worker.join(60)
-            dropped = server.dropped_clients
+            dropped = server.dropped_frames
             clients = server.client_count
+            idle.send(enc.encode("EstimatorCmd", {"Command": 1, "CornerMask": 15}))
+            still_there = reader.recv(5.0)
         finally:
             worker.join(60)
             for bus in (sender, reader, idle):
                 close_bus(bus)
-    assert dropped == 1 and clients == 2
+    assert clients == 3  # the idle client is still connected
+    # What the kernel's buffers did not take of the idle client's frames was dropped.
+    assert 0 < dropped < total
     assert got == [k % 65536 for k in range(total)]
-    assert any("did not read" in r.getMessage() for r in caplog.records)
+    assert still_there is not None and still_there.arbitration_id == MESSAGE_IDS["EstimatorCmd"]
+    assert any("reads too slowly" in r.getMessage() for r in caplog.records)
+
+
+def test_each_client_gets_only_the_frames_its_filters_ask_for():
+    """Issue 21: remote clients got every frame (filters applied on SocketCAN only), so a
+    storm of other IDs filled the queues of the daemon and of the simulator, which only
+    sends. open_bus sends a remote client's filters to the server, which applies them."""
+    enc = Encoder()
+    with RemoteBusServer(port=0) as server:
+        storm = open_bus("remote", server.url)
+        sensors = open_bus("remote", server.url, consumes=[_exact(0x110)])
+        sends_only = open_bus("remote", server.url, consumes=NO_FRAMES)
+        try:
+            for k in range(200):
+                storm.send(
+                    can.Message(arbitration_id=0x0F0 + k % 3, data=bytes(8), is_extended_id=False)
+                )
+                if k % 50 == 0:
+                    storm.send(accel_frame(enc, k))
+            got = []
+            while (msg := sensors.recv(1.0)) is not None:
+                got.append(msg.arbitration_id)
+            nothing = sends_only.recv(0.5)
+        finally:
+            for bus in (storm, sensors, sends_only):
+                close_bus(bus)
+    assert got == [0x110] * 4
+    assert nothing is None
+
+
+def _exact(fid: int) -> dict[str, object]:
+    return {"can_id": fid, "can_mask": 0x7FF, "extended": False}
