@@ -126,4 +126,6 @@ def test_a_bus_that_is_not_there_fails_so_systemd_restarts_it():
         finally:
             stop(proc)
         code = proc.returncode
-    assert code != 0 and err.startswith("error: cannot open CAN bus"), err  # on-failure
+    # After waiting --connect-timeout (10 s, said on the first line) for the bus.
+    last = err.strip().splitlines()[-1]
+    assert code != 0 and last.startswith("error: cannot open CAN bus"), err  # on-failure

@@ -36,6 +36,7 @@ from can_mass.commands._options import (
     add_command_parser,
     add_estimator_options,
     add_j1939_options,
+    bus_opener_from_args,
     j1939_from_args,
     open_bus_from_args,
     pipeline_config_from_args,
@@ -158,13 +159,20 @@ def _do_estimate(args: argparse.Namespace) -> int:
     )
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args, consumes=node.can_filters())
+    reopen = bus_opener_from_args(args, consumes=node.can_filters())
     # The stop flag from here on: a SIGTERM while the state loads or the servers start
     # ends the run cleanly too, instead of a KeyboardInterrupt at any point of that.
     with contextlib.ExitStack() as cleanup:
         cleanup.callback(close_bus, bus)
         stop = cleanup.enter_context(graceful_stop())
         daemon = EstimatorDaemon(
-            bus, node, store, args.save_every, args.poll_ms / 1000.0, send_speedup=args.speedup
+            bus,
+            node,
+            store,
+            args.save_every,
+            args.poll_ms / 1000.0,
+            send_speedup=args.speedup,
+            reopen=reopen,  # a bus server that restarts or drops it: back with back-off
         )
         systemd = cleanup.enter_context(SystemdNotifier())
         cleanup.callback(systemd.stopping)
@@ -173,6 +181,8 @@ def _do_estimate(args: argparse.Namespace) -> int:
         _monitor(daemon, args, systemd, cleanup)
         systemd.ready(resumed)
         report = daemon.run(stop, args.duration)
+    if daemon.reconnects:
+        say("estimate", f"the bus was lost and opened again {daemon.reconnects} times")
     if report.send_errors:
         say("estimate", f"{report.send_errors} frames could not be sent")
     counts = ", ".join(f"{k} {v}" for k, v in node.diag_counters().items())

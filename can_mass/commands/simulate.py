@@ -13,7 +13,12 @@ import math
 import time
 from collections.abc import Sequence
 
-from can_mass.commands._options import add_bus_options, add_command_parser, open_bus_from_args
+from can_mass.commands._options import (
+    add_bus_options,
+    add_command_parser,
+    bus_opener_from_args,
+    open_bus_from_args,
+)
 from can_mass.commands._output import say
 from can_mass.errors import ConfigError
 from can_mass.services.signals import graceful_stop
@@ -230,13 +235,15 @@ def _do_simulate(args: argparse.Namespace) -> int:
     say("simulate", f"{scenario.duration:g} s at {args.speedup:g}x real time, masses {masses} kg")
     with graceful_stop() as stop:
         try:
-            report = send_paced(bus, scenario, args.speedup, args.start_index, stop)
+            reopen = bus_opener_from_args(args, consumes=NO_FRAMES)
+            report = send_paced(bus, scenario, args.speedup, args.start_index, stop, reopen)
         finally:
             close_bus(bus)
     rate = report.samples * TS / report.wall_s if report.wall_s > 0 else float("nan")
     say(
         "simulate",
         f"sent {report.frames} frames, {report.samples} samples in "
-        f"{report.wall_s:.1f} s ({rate:.2f}x real time), {report.overruns} overruns",
+        f"{report.wall_s:.1f} s ({rate:.2f}x real time), {report.overruns} overruns"
+        + (f", {report.reconnects} reconnects" if report.reconnects else ""),
     )
     return 0

@@ -83,7 +83,7 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
             "the remote bus needs python-can-remote: pip install 'can-mass[remote]'"
         ) from err
 
-    class BufferedWebSocket(WebSocket):  # type: ignore[misc]
+    class BufferedWebSocket(WebSocket):
         """The library's websocket, reading the socket in large chunks and unmasking a
         frame with one XOR (its own code makes four ``recv`` calls and a Python loop
         over the bytes of every frame: the server's ceiling under a storm)."""
@@ -121,7 +121,7 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
                 data = bytearray(plain.to_bytes(length, "big"))
             return b1 & 0xF, data
 
-    class BoundedProtocol(RemoteServerProtocol):  # type: ignore[misc]
+    class BoundedProtocol(RemoteServerProtocol):
         """One client: frames for it -> a bounded queue -> a writer thread -> the socket.
 
         Frames reach :meth:`offer` from the other clients (the server's fan-out) or from
@@ -233,7 +233,7 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
                 except OSError:  # the client went away
                     self.running = False
 
-    class BoundedHandler(ClientRequestHandler):  # type: ignore[misc]
+    class BoundedHandler(ClientRequestHandler):
         """The library's ``start_websocket`` with :class:`BoundedProtocol` (the same steps)."""
 
         def start_websocket(self) -> None:
@@ -258,7 +258,7 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
             finally:
                 self.server.remove_client(protocol)
 
-    class LoopbackServer(RemoteServer):  # type: ignore[misc]
+    class LoopbackServer(RemoteServer):
         """RemoteServer that fans frames out through each client's filters, bounds each
         client's queue and tracks its connections."""
 

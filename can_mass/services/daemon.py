@@ -23,10 +23,10 @@ import can
 
 from can_mass.core.node import EstimatorNode
 from can_mass.core.state import StateStore
-from can_mass.errors import StateFileError
+from can_mass.errors import BusError, StateFileError
 from can_mass.services.pacing import SendPacer
 from can_mass.services.receive import ReceiveLoop
-from can_mass.wire.bus import BUS_FAULTS
+from can_mass.wire.bus import BUS_FAULTS, close_bus, open_bus_waiting
 from can_mass.wire.codec import decode_reference, rounded_values
 from can_mass.wire.dbc import (
     CORNERS,
@@ -163,8 +163,15 @@ class EstimatorDaemon(can.Listener):
         save_every_s: float = 5.0,
         poll_s: float = 0.02,
         send_speedup: float | None = 1.0,
+        reopen: Callable[[], can.BusABC] | None = None,
     ) -> None:
         self.bus = bus
+        self._given_bus = bus
+        #: Opens the bus again after it failed (a bus server restarted or dropped this
+        #: client); None: a failed bus ends :meth:`run` with BusError.
+        self.reopen = reopen
+        #: Times the bus was lost and opened again.
+        self.reconnects = 0
         self.node = node
         self.store = store
         self.save_every_s = save_every_s
@@ -295,13 +302,54 @@ class EstimatorDaemon(can.Listener):
         the 100 ms between estimate frames.
         """
         self._receive = self.node.receive
+        given = self._given_bus
+        end = None if duration_s is None else time.monotonic() + duration_s
         try:
-            self.loop.run(stop, duration_s)
+            while True:
+                left = None if end is None else max(0.0, end - time.monotonic())
+                try:
+                    self.loop.run(stop, left)
+                    break
+                except BusError as err:
+                    if self.reopen is None:
+                        raise
+                    if not self._reconnect(err, stop, end):
+                        break  # stopped, or the run's time is up, while it was away
         finally:
+            if self.bus is not given:  # opened by _reconnect: closed here
+                close_bus(self.bus)
             self.report.frames = self.loop.stats.frames
             self.report.held_back = 0 if self.pacer is None else self.pacer.skipped
             self.save()
         return self.report
+
+    def _reconnect(self, lost: BusError, stop: threading.Event, end: float | None) -> bool:
+        """Open the bus again with back-off (:func:`~can_mass.wire.bus.open_bus_waiting`)
+        until it answers, ``stop`` is set or ``end`` passes; logs the loss and the return.
+        False: stopped or out of time first. Raises BusError when opening fails for a
+        reason that does not pass (:func:`~can_mass.wire.bus.retryable`)."""
+        log.warning("warning: %s; reconnecting", lost)
+        t0 = time.monotonic()
+        if self.bus is not self._given_bus:
+            close_bus(self.bus)  # one _reconnect opened; the caller closes its own
+        timeout = None if end is None else max(0.0, end - t0)
+        try:
+            bus = open_bus_waiting(self.reopen, timeout, stop=stop)  # type: ignore[arg-type]
+        except BusError as err:
+            if stop.is_set() or (end is not None and time.monotonic() >= end):
+                log.warning("warning: the bus is not back (%s); stopping", err)
+                return False
+            raise
+        self.bus = self.loop.bus = bus
+        self._send_errors_in_row = 0
+        self.reconnects += 1
+        log.warning(
+            "warning: reconnected to %s after %.1f s (reconnect %d)",
+            bus.channel_info,
+            time.monotonic() - t0,
+            self.reconnects,
+        )
+        return True
 
     def on_message_received(self, msg: can.Message) -> None:
         """Hand one frame to the node and send what it returns (paced).
