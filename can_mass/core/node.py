@@ -243,6 +243,12 @@ class EstimatorNode:
         self.pipeline.command(int(values["Command"]), int(values["CornerMask"]))
 
     @property
+    def last_sensor_at(self) -> float | None:
+        """``now`` of the last sensor frame taken (a good sample or a sensor status), on
+        the caller's clock; None before the first. Frames of other IDs do not count."""
+        return self._last_sensor_at
+
+    @property
     def second_sender_frames(self) -> int:
         """Sensor frames dropped while a second sender was on their ID (four IDs)."""
         return self._second_sender_before + sum(watch.dropped for watch in self.senders)

@@ -249,6 +249,12 @@ class EstimatorDaemon(can.Listener):
         """:func:`time.monotonic` of the last frame received; None before the first."""
         return self._last_read_at or None
 
+    @property
+    def last_sensor_frame_at(self) -> float | None:
+        """:func:`time.monotonic` of the last sensor frame the node took (SuspAccel with a
+        good E2E check); None before the first. Other IDs, and bad frames, do not count."""
+        return self.node.last_sensor_at
+
     def status(self, now: float | None = None) -> DaemonStatus:
         """A snapshot of the counts and the estimates as last sent (see DaemonStatus).
 

@@ -8,9 +8,12 @@ Needs the optional ``metrics`` extra (prometheus-client). Served over HTTP, on
   counter, frame rates in and out (and per message received), the latency from the
   frame that completes a sample to the estimate frames as a histogram, and the age of
   the last frame received;
-* ``/health``: 200 while frames are fresh (the last one arrived less than
-  ``stale_after_s`` ago), 503 otherwise (no frame yet, the sensors silent, the receive
-  loop stuck), with a one-line JSON body saying which.
+* ``/health``: 200 while sensor frames are fresh (the last SuspAccel frame the node
+  took arrived less than ``stale_after_s`` ago, on the node's own clock) and not every
+  corner is FAULT; 503 otherwise (no sensor frame yet, the sensors silent, the receive
+  loop stuck, every corner FAULT), with a one-line JSON body saying which. Frames of
+  other IDs do not make it fresh (issue 21: 20 frames/s of another ID kept it at 200
+  while every corner was FAULT).
 
 The numbers are taken in the daemon's own thread, once per ``update_s``, by a periodic
 callback of its receive loop (:meth:`MetricsExporter.attach`): the HTTP thread only
@@ -40,8 +43,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: Frames are fresh while the last one is younger than this [s] (the node calls a
-#: silent corner DEGRADED after 0.1 s and FAULT after 2 s).
+#: Sensor frames are fresh while the last one is younger than this [s] (the node calls
+#: a silent corner DEGRADED after 0.1 s and FAULT after 2 s).
 STALE_AFTER_S = 1.0
 #: Seconds between two updates of the metrics.
 UPDATE_S = 1.0
@@ -163,6 +166,8 @@ class MetricsExporter:
         self._m = _Metrics(self.registry)
         self._m.age.set_function(self._frame_age_or_nan)
         self._before: DaemonStatus | None = None
+        #: The corners' statuses as last sent, at the last update (for /health).
+        self._statuses: tuple[str | None, ...] = (None,) * len(CORNERS)
         self._latencies_seen = 0
         self._requested_port = port
         self.port: int | None = None
@@ -184,6 +189,7 @@ class MetricsExporter:
         self._before = after
         for name, pub in zip(CORNERS, after.corners, strict=True):
             self._corner(name, pub)
+        self._statuses = tuple(None if pub is None else pub.status for pub in after.corners)
         if after.vehicle is not None:
             _set(m.total, after.vehicle.mass)
             _set(m.total_std, after.vehicle.std)
@@ -223,6 +229,33 @@ class MetricsExporter:
         last = self.daemon.last_frame_at
         return None if last is None else time.monotonic() - last
 
+    def sensor_age_s(self) -> float | None:
+        """Seconds since the last sensor frame the node took; None before the first."""
+        last = self.daemon.last_sensor_frame_at
+        return None if last is None else time.monotonic() - last
+
+    def health(self) -> tuple[bool, dict[str, Any]]:
+        """(healthy, the body of /health): see the module docstring."""
+        age = self.sensor_age_s()
+        statuses = self._statuses
+        all_fault = all(s == EstStatus.FAULT.name for s in statuses)
+        if age is None:
+            reason = "no sensor frame received yet"
+        elif age >= self.stale_after_s:
+            reason = "sensor frames stale"
+        elif all_fault:
+            reason = "every corner is FAULT"
+        else:
+            reason = "ok"
+        frame_age = self.frame_age_s()
+        return reason == "ok", {
+            "status": reason,
+            "last_sensor_frame_age_s": None if age is None else round(age, 3),
+            "last_frame_age_s": None if frame_age is None else round(frame_age, 3),
+            "stale_after_s": self.stale_after_s,
+            "corners": dict(zip(CORNERS, statuses, strict=True)),
+        }
+
     # ------------------------------------------------------------------ HTTP
     def _app(self, environ: dict[str, Any], start_response: Callable[..., Any]) -> Iterable[bytes]:
         if environ.get("PATH_INFO") == "/health":
@@ -231,18 +264,10 @@ class MetricsExporter:
         return result
 
     def _health(self, start_response: Callable[..., Any]) -> list[bytes]:
-        age = self.frame_age_s()
-        fresh = age is not None and age < self.stale_after_s
-        reason = "ok" if fresh else ("no frame received yet" if age is None else "frames stale")
-        body = json.dumps(
-            {
-                "status": reason,
-                "last_frame_age_s": None if age is None else round(age, 3),
-                "stale_after_s": self.stale_after_s,
-            }
-        ).encode()
+        healthy, answer = self.health()
+        body = json.dumps(answer).encode()
         start_response(
-            "200 OK" if fresh else "503 Service Unavailable",
+            "200 OK" if healthy else "503 Service Unavailable",
             [("Content-Type", "application/json"), ("Content-Length", str(len(body)))],
         )
         return [body]

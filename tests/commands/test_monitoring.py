@@ -47,7 +47,7 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
             assert pings.count("WATCHDOG=1") >= 2  # every 0.5 s: half of WATCHDOG_USEC
             base = f"http://127.0.0.1:{port}"
             status, body = _wait_get(base + "/health")
-            assert status == 503 and json.loads(body)["status"] == "no frame received yet"
+            assert status == 503 and json.loads(body)["status"] == "no sensor frame received yet"
             sim = can_mass("simulate", *remote, "--duration", "10", "--speedup", "2")
             deadline = time.monotonic() + 30
             while http_get(base + "/health")[0] != 200:
@@ -72,7 +72,7 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
             sim.wait(30)
             time.sleep(1.5)  # the frames stop
             status, body = http_get(base + "/health")
-            assert status == 503 and json.loads(body)["status"] == "frames stale"
+            assert status == 503 and json.loads(body)["status"] == "sensor frames stale"
             datagrams(notify, "never", 0.1)
         finally:
             code, _, err = stop(est)

@@ -85,20 +85,53 @@ def test_a_scrape_serves_what_the_daemon_did(fed_daemon):
     assert got[("can_mass_vehicle_mass_kg", ())] == st.vehicle.mass
 
 
-def test_health_is_200_while_frames_are_fresh_and_503_when_they_stop(fed_daemon):
+def test_health_is_200_while_sensor_frames_are_fresh_and_503_when_they_stop(fed_daemon, frames):
     pytest.importorskip("prometheus_client")  # the metrics extra (CI installs it with dev)
     exporter = MetricsExporter(fed_daemon, port=0, stale_after_s=0.3)
+    exporter.update()
     with exporter:
         url = f"http://127.0.0.1:{exporter.port}/health"
-        fed_daemon.on_message_received(
-            can.Message(arbitration_id=0x0F0, data=bytes(8), is_extended_id=False)
-        )
+        fed_daemon.on_message_received(frames[30 * 800])  # the next sensor frame
         status, body = http_get(url)
         assert status == 200 and json.loads(body)["status"] == "ok"
         time.sleep(0.4)
         status, body = http_get(url)
-        assert status == 503 and json.loads(body)["status"] == "frames stale"
+        assert status == 503 and json.loads(body)["status"] == "sensor frames stale"
     exporter.stop()  # twice is fine
+
+
+def test_frames_of_other_ids_do_not_make_health_fresh(fed_daemon):
+    """Issue 21: with the sensors silent and frames of other IDs coming, /health said 200
+    "ok" while every corner was FAULT."""
+    pytest.importorskip("prometheus_client")
+    exporter = MetricsExporter(fed_daemon, port=0, stale_after_s=0.3)
+    with exporter:
+        url = f"http://127.0.0.1:{exporter.port}/health"
+        time.sleep(0.4)  # the sensors fall silent
+        for fid in (0x0F0, 0x123, 0x7FF):  # a command, a foreign ID, another
+            fed_daemon.on_message_received(
+                can.Message(arbitration_id=fid, data=bytes(8), is_extended_id=False)
+            )
+        status, body = http_get(url)
+    answer = json.loads(body)
+    assert status == 503 and answer["status"] == "sensor frames stale"
+    assert answer["last_frame_age_s"] < answer["last_sensor_frame_age_s"]
+
+
+def test_health_is_503_when_every_corner_is_fault(fed_daemon, frames):
+    pytest.importorskip("prometheus_client")
+    exporter = MetricsExporter(fed_daemon, port=0, stale_after_s=60.0)
+    fed_daemon.on_message_received(frames[30 * 800])  # fresh
+    fault = dict.fromkeys(CORNERS, EstStatus.FAULT.name)
+    healthy, before = exporter.health()
+    # Every corner's sensor silent long enough, on the node's clock: FAULT all round.
+    for frame in fed_daemon.node.tick(time.monotonic() + 3.0):
+        fed_daemon.last_sent[frame.arbitration_id] = frame
+    exporter.update()
+    sick, after = exporter.health()
+    assert healthy and before["status"] == "ok" and before["corners"] != fault
+    assert not sick and after["status"] == "every corner is FAULT"
+    assert after["corners"] == fault
 
 
 def test_no_frame_yet_is_503_and_a_busy_port_is_a_config_error():
