@@ -159,7 +159,7 @@ class ArrayChecker:
         adv_class[not_ok] = FrameClass.STATUS_NOT_OK
         adv_class[~in_range] = FrameClass.OUT_OF_RANGE
         classes[advancing] = adv_class
-        self._count(st, classes, int(lost.sum()))
+        self._count(st, classes, int(lost.sum()), spec.cyclic)
         # The state after the last frame, as check_frame leaves it.
         last_segment = segment[-1]
         in_last = valid[segment[valid] == last_segment]
@@ -214,14 +214,15 @@ class ArrayChecker:
             left += carried
         return lost, left
 
-    def _count(self, st: object, classes: NDArray[np.int64], lost: int) -> None:
+    def _count(self, st: object, classes: NDArray[np.int64], lost: int, cyclic: bool) -> None:
         counts = np.bincount(classes, minlength=len(FrameClass)).tolist()
         stats = st.stats  # type: ignore[attr-defined]
         for cls, count in enumerate(counts):
             stats.counts[cls] += count
             self.checker.total.counts[cls] += count
         stats.lost += lost
-        self.checker.total.lost += lost
+        if cyclic:  # as check_frame: an event message's gaps are no lost frames
+            self.checker.total.lost += lost
 
 
 def _signals(spec: object) -> tuple[_Sig, ...]:

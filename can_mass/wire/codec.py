@@ -35,7 +35,8 @@ Counter semantics (decided here; docs/icd.md states them):
   frames received for that ID since ``a`` but rejected before the counter could
   be read (wrong_dlc, crc_error, Counter = 15) filled ``r`` of those slots, and are
   already counted in their own class, so ``lost = max(gap - r, 0)`` frames never
-  arrived at all. ``lost`` is what :attr:`FrameStats.lost` sums, so with frames
+  arrived at all. ``lost`` is what :attr:`FrameStats.lost` sums (the total: over
+  the cyclic messages only; an event message's gaps stay in its own stats), so with frames
   dropped, corrupted and duplicated, each fault is counted exactly once: dropped
   in ``lost``, corrupted in ``crc_error``, duplicated in ``repeated``.
 * A frame after a jump is accepted (class counter_jump) - its CRC and counter are
@@ -358,6 +359,7 @@ class _MessageSpec:
     __slots__ = (
         "_decoders",
         "crc_register",
+        "cyclic",
         "frame_id",
         "mux",
         "name",
@@ -371,6 +373,11 @@ class _MessageSpec:
         self.frame_id: int = msg.frame_id
         #: CRC register after the two ID bytes (the E2E CRC's per-ID prefix).
         self.crc_register: int = id_register(msg.frame_id)
+        #: Sent cyclically (GenMsgCycleTime > 0): a counter gap is frames lost on the bus.
+        #: An event message's (EstimatorCmd's) gap is commands its sender sent elsewhere,
+        #: or an attacker's random counter (issue 21: 10^5 forged commands added 564 k
+        #: to LostFrames); it stays in that ID's own stats, out of the total.
+        self.cyclic: bool = bool(msg.cycle_time)
         self.mux: _Sig | None = None
         common: list[_Sig] = []
         pages: dict[int, list[_Sig]] = {}
@@ -529,7 +536,8 @@ class FrameChecker:
                 if gap > st.rejected:
                     lost = gap - st.rejected
                     st.stats.lost += lost
-                    self.total.lost += lost
+                    if spec.cyclic:  # see _MessageSpec.cyclic
+                        self.total.lost += lost
             st.last = counter
             st.rejected = 0
             values = spec.decode(data)

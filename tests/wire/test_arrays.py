@@ -144,3 +144,35 @@ def test_crc_column_is_the_e2e_crc():
     for fid in (0x110, 0x0F0, 0x7FF):
         want = [e2e_crc(fid, bytes(row)) for row in data]
         assert crc_column(id_register(fid), data).tolist() == want
+
+
+def _forged_commands(seed: int, count: int) -> list[can.Message]:
+    """EstimatorCmd frames of random payload with a right E2E CRC (anyone can compute
+    it), so random alive counters: what a forger floods a bus with."""
+    rng = np.random.default_rng(seed)
+    register = id_register(ESTIMATOR_CMD_ID)
+    frames = []
+    for k, payload in enumerate(rng.integers(0, 256, (count, 8), dtype=np.uint8)):
+        data = bytearray(payload.tobytes())
+        data[0] = crc_column(register, payload[None, :])[0]
+        frames.append(
+            can.Message(
+                timestamp=k * 1e-4, arbitration_id=ESTIMATOR_CMD_ID, data=data, is_extended_id=False
+            )
+        )
+    return frames
+
+
+def test_random_commands_add_nothing_to_lost_frames_on_either_path():
+    """Issue 21: 10^5 such frames added 564 k to LostFrames. EstimatorCmd is an event
+    message: a gap in its counter is no frame lost on the bus (its own stats keep it)."""
+    frames = _forged_commands(21, 100_000)
+    ids = (*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID)
+    reference, _ = _reference(frames, ids)
+    checker = FrameChecker(ids=ids)
+    whole = _arrays(frames)
+    ArrayChecker(checker, RESET_AFTER).check(
+        whole.frame_id, whole.special, whole.dlc, whole.data, whole.timestamp
+    )
+    assert reference.total.lost == checker.total.lost == 0
+    assert reference.stats(ESTIMATOR_CMD_ID).lost == checker.stats(ESTIMATOR_CMD_ID).lost > 100_000
