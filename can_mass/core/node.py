@@ -2,9 +2,11 @@
 
     can.Message -> FrameChecker (E2E, counter, DLC, range, status)
                 -> SenderWatch, PlausibilityFilter (a second sender, implausible samples)
-                   EstimatorCmd: CommandAuthenticator (MAC, freshness; ICD v1.2)
+                   EstimatorCmd: rate limit, CommandAuthenticator (MAC, freshness),
+                   the accepted freshness saved, then obeyed; EstimatorCmdAck back
                 -> EstimatorPipeline (align, bridge, PCE step, status)
                 -> Encoder -> MassEst_* + VehicleMass (every 100 ms of sample time)
+                              [+ EstimateAuth with a signing key, ICD v1.3]
                               DamperEst, EstimatorDiag (every 1 s of sample time)
                 -> with J1939 (optional): VW front/rear + CVW (every 1 s of sample
                    time, and in answer to a PGN 59904 Request; core/j1939.py)
@@ -18,6 +20,7 @@ numbers for the same frames.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +36,8 @@ from can_mass.wire.bus import CanFilter, exact_filters
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, diag_counters
 from can_mass.wire.dbc import (
     DAMPER_EST_NAME,
+    ESTIMATE_AUTH_NAME,
+    ESTIMATOR_CMD_ACK_NAME,
     ESTIMATOR_CMD_ID,
     ESTIMATOR_DIAG_NAME,
     MASS_EST_NAMES,
@@ -45,14 +50,29 @@ from can_mass.wire.dbc import (
 )
 from can_mass.wire.e2e import COUNTER_MAX, COUNTER_MODULUS
 from can_mass.wire.j1939 import request_filters
-from can_mass.wire.secoc import CommandAuthenticator
+from can_mass.wire.secoc import CmdResult, CommandAuthenticator, EstimateSigner, TokenBucket
 
 #: Sensor silence [s] after which the node re-publishes its estimates as stale.
 IDLE_AFTER_S = 0.1
 #: Estimate batches between EstimatorDiag cycles (10 x 100 ms = 1 s).
 DIAG_EVERY = 10
 #: The messages the node sends, whose E2E counters a saved state carries on.
-_SENT_NAMES = (*MASS_EST_NAMES, DAMPER_EST_NAME, VEHICLE_MASS_NAME, ESTIMATOR_DIAG_NAME)
+_SENT_NAMES = (
+    *MASS_EST_NAMES,
+    DAMPER_EST_NAME,
+    VEHICLE_MASS_NAME,
+    ESTIMATOR_DIAG_NAME,
+    ESTIMATOR_CMD_ACK_NAME,
+    ESTIMATE_AUTH_NAME,
+)
+#: Commands whose MAC is checked, per second of the node's clock, and back to back
+#: (issue 21): a genuine sender sends a few a minute; past this a flood of forged frames
+#: is counted (RejectedCmds, and ``rate_limited_cmds``) and dropped unchecked. An
+#: accepted command gives its check back.
+CMD_CHECKS_PER_S = 10.0
+CMD_CHECK_BURST = 20.0
+#: RATE_LIMITED acknowledgements per second: the sender hears of it, the bus is not flooded.
+RATE_LIMITED_ACKS_PER_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -72,6 +92,7 @@ class NodeOptions:
     command_key: bytes | None = None
     insecure_commands: bool = False
     limits: PlausibilityLimits = field(default_factory=PlausibilityLimits)
+    signer: EstimateSigner | None = None
 
     def node(
         self,
@@ -86,6 +107,7 @@ class NodeOptions:
             command_key=self.command_key,
             insecure_commands=self.insecure_commands,
             limits=self.limits,
+            signer=self.signer,
         )
 
 
@@ -107,6 +129,16 @@ class EstimatorNode:
         Obey unauthenticated (ICD v1) commands when there is no key: bench use only.
     limits : PlausibilityLimits, optional
         What a sensor sample may be (:mod:`can_mass.core.plausibility`).
+    signer : EstimateSigner, optional
+        Sign each estimate cycle with an EstimateAuth frame (ICD v1.3, ``--sign-key-file``).
+
+    Attributes
+    ----------
+    save_freshness : callable or None
+        Called with an authentic command's freshness value before the command is obeyed
+        (the daemon's :class:`~can_mass.core.state.AcceptedFreshnessFile`); a
+        :class:`~can_mass.errors.StateFileError` from it means the command is not obeyed
+        (NOT_SAVED). None: kept in memory only (replay, tests).
     """
 
     def __init__(
@@ -118,6 +150,7 @@ class EstimatorNode:
         command_key: bytes | None = None,
         insecure_commands: bool = False,
         limits: PlausibilityLimits | None = None,
+        signer: EstimateSigner | None = None,
     ) -> None:
         self.pipeline = EstimatorPipeline(config)
         self.j1939 = j1939
@@ -127,6 +160,14 @@ class EstimatorNode:
         self.insecure_commands = insecure_commands and command_key is None
         #: Commands refused: no key, a wrong MAC or a stale freshness (ICD v1.2).
         self.unauthenticated_cmds = 0
+        #: Commands dropped unchecked past the check budget (issue 21; in RejectedCmds too).
+        self.rate_limited_cmds = 0
+        #: Every command judged, by result (the daemon's stats line, /metrics).
+        self.cmd_results = dict.fromkeys((r.name.lower() for r in CmdResult), 0)
+        self.save_freshness: Callable[[int], None] | None = None
+        self.signer = signer
+        self._cmd_checks = TokenBucket(CMD_CHECKS_PER_S, CMD_CHECK_BURST)
+        self._limited_acks = TokenBucket(RATE_LIMITED_ACKS_PER_S, 1.0)
         self.plausibility = PlausibilityFilter(limits or PlausibilityLimits(), len(SUSP_ACCEL_IDS))
         self.senders = [SenderWatch() for _ in SUSP_ACCEL_IDS]
         #: Frames none of ours, by kind (in the daemon's stats line; all are in RxFrames).
@@ -191,7 +232,7 @@ class EstimatorNode:
                 self.pipeline.sensor_status(corner, res.status)
             return []
         if res.frame_id == ESTIMATOR_CMD_ID and res.values is not None:
-            self._command(msg.data, res.values)
+            return self._command(msg.data, res.values, now)
         return []
 
     def _not_ours(self, msg: can.Message, now: float) -> list[can.Message]:
@@ -231,16 +272,62 @@ class EstimatorNode:
         batches = self.pipeline.push(corner, index, zu, zs)
         return self._publish(batches, now) if batches else []
 
-    def _command(self, data: bytes | bytearray, values: dict[str, Any]) -> None:
-        """An EstimatorCmd whose E2E and ranges are good: obeyed only if authentic."""
-        if self.authenticator is not None:
-            if self.authenticator.verify(data) is None:
-                self.unauthenticated_cmds += 1
-                return
-        elif not self.insecure_commands:
+    def _command(
+        self, data: bytes | bytearray, values: dict[str, Any], now: float
+    ) -> list[can.Message]:
+        """An EstimatorCmd whose E2E and ranges are good: obeyed only if authentic.
+
+        Returns its EstimatorCmdAck (none for an ICD v1 bench daemon, none past the
+        acknowledgement budget of rate-limited commands).
+        """
+        if self.authenticator is None and self.insecure_commands:
+            self.pipeline.command(int(values["Command"]), int(values["CornerMask"]))
+            return []
+        if not self._cmd_checks.take(now):
+            # Past the budget: not even the MAC is computed (defect 1 of issue 21).
+            self.rate_limited_cmds += 1
+            result = CmdResult.RATE_LIMITED
+            self.cmd_results[result.name.lower()] += 1
+            return [self._ack(data, result, now)] if self._limited_acks.take(now) else []
+        result = self._judge(data)
+        self.cmd_results[result.name.lower()] += 1
+        if result is CmdResult.ACCEPTED:
+            self._cmd_checks.give_back()
+            self.pipeline.command(int(values["Command"]), int(values["CornerMask"]))
+        else:
             self.unauthenticated_cmds += 1
-            return
-        self.pipeline.command(int(values["Command"]), int(values["CornerMask"]))
+        return [self._ack(data, result, now)]
+
+    def _judge(self, data: bytes | bytearray) -> CmdResult:
+        """MAC and freshness; an authentic command's freshness is saved before it counts."""
+        auth = self.authenticator
+        if auth is None:
+            return CmdResult.NO_KEY
+        verdict = auth.check(data)
+        if verdict.result is not CmdResult.ACCEPTED:
+            return verdict.result
+        if self.save_freshness is not None:
+            try:
+                self.save_freshness(verdict.freshness)
+            except StateFileError:
+                # Obeyed unsaved, a kill -9 would let the same frame be obeyed again.
+                return CmdResult.NOT_SAVED
+        auth.accept(verdict.freshness)
+        return CmdResult.ACCEPTED
+
+    def _ack(self, data: bytes | bytearray, result: CmdResult, now: float) -> can.Message:
+        """The EstimatorCmdAck of one command (ICD v1.3)."""
+        return self.encoder.encode(
+            ESTIMATOR_CMD_ACK_NAME,
+            {
+                "Result": int(result),
+                "CmdCounter": data[1] & 0x0F,
+                "CmdCommand": data[1] >> 4,
+                "CmdFreshnessTrunc": data[3],
+                "LastFreshness": self.cmd_freshness & 0xFFFFFFFF,
+            },
+            timestamp=now,
+        )
 
     @property
     def second_sender_frames(self) -> int:
@@ -329,6 +416,15 @@ class EstimatorNode:
                 timestamp=now,
             )
         )
+        if self.signer is not None:
+            trunc, tag = self.signer.sign([(f.arbitration_id, bytes(f.data)) for f in frames])
+            frames.append(
+                enc.encode(
+                    ESTIMATE_AUTH_NAME,
+                    {"Reserved": 0, "FreshnessTrunc": trunc, "Mac": tag},
+                    timestamp=now,
+                )
+            )
         return frames
 
     def _damper_frames(self, batch: EstimateBatch, now: float) -> list[can.Message]:
@@ -360,7 +456,8 @@ class EstimatorNode:
             timeouts=self.pipeline.counters.timeouts,
             rejected_cmds=cmd.rejected
             + self.pipeline.counters.rejected_commands
-            + self.unauthenticated_cmds,
+            + self.unauthenticated_cmds
+            + self.rate_limited_cmds,
             overruns=self.overruns,
             implausible=self.plausibility.implausible,
             second_sender=self.second_sender_frames,
@@ -395,6 +492,7 @@ class EstimatorNode:
                 self.plausibility.implausible,
                 self.second_sender_frames,
             ],
+            "rate_limited_cmds": self.rate_limited_cmds,
             "counters": {name: self.encoder.next_counter(name) for name in _SENT_NAMES},
         }
 
@@ -415,6 +513,7 @@ class EstimatorNode:
             freshness = count_of(state.get("cmd_freshness", 0), "cmd_freshness")  # v1.2 on
             guards = values_of(state, "guard_counts", int, 3) if "guard_counts" in state else []
             unauthenticated, implausible, second_sender = guards or (0, 0, 0)
+            rate_limited = count_of(state.get("rate_limited_cmds", 0), "rate_limited_cmds")
         for name, value in counters.items():
             if name not in _SENT_NAMES or not 0 <= value <= COUNTER_MAX:
                 raise StateFileError(f"state counter {name!r} = {value} is not valid")
@@ -428,10 +527,12 @@ class EstimatorNode:
         self._batches = batches
         self._freshness = freshness
         self.unauthenticated_cmds = unauthenticated
+        self.rate_limited_cmds = rate_limited
         self.plausibility.implausible = implausible
         self._second_sender_before = second_sender
         if self.authenticator is not None:
-            self.authenticator.last_freshness = freshness
+            # Never back: the accepted-freshness file may already be further on.
+            self.authenticator.accept(freshness)
 
     @property
     def cmd_freshness(self) -> int:

@@ -185,3 +185,37 @@ class StateStore:
         except OSError as err:
             raise StateFileError(f"cannot move aside {self.path}: {err.strerror or err}") from err
         return target
+
+
+class AcceptedFreshnessFile:
+    """The last EstimatorCmd freshness value a daemon accepted, in a file of its own.
+
+    Apart from the learnt state (issue 21): a state set aside, or a fresh one, must never
+    take the freshness back to 0, or every command captured since the key was made would
+    be obeyed again. :meth:`save` is atomic and fsync'd (:class:`StateStore`), and the
+    node calls it *before* it obeys the command, so a ``kill -9`` at any instant leaves a
+    value at or above that of every command obeyed.
+    """
+
+    KIND = "AcceptedCmdFreshness"
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.store = StateStore(path)
+
+    @property
+    def path(self) -> Path:
+        return self.store.path
+
+    def load(self) -> int | None:
+        """The saved value; None when there is no file; StateFileError when it is unusable."""
+        state = self.store.load()
+        if state is None:
+            return None
+        state = expect_kind(
+            state, self.KIND, f"{self.path} is not an accepted command freshness file"
+        )
+        return count_of(state.get("freshness"), "freshness")
+
+    def save(self, freshness: int) -> None:
+        """Write ``freshness`` atomically and durably; StateFileError if it cannot be."""
+        self.store.save({"kind": self.KIND, "version": 1, "freshness": freshness})

@@ -30,6 +30,8 @@ DAMPER_EST_ID = 0x304
 VEHICLE_MASS_ID = 0x310
 ESTIMATOR_DIAG_ID = 0x320
 ESTIMATOR_CMD_ID = 0x0F0
+ESTIMATOR_CMD_ACK_ID = 0x0F1  # ICD v1.3
+ESTIMATE_AUTH_ID = 0x311  # ICD v1.3
 
 SUSP_ACCEL_NAMES: tuple[str, ...] = tuple(f"SuspAccel_{c}" for c in CORNERS)
 MASS_EST_NAMES: tuple[str, ...] = tuple(f"MassEst_{c}" for c in CORNERS)
@@ -37,14 +39,18 @@ DAMPER_EST_NAME = "DamperEst"
 VEHICLE_MASS_NAME = "VehicleMass"
 ESTIMATOR_DIAG_NAME = "EstimatorDiag"
 ESTIMATOR_CMD_NAME = "EstimatorCmd"
+ESTIMATOR_CMD_ACK_NAME = "EstimatorCmdAck"
+ESTIMATE_AUTH_NAME = "EstimateAuth"
 
-#: Every message of the ICD (v1.1) by name, in frame-ID order.
+#: Every message of the ICD (v1.3) by name, in frame-ID order.
 MESSAGE_IDS: dict[str, int] = {
     ESTIMATOR_CMD_NAME: ESTIMATOR_CMD_ID,
+    ESTIMATOR_CMD_ACK_NAME: ESTIMATOR_CMD_ACK_ID,
     **dict(zip(SUSP_ACCEL_NAMES, SUSP_ACCEL_IDS, strict=True)),
     **dict(zip(MASS_EST_NAMES, MASS_EST_IDS, strict=True)),
     DAMPER_EST_NAME: DAMPER_EST_ID,
     VEHICLE_MASS_NAME: VEHICLE_MASS_ID,
+    ESTIMATE_AUTH_NAME: ESTIMATE_AUTH_ID,
     ESTIMATOR_DIAG_NAME: ESTIMATOR_DIAG_ID,
 }
 
