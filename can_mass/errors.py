@@ -55,3 +55,7 @@ def reading_state(what: str) -> Iterator[None]:
         yield
     except (KeyError, TypeError, ValueError, AttributeError) as err:
         raise StateFileError(f"{what} is malformed: {err}") from err
+
+
+class CommandRefused(CanMassError):
+    """The estimator refused a command, or never said what it made of it (ICD v1.3 ack)."""

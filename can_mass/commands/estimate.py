@@ -14,6 +14,15 @@ cannot be used (not UTF-8, not JSON, too large, another configuration, a field o
 wrong type or out of range) is reported in one line and moved aside. SIGHUP, like
 SIGINT and SIGTERM, saves and exits 0; a final save that failed is an error (exit 1).
 
+With a command key it obeys only authenticated commands (ICD v1.3), and keeps the last
+freshness value it accepted in a file of its own (``--cmd-freshness-file``, beside the
+state), saved before a command is obeyed. Without that file it refuses to start: a
+daemon that forgot it would obey every command ever captured. Create it once, or after
+a loss, with ``--reset-freshness N`` (N: the highest freshness value any sender has used,
+``can-mass command --show-freshness``; 0 for a key no sender has used yet).
+With ``--sign-key-file`` every estimate cycle is followed by an EstimateAuth frame, a
+truncated CMAC a gateway checks (``can-mass gateway --verify-key-file``).
+
 While it runs it logs one INFO line a minute (frame rates, faults, the estimates), can
 serve Prometheus metrics and a health check (``--metrics-port``, the ``metrics``
 extra), and speaks systemd's notify protocol when started by a ``Type=notify`` unit
@@ -41,19 +50,23 @@ from can_mass.commands._options import (
     pipeline_config_from_args,
 )
 from can_mass.commands._output import say
-from can_mass.core.state import StateStore
+from can_mass.core.node import EstimatorNode
+from can_mass.core.state import AcceptedFreshnessFile, StateStore
 from can_mass.errors import ConfigError, StateFileError
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.signals import graceful_stop
 from can_mass.services.systemd import SystemdNotifier
 from can_mass.wire.bus import LOOPBACK_HOST, close_bus
+from can_mass.wire.secoc import EstimateSigner, read_key_file
 
 EXAMPLES = """\
 examples:
   can-mass estimate --interface remote --channel ws://127.0.0.1:54701/
   can-mass estimate -i socketcan -c vcan0 --state /var/lib/can-mass/state.json
   can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --order 5
+  can-mass estimate --cmd-key-file /etc/can-mass/cmd.key --reset-freshness 0  # once, new key
   can-mass estimate -i socketcan -c vcan0 --cmd-key-file /etc/can-mass/cmd.key  # obeys commands
+  can-mass estimate -i socketcan -c vcan0 --sign-key-file /etc/can-mass/sign.key  # EstimateAuth
   CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ can-mass estimate --no-state
   can-mass estimate -i socketcan -c can0 --metrics-port 9640   # curl 127.0.0.1:9640/health
   can-mass estimate -i socketcan -c can0 --j1939 --j1939-unsprung-mass 98
@@ -65,6 +78,11 @@ def default_state_path() -> Path:
         os.path.expanduser("~"), ".local", "state"
     )
     return Path(base) / "can-mass" / "estimator-state.json"
+
+
+def default_freshness_path(state: Path) -> Path:
+    """The accepted command freshness file beside the state file ``state``."""
+    return state.with_name(f"{state.stem}.cmd-freshness.json")
 
 
 def add_subparser(subparsers: argparse._SubParsersAction) -> None:
@@ -82,6 +100,23 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "--state", metavar="FILE", default=None, help=f"state file (default {default_state_path()})"
     )
     g.add_argument("--no-state", action="store_true", help="neither load nor save a state")
+    g.add_argument(
+        "--cmd-freshness-file",
+        metavar="FILE",
+        default=None,
+        help="the last command freshness accepted, saved before a command is obeyed "
+        "(default: beside the state file, <state>.cmd-freshness.json); with a command key "
+        "the daemon refuses to start without it",
+    )
+    g.add_argument(
+        "--reset-freshness",
+        type=int,
+        default=None,
+        metavar="N",
+        help="write N to the freshness file and exit: once for a new key (0), or after the "
+        "file was lost (the highest freshness any sender used: can-mass command "
+        "--show-freshness)",
+    )
     g.add_argument(
         "--save-every",
         type=float,
@@ -136,6 +171,13 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "each message may go out K times per ICD cycle (default 1: never more often "
         "than the ICD's 100 ms / 1 s, whatever arrives)",
     )
+    p.add_argument(
+        "--sign-key-file",
+        metavar="FILE",
+        default=None,
+        help="sign every estimate cycle with an EstimateAuth frame (ICD v1.3): a key of "
+        "32 hex digits, mode 0600 (can-mass command --new-key FILE writes one)",
+    )
     add_node_options(p)
     add_bus_options(p)
     p.set_defaults(func=_do_estimate)
@@ -152,11 +194,19 @@ def _do_estimate(args: argparse.Namespace) -> int:
         raise ConfigError(f"speedup {args.speedup} must be in (0, 100]")
     if args.stats_every is not None and not args.stats_every > 0:
         raise ConfigError(f"stats interval {args.stats_every} s must be > 0")
+    state_path = Path(args.state) if args.state else default_state_path()
+    freshness = AcceptedFreshnessFile(args.cmd_freshness_file or default_freshness_path(state_path))
+    if args.reset_freshness is not None:
+        return _reset_freshness(freshness, args.reset_freshness)
     config = pipeline_config_from_args(args)
     node = node_from_args(
         args, config, "estimate", keep_published=False, j1939=j1939_from_args(args)
     )
-    store = None if args.no_state else StateStore(args.state or default_state_path())
+    if args.sign_key_file is not None:
+        node.signer = EstimateSigner(read_key_file(args.sign_key_file, "signing key"))
+    if node.authenticator is not None:
+        _keep_freshness(node, freshness)
+    store = None if args.no_state else StateStore(state_path)
     bus = open_bus_from_args(args, consumes=node.can_filters())
     # The stop flag from here on: a SIGTERM while the state loads or the servers start
     # ends the run cleanly too, instead of a KeyboardInterrupt at any point of that.
@@ -179,6 +229,36 @@ def _do_estimate(args: argparse.Namespace) -> int:
     say("estimate", f"{report.frames} frames received, {report.sent} sent; {counts}")
     say("estimate", _latency_line(report.latencies_s))
     return _say_what_was_saved(daemon, store)
+
+
+def _reset_freshness(freshness: AcceptedFreshnessFile, value: int) -> int:
+    if not 0 <= value < 1 << 53:
+        raise ConfigError(f"freshness {value} must be in [0, 2^53)")
+    freshness.save(value)
+    say("estimate", f"wrote freshness {value} to {freshness.path}")
+    return 0
+
+
+def _keep_freshness(node: EstimatorNode, freshness: AcceptedFreshnessFile) -> None:
+    """Start from the saved accepted freshness, and save each new one before obeying."""
+    try:
+        value = freshness.load()
+    except StateFileError as err:
+        raise ConfigError(
+            f"{err}; commands stay refused until it is reset: can-mass estimate "
+            f"--cmd-freshness-file {freshness.path} --reset-freshness N"
+        ) from err
+    if value is None:
+        raise ConfigError(
+            f"no command freshness file {freshness.path}: a daemon that forgot the last "
+            "command it accepted would obey any command captured before. Create it with "
+            f"can-mass estimate --cmd-freshness-file {freshness.path} --reset-freshness N "
+            "(N: 0 for a new key, else the highest freshness any sender used: "
+            "can-mass command --show-freshness)"
+        )
+    assert node.authenticator is not None
+    node.authenticator.accept(value)
+    node.save_freshness = freshness.save
 
 
 def _say_what_was_saved(daemon: EstimatorDaemon, store: StateStore | None) -> int:

@@ -193,9 +193,7 @@ class EstimatorDaemon(can.Listener):
             return "no state file"
         store = self.store
         removed = store.remove_stale_temporaries()
-        tidied = (
-            f" (removed {len(removed)} temporary files of unfinished saves)" if removed else ""
-        )
+        tidied = f" (removed {len(removed)} temporary files of unfinished saves)" if removed else ""
         try:
             state = store.load()
             if state is None:
@@ -346,6 +344,8 @@ class EstimatorDaemon(can.Listener):
             out["latency_max_ms"] = 1e3 * recent[-1]
         out.update(self.node.diag_counters())
         out.update(self.node.foreign)
+        # What became of the commands (issue 21): a flood shows as cmd_rate_limited.
+        out.update({f"cmd_{k}": v for k, v in self.node.cmd_results.items()})
         return out
 
     def _tick(self, now: float) -> None:

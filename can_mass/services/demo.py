@@ -23,6 +23,7 @@ from typing import Self
 
 import can
 
+from can_mass.core.state import AcceptedFreshnessFile
 from can_mass.errors import BusError, CanMassError
 from can_mass.services.bus_server import RemoteBusServer
 from can_mass.services.gateway import CSV_HEADER, GatewayView, csv_row
@@ -158,6 +159,8 @@ class DemoRig:
             key = out / "cmd.key"
             key.unlink(missing_ok=True)
             argv += ["--cmd-key-file", str(write_new_key(key))]
+            # A key no sender has used yet: its accepted freshness starts at 0 (ICD v1.3).
+            AcceptedFreshnessFile(out / "estimator-state.cmd-freshness.json").save(0)
         # The simulator runs sped up: so may the estimate frames.
         argv += ["--speedup", f"{self.settings.speedup:g}"]
         self.estimator = _spawn(argv, log)

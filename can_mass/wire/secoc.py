@@ -333,7 +333,7 @@ class EstimateVerifier:
         return None
 
 
-def parse_key(text: str, source: str) -> bytes:
+def parse_key(text: str, source: str, what: str = "command key") -> bytes:
     """A key from 32 hexadecimal digits; ConfigError naming ``source`` otherwise."""
     digits = text.strip()
     try:
@@ -342,13 +342,13 @@ def parse_key(text: str, source: str) -> bytes:
         key = b""
     if len(key) != KEY_BYTES:
         raise ConfigError(
-            f"command key in {source} must be {2 * KEY_BYTES} hexadecimal digits "
+            f"{what} in {source} must be {2 * KEY_BYTES} hexadecimal digits "
             f"({KEY_BYTES} bytes, AES-128), got {len(digits)} characters"
         )
     return key
 
 
-def read_key_file(path: str | Path) -> bytes:
+def read_key_file(path: str | Path, what: str = "command key") -> bytes:
     """The key in ``path``; ConfigError if it is missing, malformed or not mode 0600.
 
     A key others can read is no secret: group or other permission bits refuse it.
@@ -357,17 +357,16 @@ def read_key_file(path: str | Path) -> bytes:
     try:
         mode = p.stat().st_mode
     except OSError as err:
-        raise ConfigError(f"cannot read command key file {p}: {err.strerror}") from err
+        raise ConfigError(f"cannot read {what} file {p}: {err.strerror}") from err
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise ConfigError(
-            f"command key file {p} has mode {stat.S_IMODE(mode):04o}; "
-            f"it must be 0600 (chmod 600 {p})"
+            f"{what} file {p} has mode {stat.S_IMODE(mode):04o}; it must be 0600 (chmod 600 {p})"
         )
     try:
         text = p.read_text(encoding="ascii")
     except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"cannot read command key file {p}: {err}") from err
-    return parse_key(text, str(p))
+        raise ConfigError(f"cannot read {what} file {p}: {err}") from err
+    return parse_key(text, str(p), what)
 
 
 def load_key(path: str | Path | None, environ: dict[str, str] | None = None) -> bytes | None:
@@ -405,11 +404,11 @@ __all__ = [
     "Verdict",
     "freshness_residue",
     "freshness_trunc",
-    "rebuilt_freshness",
     "load_key",
     "mac",
     "parse_key",
     "read_key_file",
+    "rebuilt_freshness",
     "wall_ticks",
     "write_new_key",
 ]

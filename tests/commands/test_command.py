@@ -17,7 +17,8 @@ pytest.importorskip("cryptography")
 def _send(args, channel):
     rx = can.Bus(interface="virtual", channel=channel)
     try:
-        code = main(["command", *args, "-i", "virtual", "-c", channel])
+        # No daemon answers here: the acknowledgement (ICD v1.3) is tested in test_command_ack.
+        code = main(["command", *args, "--no-wait", "-i", "virtual", "-c", channel])
         frame = rx.recv(timeout=1.0)
     finally:
         rx.shutdown()

@@ -65,6 +65,20 @@ CMD = [
     ("FreshnessTrunc", 24, 8, False, 1, 0, 0, 255, None),
     ("Mac", 32, 32, False, 1, 0, 0, 4294967295, None),
 ]
+ACK = [  # ICD v1.3
+    *E2E,
+    ("Result", 12, 4, False, 1, 0, 0, 5, None),
+    ("CmdCounter", 16, 4, False, 1, 0, 0, 14, None),
+    ("CmdCommand", 20, 4, False, 1, 0, 1, 3, None),
+    ("CmdFreshnessTrunc", 24, 8, False, 1, 0, 0, 255, None),
+    ("LastFreshness", 32, 32, False, 1, 0, 0, 4294967295, None),
+]
+AUTH = [  # ICD v1.3
+    *E2E,
+    ("Reserved", 12, 4, False, 1, 0, 0, 15, None),
+    ("FreshnessTrunc", 16, 16, False, 1, 0, 0, 65535, None),
+    ("Mac", 32, 32, False, 1, 0, 0, 4294967295, None),
+]
 # (name, frame id, cycle ms, sender, signals)
 ICD = (
     [(f"SuspAccel_{c}", 0x110 + i, 5, f"SUSP_{c}", SUSP) for i, c in enumerate(CORNERS)]
@@ -74,6 +88,8 @@ ICD = (
         ("VehicleMass", 0x310, 100, "MASS_EST", VEHICLE),
         ("EstimatorDiag", 0x320, 1000, "MASS_EST", DIAG),
         ("EstimatorCmd", 0x0F0, 0, "GATEWAY", CMD),
+        ("EstimatorCmdAck", 0x0F1, 0, "MASS_EST", ACK),
+        ("EstimateAuth", 0x311, 100, "MASS_EST", AUTH),
     ]
 )
 NA_SIGNALS = {
