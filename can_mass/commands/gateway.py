@@ -6,6 +6,13 @@ address. Output: a live table on a terminal, or one JSON object per frame (``--f
 json``: statuses by name, values to their DBC resolution), or CSV rows of the corner
 estimates with the same columns as ``can-mass replay --out`` (``--format csv``).
 The bus delivers only those frames (kernel filters on SocketCAN; ``--filter`` narrows).
+
+A CONVERGED estimate whose 1-sigma is above the converged bound of the ICD (2 %;
+``--converged-max-std 0.05`` for a ``--method paper`` daemon) is refused and counted.
+With ``--verify-key-file`` (the daemon's ``--sign-key-file``) an estimate is shown only
+when its cycle's EstimateAuth MAC is right (ICD v1.3); a wrong one is counted as forged,
+a replayed one as stale. Without it the table says the estimates are unauthenticated.
+The clocks of daemon and gateway must agree within 5 s (the freshness is the time).
 """
 
 from __future__ import annotations
@@ -25,16 +32,18 @@ from can_mass.commands._options import (
 )
 from can_mass.commands._output import open_output
 from can_mass.errors import ConfigError
-from can_mass.services.gateway import GatewayView, RecordWriter
+from can_mass.services.gateway import CONVERGED_MAX_STD, GatewayView, RecordWriter
 from can_mass.services.receive import ReceiveLoop
 from can_mass.services.signals import graceful_stop
 from can_mass.wire.bus import close_bus
+from can_mass.wire.secoc import EstimateVerifier, read_key_file
 
 EXAMPLES = """\
 examples:
   can-mass gateway --interface remote --channel ws://127.0.0.1:54701/
   can-mass gateway -i socketcan -c vcan0 --format json > estimates.jsonl
   can-mass gateway -i remote -c ws://127.0.0.1:54701/ --format csv --duration 60 --out est.csv
+  can-mass gateway -i socketcan -c vcan0 --verify-key-file /etc/can-mass/sign.key
 """
 
 
@@ -66,6 +75,21 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help="table refresh period [s] (default 0.5)",
     )
+    p.add_argument(
+        "--verify-key-file",
+        metavar="FILE",
+        default=None,
+        help="the estimate signing key (the daemon's --sign-key-file): show only "
+        "estimates whose EstimateAuth is right",
+    )
+    p.add_argument(
+        "--converged-max-std",
+        type=float,
+        default=CONVERGED_MAX_STD,
+        metavar="RATIO",
+        help="refuse a CONVERGED frame whose MassStd / SprungMass is above this "
+        "(default %(default)g, the ICD's bound for PCE-ML; 0.05 for --method paper)",
+    )
     add_j1939_options(p, sending=False)
     add_bus_options(p)
     p.set_defaults(func=_do_gateway)
@@ -74,10 +98,22 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 def _do_gateway(args: argparse.Namespace) -> int:
     if not args.refresh > 0:
         raise ConfigError(f"refresh period {args.refresh} s must be > 0")
+    if not 0 < args.converged_max_std <= 1:
+        raise ConfigError(f"converged std bound {args.converged_max_std} must be in (0, 1]")
+    verifier = (
+        None
+        if args.verify_key_file is None
+        else EstimateVerifier(read_key_file(args.verify_key_file, "signing key"))
+    )
     out: IO[str] = open_output(args.out) if args.out else sys.stdout
     try:
         # It runs for good: no history (the issue 11 soak saw it grow 19 MB/h).
-        view = GatewayView(args.j1939_source_address, keep_history=False)
+        view = GatewayView(
+            args.j1939_source_address,
+            keep_history=False,
+            verifier=verifier,
+            converged_max_std=args.converged_max_std,
+        )
         bus = open_bus_from_args(args, consumes=view.can_filters())
         try:
             with graceful_stop() as stop:

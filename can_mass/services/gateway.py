@@ -6,6 +6,15 @@ range); only accepted frames are taken in. A value outside the DBC's physical li
 is refused, and the view says which signal and which limits (:attr:`GatewayView.refusal`).
 The J1939 weight messages (VW, CVW; from one source address) are decoded too, through
 cantools from ``dbc/j1939_weight.dbc``.
+
+**Trust (ICD v1.3, issue 21).** E2E catches damage, not a forger: of 14 000 random
+valid-CRC frames main showed 2 996. So the view refuses, and counts, a CONVERGED frame
+whose MassStd / SprungMass (TotalMassStd / TotalMass) is above the converged bound the
+ICD gives (:data:`CONVERGED_MAX_STD`, 2 %; ``--converged-max-std`` for a ``--method
+paper`` daemon's 5 %). Given the signing key (``--verify-key-file``) it holds each
+cycle's MassEst and VehicleMass frames until the cycle's EstimateAuth arrives and takes
+them in only when its MAC is right (else "forged", or "stale" for a replay, counted);
+without a key it shows every estimate as "unauthenticated".
 :class:`GatewayView` keeps the latest values and each corner's history (a live table,
 the demo's plot); :class:`RecordWriter` writes each accepted frame as one JSON object or
 as CSV rows with the same columns as ``can-mass replay --out``. Both are listeners
@@ -28,9 +37,11 @@ from can_mass.wire.dbc import (
     CORNERS,
     DAMPER_EST_ID,
     DIAG_PAGES,
+    ESTIMATE_AUTH_ID,
     ESTIMATOR_DIAG_ID,
     MASS_EST_IDS,
     MASS_EST_NAMES,
+    MESSAGE_IDS,
     NOT_AVAILABLE_RAW,
     VEHICLE_MASS_ID,
     EstStatus,
@@ -46,12 +57,23 @@ from can_mass.wire.j1939 import (
     J1939Record,
     weight_filters,
 )
+from can_mass.wire.secoc import EstimateVerifier
 
 CSV_HEADER = ("time_s", "corner", "mass_kg", "damping_Nspm", "mass_std_kg", "status")
 _MASS_EST_CYCLE = cycle_time_s(MASS_EST_NAMES[0])
 assert _MASS_EST_CYCLE is not None  # MassEst_* are cyclic in ICD v1
 #: Estimate frames are sent once per MassEst cycle (100 ms) of sample time.
 ESTIMATE_PERIOD_S: float = _MASS_EST_CYCLE
+#: The largest 1-sigma / mass of a CONVERGED estimate (docs/icd.md, "What EstStatus
+#: means": 2 % for PCE-ML, the default method).
+CONVERGED_MAX_STD = 0.02
+#: What a std and a mass may be off by on the wire [kg] (0.1 kg steps, rounded).
+_WIRE_SLACK_KG = 0.1
+#: The frames an EstimateAuth signs, and the value and std signals of each.
+_SIGNED = {
+    **dict.fromkeys(MASS_EST_IDS, ("SprungMass", "MassStd")),
+    VEHICLE_MASS_ID: ("TotalMass", "TotalMassStd"),
+}
 
 
 def status_name(value: Any) -> str:
@@ -108,17 +130,44 @@ class GatewayView(can.Listener):
     keep_history : bool
         Keep every estimate in :attr:`traces` (the demo's plot). A gateway that runs for
         good passes False: the history grew its memory by 19 MB/h (tools/soak.py).
+    verifier : EstimateVerifier, optional
+        Check each estimate cycle's EstimateAuth (``--verify-key-file``); None: every
+        estimate is shown, as unauthenticated.
+    converged_max_std : float
+        The largest MassStd / SprungMass a CONVERGED frame may carry.
     """
 
     def __init__(
         self,
         j1939_source_address: int | None = DEFAULT_SOURCE_ADDRESS,
         keep_history: bool = True,
+        verifier: EstimateVerifier | None = None,
+        converged_max_std: float = CONVERGED_MAX_STD,
     ) -> None:
         self.keep_history = keep_history
+        self.verifier = verifier
+        self.converged_max_std = converged_max_std
         self.checker = FrameChecker(
-            ids=(*MASS_EST_IDS, DAMPER_EST_ID, VEHICLE_MASS_ID, ESTIMATOR_DIAG_ID)
+            ids=(
+                *MASS_EST_IDS,
+                DAMPER_EST_ID,
+                VEHICLE_MASS_ID,
+                ESTIMATE_AUTH_ID,
+                ESTIMATOR_DIAG_ID,
+            )
         )
+        #: Estimate frames refused, by why: "contradiction" (CONVERGED with a std above
+        #: the bound), "forged" (a wrong MAC), "stale" (a replayed cycle), "unsigned" (no
+        #: EstimateAuth for them, with a key).
+        self.refused = dict.fromkeys(("contradiction", "forged", "stale", "unsigned"), 0)
+        #: Why the latest estimate frame was refused as untrustworthy (None before one).
+        self.distrust: str | None = None
+        #: Cycles whose EstimateAuth was right.
+        self.authenticated_cycles = 0
+        #: Frames held until their cycle's EstimateAuth: (frame, check result).
+        self._pending: list[tuple[can.Message, Any]] = []
+        #: Frames taken in at an EstimateAuth, for :meth:`take_released` (RecordWriter).
+        self._released: list[tuple[can.Message, str, dict[str, Any], float | None]] = []
         #: Decodes the J1939 weights from that source address (None: from any).
         self.j1939 = J1939Decoder(j1939_source_address)
         #: The latest J1939 weights: "front", "rear" (VW), "powered", "gross" (CVW).
@@ -162,6 +211,22 @@ class GatewayView(can.Listener):
             if res.frame_class == FrameClass.OUT_OF_RANGE and res.name is not None:
                 self.refusal = out_of_range_reason(res.name, msg.data)
             return None
+        if res.frame_id in _SIGNED:
+            if self._contradicts(res.name, res.values):
+                return None
+            if self.verifier is not None:
+                if any(m.arbitration_id == res.frame_id for m, _ in self._pending):
+                    self._refuse("unsigned", len(self._pending), "no EstimateAuth for a cycle")
+                    self._pending = []
+                self._pending.append((msg, res))
+                return None
+        elif res.frame_id == ESTIMATE_AUTH_ID:
+            self._authenticate(res.values)
+            return res.name, dict(res.values), None
+        return self._take(res)
+
+    def _take(self, res: Any) -> tuple[str, dict[str, Any], float | None]:
+        """Take in one accepted frame (an estimate: authenticated, or no key is given)."""
         values = dict(res.values)
         corner = self._corner_of.get(res.frame_id)
         t = None
@@ -170,14 +235,54 @@ class GatewayView(can.Listener):
         elif res.frame_id == VEHICLE_MASS_ID:
             self.vehicle = values
         elif res.frame_id == DAMPER_EST_ID:
-            self.dampers[int(values["Corner"])] = values  # type: ignore[arg-type]
+            self.dampers[int(values["Corner"])] = values
         else:
-            page = int(values.get("DiagPage", -1))  # type: ignore[arg-type]
+            page = int(values.get("DiagPage", -1))
             if 0 <= page < len(DIAG_PAGES):
                 for name in DIAG_PAGES[page]:
                     if values.get(name) is not None:
-                        self.diag[name] = int(values[name])  # type: ignore[arg-type]
+                        self.diag[name] = int(values[name])
         return res.name, values, t
+
+    def _contradicts(self, name: str, values: dict[str, Any]) -> bool:
+        """A CONVERGED frame whose std is above the converged bound: refused, counted."""
+        mass_signal, std_signal = _SIGNED[MESSAGE_IDS[name]]
+        mass, std = values.get(mass_signal), values.get(std_signal)
+        if values.get("EstStatus") != EstStatus.CONVERGED or mass is None or std is None:
+            return False
+        if std <= self.converged_max_std * mass + _WIRE_SLACK_KG:
+            return False
+        self._refuse(
+            "contradiction",
+            1,
+            f"{name}: CONVERGED with {std_signal} {std:.1f} kg = {100 * std / max(mass, 0.1):.1f} "
+            f"% of {mass_signal} {mass:.1f} kg, above the {100 * self.converged_max_std:g} % "
+            "the ICD gives",
+        )
+        return True
+
+    def _authenticate(self, values: dict[str, Any]) -> None:
+        """An EstimateAuth: the held cycle is taken in when its MAC is right."""
+        pending, self._pending = self._pending, []
+        if self.verifier is None:
+            return
+        frames = [(m.arbitration_id, bytes(m.data)) for m, _ in pending]
+        why = self.verifier.verify(frames, int(values["FreshnessTrunc"]), int(values["Mac"]))
+        if why is not None:
+            self._refuse(why, max(len(pending), 1), f"EstimateAuth {why}: cycle not shown")
+            return
+        self.authenticated_cycles += 1
+        for msg, res in pending:
+            self._released.append((msg, *self._take(res)))
+
+    def _refuse(self, why: str, frames: int, reason: str) -> None:
+        self.refused[why] += frames
+        self.distrust = reason
+
+    def take_released(self) -> list[tuple[can.Message, str, dict[str, Any], float | None]]:
+        """The estimate frames an EstimateAuth let in since the last call."""
+        out, self._released = self._released, []
+        return out
 
     def _take_estimate(self, corner: int, values: dict[str, Any], lost: int) -> float:
         """One corner's MassEst: its sample time [s], and its history if kept."""
@@ -237,9 +342,16 @@ class GatewayView(can.Listener):
             sa = self.j1939.source_address
             shown = ", ".join(f"{k} {_weight_text(v)}" for k, v in self.weights.items())
             lines.append(f"J1939{'' if sa is None else f' (SA 0x{sa:02X})'}: {shown}")
+        if self.verifier is None:
+            lines.append("estimates unauthenticated (no --verify-key-file)")
+        else:
+            lines.append(f"estimates authenticated: {self.authenticated_cycles} cycles")
         if self.refusal is not None:
             count = self.checker.total[FrameClass.OUT_OF_RANGE]
             lines.append(f"refused {count} frames out of range, the latest: {self.refusal}")
+        if self.distrust is not None:
+            why = ", ".join(f"{k} {v}" for k, v in self.refused.items() if v)
+            lines.append(f"refused estimate frames: {why}; the latest: {self.distrust}")
         stats = self.checker.total
         # Frames of other IDs (the sensors' SuspAccel, say) are not the gateway's business.
         rejected = stats.rejected - stats[FrameClass.UNKNOWN_ID]
@@ -314,9 +426,12 @@ class RecordWriter(can.Listener):
 
     def on_message_received(self, msg: can.Message) -> None:
         got = self.view.receive(msg)
-        if got is None:
-            return
-        name, values, t = got
+        for held in self.view.take_released():
+            self._write(*held)
+        if got is not None:
+            self._write(msg, *got)
+
+    def _write(self, msg: can.Message, name: str, values: dict[str, Any], t: float | None) -> None:
         if self._writer is None:
             rec: dict[str, Any] = {"time_s": round(time.monotonic() - self._start, 4)}
             rec["message"] = name
@@ -332,6 +447,7 @@ class RecordWriter(can.Listener):
 
 
 __all__ = [
+    "CONVERGED_MAX_STD",
     "CSV_HEADER",
     "ESTIMATE_PERIOD_S",
     "GatewayView",
