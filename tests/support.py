@@ -19,6 +19,7 @@ import can
 
 from can_mass.services.simulator import log_frames
 from can_mass.sim import Scenario
+from can_mass.testing import ProgressDeadline
 from can_mass.wire.codec import Encoder
 
 MASSES = (803.0, 880.0, 1100.0, 1250.0)
@@ -133,3 +134,32 @@ def datagrams(sock: socket.socket, until: str, timeout: float) -> list[str]:
         except TimeoutError:
             break
     return got
+
+
+def cpu_ticks(*procs: subprocess.Popen[str]) -> int:
+    """CPU time the processes have used so far, in clock ticks (Linux ``/proc``): it
+    grows for as long as they work, however slowly a loaded machine lets them."""
+    total = 0
+    for proc in procs:
+        try:
+            with open(f"/proc/{proc.pid}/stat", encoding="ascii") as stat:
+                fields = stat.read().rsplit(")", 1)[1].split()
+        except OSError:  # it has exited
+            continue
+        total += int(fields[11]) + int(fields[12])  # utime, stime
+    return total
+
+
+def wait_while_working(
+    proc: subprocess.Popen[str], *working: subprocess.Popen[str], stall_s: float = 60.0
+) -> int:
+    """Wait for ``proc`` to exit; AssertionError only when neither it nor the processes
+    ``working`` with it have used any CPU for ``stall_s`` [s] (a hang, not a slow
+    machine). Returns its exit code. Its output should go to files, not pipes."""
+    stalled = ProgressDeadline(stall_s)
+    while proc.poll() is None:
+        if stalled.expired(cpu_ticks(proc, *working)):
+            proc.kill()
+            raise AssertionError(f"{proc.args} used no CPU for {stall_s:g} s: hung")
+        time.sleep(0.2)
+    return proc.returncode

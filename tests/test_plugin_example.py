@@ -8,6 +8,9 @@ MASSES = (803.0, 880.0, 1100.0, 1250.0)  # kg: FL, FR, RL, RR
 
 def test_the_daemon_learns_each_corners_mass(can_mass_daemon, can_mass_simulator, can_mass_bus):
     can_mass_simulator.drive(duration=60.0, masses=MASSES, speedup=20.0, wait=False)
-    can_mass_bus.wait_for(lambda view: all(t.status[-1:] == ["CONVERGED"] for t in view.traces))
+    can_mass_bus.wait_for(
+        lambda view: all(t.status[-1:] == ["CONVERGED"] for t in view.traces),
+        sample_time_s=60.0,  # within the drive: its sample time, not the wall clock's
+    )
     for estimate, truth in zip(can_mass_bus.view.corners, MASSES, strict=True):
         assert abs(estimate["SprungMass"] / truth - 1) < 0.10

@@ -30,3 +30,16 @@ def test_the_plugin_example_is_the_test_file_that_runs():
     section = text.split("**Testing with the pytest plugin.**", 1)[1]
     example = re.search(r"```python\n(.*?)```", section, flags=re.DOTALL).group(1)
     assert example == (ROOT / "tests" / "test_plugin_example.py").read_text()
+
+
+def test_the_loopback_example_runs_the_daemon_as_fast_as_the_simulator():
+    # Without estimate --speedup the daemon sends one estimate in four of a 4x drive.
+    text = (ROOT / "README.md").read_text()
+    block = text.split("**Without kernel CAN**", 1)[1].split("```sh\n", 1)[1].split("```", 1)[0]
+    speedups = {
+        line.split()[1]: re.search(r"--speedup (\S+)", line)
+        for line in block.splitlines()
+        if line.split()[1:2] in (["estimate"], ["simulate"])
+    }
+    assert speedups["simulate"] is not None and speedups["estimate"] is not None
+    assert speedups["estimate"].group(1) == speedups["simulate"].group(1)
