@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 from typing import IO, Any
 
@@ -123,17 +124,19 @@ def _do_replay(args: argparse.Namespace) -> int:
     if skipped:
         say("replay", f"skipped {len(skipped)} files that are not logs (first: {skipped[0]})")
     progress = _progress(files)
+    started = time.perf_counter()
     try:
         results = _run(args, config, options, files, progress)
     finally:
         progress.close()
+    wall_s = time.perf_counter() - started
     if len(results) == 1 and results[0].frames == 0 and results[0].error:
         raise ConfigError(results[0].error)  # nothing was read: one error line
     if args.summary:
         with open_output(args.summary) as out:
             rows = write_summary(out, results, jsonl=args.summary.lower().endswith(".jsonl"))
         say("replay", f"wrote {rows} summary rows to {args.summary}")
-    print(_report(results, args.per_file))
+    print(_report(results, args.per_file, wall_s))
     return 1 if any(r.failed for r in results) else 0
 
 
@@ -234,8 +237,12 @@ def _progress(files: list[str]) -> _Plain | _Bar:
     return _Bar(files, tqdm)
 
 
-def _report(results: list[Any], per_file: bool) -> str:
-    """What people read: each file's corners (or the drive's), counts, problems, speed."""
+def _report(results: list[Any], per_file: bool, wall_s: float) -> str:
+    """What people read: each file's corners (or the drive's), counts, problems, speed.
+
+    ``wall_s`` [s]: how long the replay took, start to end. Not the sum of the files'
+    own times: with --jobs or --dask they overlap (a 64.9 s run once said "109.6 s").
+    """
     from can_mass.services.gateway import format_value as num  # noqa: PLC0415
 
     lines = []
@@ -261,11 +268,13 @@ def _report(results: list[Any], per_file: bool) -> str:
         if result.error:
             lines.append(f"{result.file}: error: {result.error}")
     sample_s = sum(r.sample_time_s for r in results) if per_file else results[-1].sample_time_s
-    wall = sum(r.wall_s for r in results)
-    speed = f" ({sample_s / wall:.0f}x real time)" if wall > 0 else ""
+    work = sum(r.wall_s for r in results)
+    speed = f" ({sample_s / wall_s:.0f}x real time)" if wall_s > 0 else ""
+    # Worth saying only where the files ran side by side.
+    overlap = f", {work:.1f} s of work over the files" if work > 1.05 * wall_s else ""
     failed = sum(r.failed for r in results)
     lines.append(
         f"replayed {sum(r.frames for r in results)} frames of {len(results)} files, "
-        f"{sample_s:.1f} s of sample time in {wall:.1f} s{speed}; {failed} failed"
+        f"{sample_s:.1f} s of sample time in {wall_s:.1f} s{speed}{overlap}; {failed} failed"
     )
     return "\n".join(lines)

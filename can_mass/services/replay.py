@@ -42,7 +42,7 @@ from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.node import EstimatorNode, NodeOptions, Published
 from can_mass.core.pipeline import PipelineConfig
 from can_mass.core.plausibility import PlausibilityLimits
-from can_mass.errors import LogFileError
+from can_mass.errors import ConfigError, LogFileError
 from can_mass.services.gateway import CSV_HEADER, csv_row
 from can_mass.wire.arrays import ArrayChecker
 from can_mass.wire.codec import FrameClass, decode_reference
@@ -474,11 +474,19 @@ def expand_paths(args: Iterable[str]) -> tuple[list[str], list[str]]:
 
     A directory stands for its log files (by suffix, recursively, in sorted order); a file
     named on the command line is replayed whatever its suffix (a wrong one is its error).
+
+    Raises
+    ------
+    ConfigError
+        A path that does not exist (a typo is no drive to replay, and ``nodir/`` has no
+        suffix to complain of).
     """
     files: list[str] = []
     skipped: list[str] = []
     for arg in args:
         path = Path(arg)
+        if not path.exists():
+            raise ConfigError(f"{arg}: no such file or directory")
         if not path.is_dir():
             files.append(arg)
             continue

@@ -42,6 +42,13 @@ def test_replay_of_a_missing_or_unknown_file_is_one_error_line(tmp_path, capsys)
     assert "drive.txt" in capsys.readouterr().err
 
 
+def test_replay_of_a_missing_directory_says_it_does_not_exist(tmp_path, capsys):
+    # It said "unknown suffix '(none)'": a path that is not there has no suffix to judge.
+    missing = f"{tmp_path / 'nodir'}/"
+    assert main(["replay", missing]) == 1
+    assert capsys.readouterr().err == f"error: {missing}: no such file or directory\n"
+
+
 def test_replay_with_j1939_sends_vw_and_cvw_that_cantools_decodes_as_the_corner_sums(
     drive_log, tmp_path, capsys
 ):
@@ -87,3 +94,18 @@ def test_replay_with_j1939_sends_vw_and_cvw_that_cantools_decodes_as_the_corner_
         checked[name] += 1
     # Every 1 s of the 125 s drive, once every corner has converged.
     assert checked["VW"] >= 2 * 40 and checked["CVW"] >= 40, checked
+
+
+def test_the_summary_line_says_the_wall_time_of_the_run_not_the_files_sum():
+    # --jobs 2 took 64.9 s and said "in 109.6 s": the files' own times overlap.
+    from can_mass.commands.replay import _report  # noqa: PLC0415
+    from can_mass.services.replay import FileResult  # noqa: PLC0415
+
+    results = [FileResult(f, frames=10, sample_time_s=100.0, wall_s=8.0) for f in "ab"]
+    line = _report(results, per_file=True, wall_s=10.0).splitlines()[-1]
+    assert line == (
+        "replayed 20 frames of 2 files, 200.0 s of sample time in 10.0 s (20x real time), "
+        "16.0 s of work over the files; 0 failed"
+    )
+    one = _report(results[:1], per_file=True, wall_s=8.1).splitlines()[-1]
+    assert one.endswith("100.0 s of sample time in 8.1 s (12x real time); 0 failed")
