@@ -172,12 +172,16 @@ def judge(
     silence = k - corner.last_k + extra_silence
     if corner.sensor_fault or silence > limits.fault:
         return EstStatus.FAULT
-    stale = corner.mode is not RUN or silence > limits.silent or corner.degraded_until > k
-    if stale or validity.out_of_prior:
+    # A filter settling after a start or a RESET, with nothing learnt, is INIT (ICD): it
+    # has no estimate to call degraded. Re-settling after a gap or a restart from a state
+    # file is DEGRADED: there an estimate exists and is not fresh.
+    first_settle = corner.mode is RESETTLE and corner.adapted == 0
+    stale = (corner.mode is not RUN and not first_settle) or silence > limits.silent
+    if stale or corner.degraded_until > k or validity.out_of_prior:
         return EstStatus.DEGRADED
     if corner.hold:
         return EstStatus.HOLD
-    if corner.adapted < limits.init or not validity.ready:
+    if first_settle or corner.adapted < limits.init or not validity.ready:
         return EstStatus.INIT
     if not validity.excited:
         return EstStatus.HOLD

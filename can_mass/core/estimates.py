@@ -10,6 +10,9 @@ from can_mass.wire.dbc import CORNERS, EstStatus
 
 #: CornerMask with every corner present.
 ALL_CORNERS_MASK = (1 << len(CORNERS)) - 1
+#: Statuses whose values are published as "not available": a FAULT corner has none it
+#: can stand by, an INIT one none learnt yet (the prior's centre is no estimate).
+NO_VALUES = frozenset({EstStatus.FAULT, EstStatus.INIT})
 
 
 @dataclass(frozen=True)
@@ -55,8 +58,8 @@ def vehicle_estimate(corners: Sequence[CornerEstimate]) -> VehicleEstimate:
     """The sum of the corners that have a value, with its std (corners independent).
 
     The status is the worst of the corners': DEGRADED when a corner is missing, degraded
-    or faulted (FAULT when none has a value), else INIT, HOLD, CONVERGING in that order;
-    CONVERGED only when every corner is.
+    or faulted (FAULT when none has a value), else INIT (also when corners still INIT
+    have no value yet), HOLD, CONVERGING in that order; CONVERGED only when every corner is.
     """
     mask = 0
     total = 0.0
@@ -67,7 +70,9 @@ def vehicle_estimate(corners: Sequence[CornerEstimate]) -> VehicleEstimate:
             total += ce.mass
             var += ce.mass_std**2
     statuses = {ce.status for ce in corners}
-    if mask != ALL_CORNERS_MASK or statuses & {EstStatus.DEGRADED, EstStatus.FAULT}:
+    # Corners without a value other than INIT ones (which have none yet by design).
+    missing = any(ce.mass is None and ce.status is not EstStatus.INIT for ce in corners)
+    if missing or statuses & {EstStatus.DEGRADED, EstStatus.FAULT}:
         status = EstStatus.FAULT if mask == 0 else EstStatus.DEGRADED
     elif EstStatus.INIT in statuses:
         status = EstStatus.INIT

@@ -23,6 +23,8 @@ Rules (all in samples of ``Ts``; defaults for 200 Hz):
 * A corner silent for more than ``silent_samples`` (100 ms) while others go on is
   DEGRADED; for more than ``fault_s`` it is FAULT, and its values are published as not
   available. A stale value is never published with a fresh status.
+* A corner that has learnt nothing since the start or a RESET is INIT, its filter's first
+  settling included, and its values are not available: the prior's centre is no estimate.
 """
 
 from __future__ import annotations
@@ -36,12 +38,12 @@ from typing import Any
 import numpy as np
 
 from can_mass.core.corners import GAP, RESETTLE, RUN, CornerState, Thresholds, Validity, judge
-from can_mass.core.estimates import CornerEstimate, EstimateBatch, vehicle_estimate
+from can_mass.core.estimates import NO_VALUES, CornerEstimate, EstimateBatch, vehicle_estimate
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import ConfigError, InputError, StateFileError, reading_state
 from can_mass.estimation import PceMlConfig, estimator_for, method_of
 from can_mass.estimation.methods import EstimatorConfigs
-from can_mass.wire.dbc import CORNERS, SAMPLE_INDEX_MODULUS, Command, EstStatus, SensorStatus
+from can_mass.wire.dbc import CORNERS, SAMPLE_INDEX_MODULUS, Command, SensorStatus
 
 N_CORNERS = len(CORNERS)
 #: Version of :meth:`EstimatorPipeline.state_dict` (2: learned values and counters only).
@@ -482,7 +484,7 @@ class EstimatorPipeline:
         corners = []
         for c, (state, validity) in enumerate(zip(self.corners, _validity(est), strict=True)):
             status = judge(state, k, self.limits, validity, extra_silence)
-            if status == EstStatus.FAULT:
+            if status in NO_VALUES:
                 corners.append(CornerEstimate(c, status, None, None, None))
             else:
                 corners.append(CornerEstimate(c, status, *values[c]))

@@ -21,7 +21,10 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 #: sha256 of "<timestamp> <ID> <payload>" lines of every frame ``--log-out`` wrote.
 #: ICD v1.2 (issue 11) added EstimatorDiag page 5; the other frames, and every page 0..4
 #: payload past its E2E bytes, are those main wrote before (checked by comparing the logs).
-FRAMES_SHA256 = "92cffbcea67081951e59a512b7d2a104e59d1d122279891af87430a0ab04cb6e"
+#: Issue 22: INIT goes out with its values "not available", and a corner's first settling
+#: after a start or a RESET is INIT, not DEGRADED; the CSV changed in exactly those rows
+#: (154 INIT rows with empty values, 103 of them DEGRADED before; every other row the same).
+FRAMES_SHA256 = "ba00a523dc05dd80ce7d1660319fd828b929db43fce7cdd32cb6ab07aef62b5a"
 
 
 def _frames_digest(path: Path) -> str:

@@ -50,7 +50,10 @@ def test_clean_stream_equals_the_bare_estimator(record):
     # Complete samples are processed at once: one batch per 20, from sample 0.
     assert len(batches) == (zu.shape[0] + 19) // 20
     for b in batches:
-        np.testing.assert_array_equal([ce.mass for ce in b.corners], masses[b.sample])
+        for ce, mass in zip(b.corners, masses[b.sample], strict=True):
+            # INIT: nothing learnt yet, so no value is published (ICD), else the estimator's.
+            assert ce.mass == (None if ce.status == EstStatus.INIT else mass)
+    assert batches[-1].corners[0].status != EstStatus.INIT
     times = [b.time_s for b in batches]
     np.testing.assert_allclose(np.diff(times), 0.1)
     assert times[0] == 0.0
@@ -61,8 +64,13 @@ def test_converges_and_reports_status(record):
     pipe = EstimatorPipeline()
     batches = feed(pipe, zu, zs)
     first, last = batches[0], batches[-1]
-    assert all(ce.status == EstStatus.DEGRADED for ce in first.corners)  # re-settling
-    assert [ce.status for ce in batches[25].corners] == [EstStatus.INIT] * 4  # 2.5 s
+    # The first settling of the filters, and until 5 s of data: INIT without values
+    # (issue 22: it was DEGRADED at the prior's centre, then INIT at the prior's centre).
+    for batch in (first, batches[25]):  # 0 and 2.5 s
+        assert [ce.status for ce in batch.corners] == [EstStatus.INIT] * 4
+        assert [ce.mass for ce in batch.corners] == [None] * 4
+        assert [ce.mass_std for ce in batch.corners] == [None] * 4
+        assert batch.vehicle.status == EstStatus.INIT and batch.vehicle.total_mass is None
     for ce, true in zip(last.corners, MASSES, strict=True):
         assert ce.status == EstStatus.CONVERGED
         assert abs(ce.mass / true - 1) < 0.03
@@ -104,6 +112,9 @@ def test_long_gap_degrades_one_corner_and_leaves_the_others_alone(record, method
     for b in clean:
         g = by_sample[b.sample]
         for c in (0, 2, 3):
+            if b.corners[c].mass is None:  # INIT
+                assert g.corners[c].mass is None
+                continue
             assert g.corners[c].mass == pytest.approx(b.corners[c].mass, rel=tolerance)
     during = [b for b in batches if 4000 <= b.sample < 4200]
     assert during and all(b.corners[1].status == EstStatus.DEGRADED for b in during)

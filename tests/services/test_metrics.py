@@ -22,7 +22,9 @@ from tests.support import http_get
 def fed_daemon(frames):
     """A daemon (not running) that has taken the first 30 s of the drive, frame by frame."""
     bus = can.Bus(interface="virtual", channel="test-metrics")
-    daemon = EstimatorDaemon(bus, EstimatorNode(keep_published=False))
+    # Unpaced: what it sent is its estimates after 30 s, not the first burst the ICD's
+    # cycle lets out of frames that come 30 s at once (those are INIT, without values).
+    daemon = EstimatorDaemon(bus, EstimatorNode(keep_published=False), send_speedup=None)
     try:
         for msg in frames[: 30 * 800]:
             daemon.on_message_received(msg)
