@@ -22,6 +22,7 @@ from can_mass.services.demo import (
     DemoRig,
     DemoSettings,
     final_table,
+    lost_frames_line,
     plot_convergence,
     write_traces,
 )
@@ -130,6 +131,8 @@ def _do_demo(args: argparse.Namespace) -> int:
         with graceful_stop() as stop:
             rig.watch(view, stop, lambda v: _draw(v, live), 0.5 if live else 10.0)
         rig.stop_processes()
+        held_back = rig.held_back()
+    print(lost_frames_line(view, held_back, settings.speedup))
     return _report(view, settings)
 
 

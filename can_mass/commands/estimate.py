@@ -61,6 +61,12 @@ examples:
 """
 
 
+#: What the exit line calls the frames the send pacing replaced by newer ones of their
+#: message before their ICD cycle let them out: never sent, so receivers see a counter
+#: jump (the demo's gateway counts them as lost; can_mass/services/pacing.py).
+HELD_BACK = "held back (replaced by newer before their cycle)"
+
+
 def default_state_path() -> Path:
     base = os.environ.get("XDG_STATE_HOME") or os.path.join(
         os.path.expanduser("~"), ".local", "state"
@@ -179,7 +185,11 @@ def _do_estimate(args: argparse.Namespace) -> int:
     if report.send_errors:
         say("estimate", f"{report.send_errors} frames could not be sent")
     counts = ", ".join(f"{k} {v}" for k, v in node.diag_counters().items())
-    say("estimate", f"{report.frames} frames received, {report.sent} sent; {counts}")
+    held = 0 if daemon.pacer is None else daemon.pacer.skipped
+    say(
+        "estimate",
+        f"{report.frames} frames received, {report.sent} sent, {held} {HELD_BACK}; {counts}",
+    )
     say("estimate", _latency_line(report.latencies_s))
     return _say_what_was_saved(daemon, store)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -25,7 +26,7 @@ import can
 
 from can_mass.errors import BusError, CanMassError
 from can_mass.services.bus_server import RemoteBusServer
-from can_mass.services.gateway import CSV_HEADER, GatewayView, csv_row
+from can_mass.services.gateway import CSV_HEADER, CornerTrace, GatewayView, csv_row
 from can_mass.services.receive import ReceiveLoop
 from can_mass.wire.bus import close_bus, open_bus
 from can_mass.wire.dbc import CORNERS
@@ -215,6 +216,13 @@ class DemoRig:
         _stop(self.estimator)
         _stop(self.simulator)
 
+    def held_back(self) -> int | None:
+        """Frames the stopped daemon held back and replaced by newer ones (its exit line
+        says how many), or None if it did not say."""
+        log = self.settings.out_dir / "estimator.log"
+        said = re.findall(r"sent, (\d+) held back", log.read_text(errors="replace"))
+        return int(said[-1]) if said else None
+
     def close(self) -> None:
         """Stop everything started; safe to call twice."""
         _stop(self.simulator)
@@ -235,6 +243,16 @@ class DemoRig:
 FRESH = ("CONVERGING", "CONVERGED", "HOLD")
 
 
+def fresh_points(trace: CornerTrace) -> list[int]:
+    """Indices of ``trace`` that are estimates: published with a value and a fresh status.
+
+    Not INIT (nothing learnt yet: no value), DEGRADED (a stale or out-of-prior value,
+    and the daemon's re-publishing once the drive is over) or FAULT: the closing table
+    and the plot show only these as the estimate.
+    """
+    return [i for i, st in enumerate(trace.status) if st in FRESH and trace.mass[i] is not None]
+
+
 def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
     """The closing table, and whether every corner ended within 10 %.
 
@@ -252,7 +270,7 @@ def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
         tr = view.traces[c]
         truth = truths[c]
         tot_true += truth
-        fresh = [i for i, st in enumerate(tr.status) if st in FRESH and tr.mass[i] is not None]
+        fresh = fresh_points(tr)
         if not fresh:
             all_ok = False
             rows.append(f"{name:<7}{truth:>9.1f}{'n/a':>13}")
@@ -275,6 +293,28 @@ def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
             f"{100 * (tot_est / tot_true - 1):>+7.1f}%"
         )
     return "\n".join(rows), all_ok
+
+
+def lost_frames_line(view: GatewayView, held_back: int | None, speedup: float) -> str:
+    """Why the gateway counted frames as lost: the daemon's send pacing held them back.
+
+    Each message goes out at most ``speedup`` times per ICD cycle. A daemon that falls
+    behind the sped-up stream (a loaded machine: the Overruns counter) catches up with
+    several estimates at once; the newest of each message goes out and the others are
+    never sent, which receivers see as counter jumps (can_mass/services/pacing.py).
+    """
+    lost = view.checker.total.lost
+    if lost == 0:
+        return "gateway: no estimate frame lost"
+    if held_back is None:
+        return f"gateway: {lost} estimate frames lost (the daemon did not say what it held back)"
+    overruns = view.diag.get("Overruns", 0)
+    why = (
+        f"gateway: {lost} estimate frames counted lost: the daemon held back {held_back} "
+        f"(it fell behind the {speedup:g}x stream, Overruns {overruns}, and sent the newest "
+        "estimate of each message at most once per ICD cycle, never the ones it replaced)"
+    )
+    return why if lost <= held_back else f"{why}; {lost - held_back} lost on the bus"
 
 
 def write_traces(path: Path, view: GatewayView) -> None:
@@ -302,7 +342,7 @@ def plot_convergence(path: Path, view: GatewayView, truths: Sequence[float]) -> 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), dpi=100, sharex=True)
     for c, (name, ax) in enumerate(zip(CORNERS, axes.ravel(), strict=True)):
         tr = view.traces[c]
-        keep = [i for i, m in enumerate(tr.mass) if m is not None]
+        keep = fresh_points(tr)
         t = [tr.times[i] for i in keep]
         m = [float(tr.mass[i]) for i in keep]  # type: ignore[arg-type]
         s = [float(tr.std[i] or 0.0) for i in keep]
