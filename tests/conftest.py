@@ -9,6 +9,7 @@ import can.util
 import pytest
 
 from can_mass._blas import limit_blas_threads
+from can_mass.testing import ProgressDeadline
 
 # Same single-threaded BLAS as the can-mass processes, and no oversubscription of CI's 2 cores.
 limit_blas_threads()
@@ -22,11 +23,12 @@ def _no_leaked_buses_or_threads():
     leaked = list(can.interfaces.virtual.channels)
     can.interfaces.virtual.channels.clear()  # do not cascade into the next test
     assert not leaked, f"test leaked virtual bus channels: {leaked}"
-    # Threads a test started must be stopped by the test (servers, senders).
-    deadline = time.monotonic() + 2.0
+    # Threads a test started must be stopped by the test (servers, senders). They may end
+    # a little after: waited for while they go on ending, 2 s without one ending is a leak.
+    stalled = ProgressDeadline(2.0)
     while True:
         extra = [t for t in threading.enumerate() if t not in threads_before and t.is_alive()]
-        if not extra or time.monotonic() > deadline:
+        if not extra or stalled.expired(len(extra)):
             break
         time.sleep(0.02)
     assert not extra, f"test leaked threads: {[t.name for t in extra]}"

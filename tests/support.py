@@ -13,7 +13,7 @@ import urllib.request
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Self
+from typing import Any, Self
 
 import can
 
@@ -123,16 +123,27 @@ def notify_socket() -> Iterator[tuple[str, socket.socket]]:
             sock.close()
 
 
-def datagrams(sock: socket.socket, until: str, timeout: float) -> list[str]:
-    """The notify messages that arrive until one contains ``until`` or ``timeout`` [s]."""
+def datagrams(
+    sock: socket.socket,
+    until: str,
+    timeout: float,
+    working: tuple[subprocess.Popen[str], ...] = (),
+) -> list[str]:
+    """The notify messages that arrive until one contains ``until`` or ``timeout`` [s].
+
+    With ``working`` processes, ``timeout`` is wall time in which none of them has used
+    CPU (a hang): a loaded machine that starts them slowly does not end the wait early.
+    """
     got: list[str] = []
-    deadline = time.monotonic() + timeout
-    while not any(until in g for g in got) and time.monotonic() < deadline:
-        sock.settimeout(max(0.01, deadline - time.monotonic()))
+    stalled = ProgressDeadline(timeout)
+    while not any(until in g for g in got):
+        if stalled.expired(cpu_ticks(*working) if working else None):
+            break
+        sock.settimeout(0.1)
         try:
             got.append(sock.recv(4096).decode())
         except TimeoutError:
-            break
+            continue
     return got
 
 
@@ -163,3 +174,31 @@ def wait_while_working(
             raise AssertionError(f"{proc.args} used no CPU for {stall_s:g} s: hung")
         time.sleep(0.2)
     return proc.returncode
+
+
+def run_while_working(
+    command: list[str], *, input: str | None = None, **kw: Any
+) -> subprocess.CompletedProcess[str]:
+    """:func:`subprocess.run` (text, output captured, not checked) that waits for as long
+    as the process works (:func:`wait_while_working`), not for a fixed wall time."""
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen(
+            command,
+            stdin=subprocess.PIPE if input is not None else subprocess.DEVNULL,
+            stdout=out,
+            stderr=err,
+            text=True,
+            **kw,
+        )
+        try:
+            if input is not None and proc.stdin is not None:
+                proc.stdin.write(input)
+                proc.stdin.close()
+            code = wait_while_working(proc)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        out.seek(0)
+        err.seek(0)
+        return subprocess.CompletedProcess(command, code, out.read(), err.read())

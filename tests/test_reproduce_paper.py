@@ -18,6 +18,7 @@ import pytest
 from can_mass.errors import ConfigError
 from can_mass.estimation import PceConfig, PceEstimator, RlsConfig
 from can_mass.sim import TS, Scenario, simulate_many
+from tests.support import run_while_working
 from tools.paper import cli
 from tools.paper.config import LoadChangeConfig, MonteCarloConfig
 from tools.paper.estimators import PrefilteredRls, RlsChoice, Spec, registry
@@ -55,9 +56,7 @@ TABLES = {
 
 
 def _python(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, *args], capture_output=True, text=True, timeout=600, cwd=cwd, check=False
-    )
+    return run_while_working([sys.executable, *args], cwd=cwd)
 
 
 @pytest.fixture(scope="module")

@@ -23,7 +23,7 @@ from can_mass.commands._options import (
     add_j1939_options,
     open_bus_from_args,
 )
-from can_mass.commands._output import open_output
+from can_mass.commands._output import open_output, say
 from can_mass.errors import ConfigError
 from can_mass.services.gateway import GatewayView, RecordWriter
 from can_mass.services.receive import ReceiveLoop
@@ -79,6 +79,8 @@ def _do_gateway(args: argparse.Namespace) -> int:
         # It runs for good: no history (the issue 11 soak saw it grow 19 MB/h).
         view = GatewayView(args.j1939_source_address, keep_history=False)
         bus = open_bus_from_args(args, consumes=view.can_filters())
+        # On stderr (stdout is the data): from now on no estimate frame is missed.
+        say("gateway", f"reading estimates from {bus.channel_info}")
         try:
             with graceful_stop() as stop:
                 _serve(bus, view, out, args, stop)

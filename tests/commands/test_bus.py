@@ -14,6 +14,7 @@ from can_mass.cli import main
 from can_mass.services.bus_server import RemoteBusServer
 from can_mass.wire.bus import BUS_FAULTS, close_bus, open_bus
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass
+from tests.support import wait_while_working
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -61,7 +62,7 @@ def test_serves_separate_clients_and_stops_with_exit_0(stop_signal):
         assert [r.frame_class for r in got] == [FrameClass.OK] * 5
         assert [r.values["Command"] for r in got] == [1, 2, 3, 1, 2]
         proc.send_signal(stop_signal)
-        assert proc.wait(timeout=15) == 0
+        assert wait_while_working(proc) == 0
         assert "stopping" in proc.stderr.read()
     finally:
         if proc.poll() is None:
@@ -74,7 +75,7 @@ def test_stops_cleanly_with_a_client_still_connected():
     bus = open_bus("remote", url)
     try:
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=15) == 0
+        assert wait_while_working(proc) == 0
     finally:
         close_bus(bus)
         if proc.poll() is None:
@@ -87,7 +88,7 @@ def test_a_killed_server_is_a_bus_fault_for_its_clients():
     bus = open_bus("remote", url)
     try:
         proc.kill()  # SIGKILL: no close handshake at all
-        proc.wait(timeout=15)
+        wait_while_working(proc)
         with pytest.raises(BUS_FAULTS):
             bus.recv(5.0)
     finally:

@@ -3,7 +3,7 @@
 import signal
 
 from can_mass.cli import main
-from tests.support import can_mass, stop
+from tests.support import can_mass, stop, wait_while_working
 
 
 def test_a_failed_final_save_is_an_error_not_state_saved(tmp_path, capsys):
@@ -31,7 +31,7 @@ def test_sighup_saves_and_exits_0(tmp_path):
         first = proc.stderr.readline()
         assert "starting fresh" in first, first
         proc.send_signal(signal.SIGHUP)
-        code = proc.wait(timeout=30)  # no SIGINT from stop() before SIGHUP has ended it
+        code = wait_while_working(proc)  # no SIGINT from stop() before SIGHUP has ended it
     finally:
         _, _, err = stop(proc)
     assert code == 0, err

@@ -6,24 +6,47 @@ from __future__ import annotations
 import json
 import os
 import socket
+import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from can_mass.cli import main
-from tests.support import BusProcess, can_mass, datagrams, free_port, http_get, notify_socket, stop
+from can_mass.testing import ProgressDeadline
+from tests.support import (
+    BusProcess,
+    can_mass,
+    cpu_ticks,
+    datagrams,
+    free_port,
+    http_get,
+    notify_socket,
+    stop,
+)
 
 
-def _wait_get(url: str, timeout: float = 30.0) -> tuple[int, str]:
-    deadline = time.monotonic() + timeout
+def _wait_get(
+    url: str,
+    working: subprocess.Popen[str],
+    until: Callable[[int, str], bool] = lambda status, body: True,
+) -> tuple[int, str]:
+    """GET ``url`` until ``until(status, body)``: for as long as ``working`` uses CPU, and
+    at most while it uses 30 s of CPU (the process's own time, not the wall clock's)."""
+    stalled = ProgressDeadline(30.0)
+    budget = cpu_ticks(working) + 30 * os.sysconf("SC_CLK_TCK")
     while True:
         try:
-            return http_get(url)
+            status, body = http_get(url)
+            if until(status, body):
+                return status, body
         except OSError:  # not listening yet
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.1)
+            pass
+        used = cpu_ticks(working)
+        assert not stalled.expired(used), f"{url}: {working.args} used no CPU for 30 s"
+        assert used < budget, f"{url}: not so after 30 s of {working.args}'s CPU time"
+        time.sleep(0.1)
 
 
 @pytest.mark.slow
@@ -41,26 +64,36 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
         est = can_mass("estimate", *remote, "--no-state", "--metrics-port", str(port), env=env)
         sim = None
         try:
-            ready = datagrams(notify, "READY=1", 30.0)
+            ready = datagrams(notify, "READY=1", 30.0, working=(est,))
             assert ready[-1].startswith("READY=1\nSTATUS=no state file"), ready
-            pings = datagrams(notify, "never", 1.6)
-            assert pings.count("WATCHDOG=1") >= 2  # every 0.5 s: half of WATCHDOG_USEC
+            # Pinged again and again (every 0.5 s, half of WATCHDOG_USEC: the interval is
+            # tests/test_systemd_unit.py's to check); counted, not timed.
+            pings = datagrams(notify, "WATCHDOG=1", 30.0, working=(est,))
+            pings += datagrams(notify, "WATCHDOG=1", 30.0, working=(est,))
+            assert pings.count("WATCHDOG=1") >= 2, pings
             base = f"http://127.0.0.1:{port}"
-            status, body = _wait_get(base + "/health")
+            status, body = _wait_get(base + "/health", est)
             assert status == 503 and json.loads(body)["status"] == "no frame received yet"
-            sim = can_mass("simulate", *remote, "--duration", "10", "--speedup", "2")
-            deadline = time.monotonic() + 30
-            while http_get(base + "/health")[0] != 200:
-                assert time.monotonic() < deadline, "health never turned 200"
-                datagrams(notify, "never", 0.2)  # as systemd would, read the pings
-            time.sleep(2.0)  # past a few metric updates, during the run
-            status, text = http_get(base + "/metrics")
-            assert status == 200
-            samples = {
-                (s.name, tuple(sorted(s.labels.items()))): s.value
-                for f in parser.text_string_to_metric_families(text)
-                for s in f.samples
-            }
+            # Long enough to be still driving when the metrics are read; stopped after.
+            sim = can_mass("simulate", *remote, "--duration", "120", "--speedup", "2")
+            _wait_get(base + "/health", est, until=lambda status, body: status == 200)
+
+            def samples_of(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+                return {
+                    (s.name, tuple(sorted(s.labels.items()))): s.value
+                    for f in parser.text_string_to_metric_families(text)
+                    for s in f.samples
+                }
+
+            def counted(status: int, text: str) -> bool:  # past a few metric updates
+                got = samples_of(text) if status == 200 else {}
+                return (
+                    got.get(("can_mass_latency_seconds_count", ()), 0) > 10
+                    and got.get(("can_mass_diag_rx_frames_total", ()), 0) > 2000
+                )
+
+            status, text = _wait_get(base + "/metrics", est, until=counted)
+            samples = samples_of(text)
             rx = samples[("can_mass_frames_per_second", (("direction", "received"),))]
             assert (
                 200 < rx <= 1700
@@ -69,17 +102,15 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
             assert samples[("can_mass_diag_crc_errors_total", ())] == 0
             assert 100 < samples[("can_mass_corner_mass_kg", (("corner", "RL"),))] < 3000
             assert samples[("can_mass_latency_seconds_count", ())] > 10
-            sim.wait(30)
-            time.sleep(1.5)  # the frames stop
-            status, body = http_get(base + "/health")
-            assert status == 503 and json.loads(body)["status"] == "frames stale"
-            datagrams(notify, "never", 0.1)
+            stop(sim)  # the frames stop
+            status, body = _wait_get(base + "/health", est, until=lambda status, _: status == 503)
+            assert json.loads(body)["status"] == "frames stale"
         finally:
             code, _, err = stop(est)
             if sim is not None:
                 stop(sim)
     assert code == 0, err
-    assert "STOPPING=1" in datagrams(notify, "STOPPING=1", 5.0)
+    assert any("STOPPING=1" in d for d in datagrams(notify, "STOPPING=1", 5.0)), "no STOPPING"
 
 
 def test_log_file_and_level_are_configured_once_and_undone(tmp_path):

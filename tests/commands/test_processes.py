@@ -8,26 +8,41 @@ import numpy as np
 import pytest
 
 from can_mass.services.gateway import GatewayView
+from can_mass.testing import ProgressDeadline
 from can_mass.wire.bus import close_bus, open_bus
-from tests.support import MASSES, BusProcess, can_mass, free_port, stop
+from tests.support import MASSES, BusProcess, can_mass, free_port, stop, wait_while_working
 
 SPEEDUP = "5"
+STALE = ("DEGRADED", "FAULT")
 
 
 def _remote(url):
     return ["--interface", "remote", "--channel", url]
 
 
-def _wait_for(proc, text, timeout=30.0):
-    """Read the process's stderr until a line holds ``text``; returns that line."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        line = proc.stderr.readline()
+def _wait_for(proc, text):
+    """Read the process's stderr until a line holds ``text``; returns that line.
+
+    No deadline: readline waits for as long as the process lives (slowly, on a loaded
+    machine) and returns "" once it has exited.
+    """
+    while line := proc.stderr.readline():
         if text in line:
             return line
-        if not line and proc.poll() is not None:
-            break
-    raise AssertionError(f"{text!r} not seen from {proc.args}")
+    raise AssertionError(f"{text!r} not seen from {proc.args}: {proc.wait()}")
+
+
+def _read_while(bus, view, condition, stall_s=60.0):
+    """Feed ``view`` from ``bus`` while ``condition(view)``, for as long as frames come."""
+    stalled = ProgressDeadline(stall_s)
+    while condition(view) and not stalled.expired(view.checker.total.accepted):
+        if (m := bus.recv(timeout=0.5)) is not None:
+            view.receive(m)
+
+
+def _stale_for(trace, frames):
+    """The corner's last ``frames`` estimates were all stale (its sensor silent)."""
+    return len(trace.status) >= frames and all(st in STALE for st in trace.status[-frames:])
 
 
 def test_simulate_estimate_gateway_as_three_processes(tmp_path):
@@ -35,10 +50,12 @@ def test_simulate_estimate_gateway_as_three_processes(tmp_path):
     with BusProcess() as bus:
         est = can_mass("estimate", *_remote(bus.url), "--no-state", "--speedup", SPEEDUP)
         gw = can_mass("gateway", *_remote(bus.url), "--format", "csv", "--out", str(out_csv))
+        # The test's own look at the bus: when the drive's last estimates have gone out.
+        watch_bus, watch = open_bus("remote", bus.url), GatewayView()
         sim = None
         try:
             _wait_for(est, "can-mass estimate:")
-            time.sleep(1.0)  # the gateway's bus is open by now
+            _wait_for(gw, "can-mass gateway: reading estimates")  # its bus is open
             sim = can_mass(
                 "simulate",
                 *_remote(bus.url),
@@ -51,13 +68,13 @@ def test_simulate_estimate_gateway_as_three_processes(tmp_path):
                 "--seed",
                 "7",
             )
-            sim_code, _, sim_err = (
-                stop(sim, timeout=120)
-                if sim.wait(120) is None
-                else (sim.returncode, *sim.communicate())
-            )
-            time.sleep(1.0)
+            # The drive's end, then 2 s of the daemon re-publishing the stale estimates:
+            # the gateway, reading the same frames, has the last fresh ones by then.
+            _read_while(watch_bus, watch, lambda v: not all(_stale_for(t, 20) for t in v.traces))
+            wait_while_working(sim, est, gw)
+            sim_code, _, sim_err = sim.returncode, *sim.communicate()
         finally:
+            close_bus(watch_bus)
             est_code, _, est_err = stop(est)
             gw_code, _, gw_err = stop(gw)
             if sim is not None:
@@ -108,10 +125,7 @@ def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
                 "--seed",
                 "3",
             )
-            deadline = time.monotonic() + 90
-            while time.monotonic() < deadline and view.traces[0].frames < 700:  # 70 s
-                if (m := gw_bus.recv(timeout=0.5)) is not None:
-                    view.receive(m)
+            _read_while(gw_bus, view, lambda v: v.traces[0].frames < 700)  # 70 s
             assert view.traces[0].frames >= 700
             before = [tr.mass[-1] for tr in view.traces]
             est.send_signal(signal.SIGKILL)
@@ -125,15 +139,8 @@ def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
             while sim.poll() is None:
                 if (m := gw_bus.recv(timeout=0.5)) is not None:
                     view.receive(m)
-            # Until the drive's end shows (the sensors fall silent: DEGRADED, then FAULT),
-            # within a deadline: the restarted daemon republishes for as long as it runs.
-            deadline = time.monotonic() + 30
-            while time.monotonic() < deadline and view.traces[0].status[-1] not in (
-                "DEGRADED",
-                "FAULT",
-            ):
-                if (m := gw_bus.recv(timeout=1.0)) is not None:
-                    view.receive(m)
+            # Until the drive's end shows (the sensors fall silent: DEGRADED, then FAULT).
+            _read_while(gw_bus, view, lambda v: v.traces[0].status[-1] not in STALE)
         finally:
             close_bus(gw_bus)
             for p in (est, est2, sim):
@@ -170,7 +177,8 @@ def test_an_unreachable_bus_is_a_one_line_error():
     port = free_port()
     proc = can_mass("estimate", "--no-state", *_remote(f"ws://127.0.0.1:{port}/"))
     try:
-        _, err = proc.communicate(timeout=30)
+        wait_while_working(proc)
+        _, err = proc.communicate()
     finally:
         stop(proc)
     assert proc.returncode == 1
@@ -184,13 +192,18 @@ def test_demo_runs_end_to_end(tmp_path):
         "demo", "--duration", "125", "--speedup", SPEEDUP, "--out", str(tmp_path), "--port", port
     )
     try:
-        out, err = proc.communicate(timeout=150)
+        wait_while_working(proc)  # it prints little: its pipes do not fill
+        out, err = proc.communicate()
     finally:
         stop(proc)
     assert proc.returncode == 0, out + err
     assert "within 10% from" in out and "total" in out
     # The banner names the estimator the daemon said it runs (it was hard-coded "PCE, S = 7").
     assert "estimator: PCE-ML (--method ml): the likelihood's global maximum" in out
+    # Frames the gateway missed are explained: held back by the daemon's send pacing.
+    lost = next(ln for ln in out.splitlines() if ln.startswith("gateway: ") and "lost" in ln)
+    assert lost == "gateway: no estimate frame lost" or "the daemon held back" in lost, lost
+    assert "lost on the bus" not in lost, lost
     assert (tmp_path / "convergence.png").stat().st_size > 10_000
     rows = (tmp_path / "estimates.csv").read_text().splitlines()
     assert rows[0] == "time_s,corner,mass_kg,damping_Nspm,mass_std_kg,status"

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
 from can_mass.wire.logs import write_log
-from tests.support import drive
+from tests.support import drive, run_while_working
 
 REPO = Path(__file__).resolve().parents[2]
 SIMULATOR = ("can_mass.sim", "can_mass.services.simulator", "can_mass.services.demo")
@@ -31,9 +30,7 @@ def _imported(*args: str) -> tuple[int, set[str]]:
     """The exit status of ``can-mass ARGS`` and every module it imported."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     command = [sys.executable, "-c", _PROBE, *args]
-    done = subprocess.run(
-        command, check=False, capture_output=True, text=True, env=env, timeout=120
-    )
+    done = run_while_working(command, env=env)
     status, modules = json.loads(done.stderr.strip().splitlines()[-1])
     return status, set(modules)
 

@@ -16,7 +16,7 @@ from can_mass.services.bus_server import RemoteBusServer
 from can_mass.services.receive import ReceiveLoop
 from can_mass.wire.bus import BUS_FAULTS, close_bus, open_bus
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass
-from tests.support import accel_frame
+from tests.support import accel_frame, wait_while_working
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -119,7 +119,7 @@ def test_two_processes_exchange_over_the_loopback_remote_bus(tmp_path):
                     results.append(checker.check(msg))
             finally:
                 close_bus(rx)
-            assert proc.wait(timeout=20) == 0
+            assert wait_while_working(proc) == 0
         finally:
             if proc.poll() is None:
                 proc.kill()

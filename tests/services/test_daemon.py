@@ -15,6 +15,7 @@ from can_mass.estimation import PceConfig
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.gateway import GatewayView
 from can_mass.services.pacing import burst as pacer_burst
+from can_mass.testing import ProgressDeadline
 from can_mass.wire.dbc import MASS_EST_IDS
 from tests.support import MASSES, drive
 
@@ -39,12 +40,13 @@ def test_daemon_on_a_virtual_bus_converges_and_publishes(frames, tmp_path):
                 while (msg := gateway_bus.recv(timeout=0)) is not None:
                     view.receive(msg)
         # Until the daemon has worked off its queue: then, with the sensors silent, it
-        # re-publishes the estimates as stale every 100 ms.
-        deadline = time.monotonic() + 60.0
-        while time.monotonic() < deadline:
+        # re-publishes the estimates as stale every 100 ms. For as long as frames come:
+        # a loaded machine is slower, only a daemon silent for 60 s is stuck.
+        stalled = ProgressDeadline(60.0)
+        while not stalled.expired(view.checker.total.accepted):
             msg = gateway_bus.recv(timeout=1.0)
             if msg is None:
-                break
+                continue
             view.receive(msg)
             if view.traces[3].status[-1:] == ["DEGRADED"] and view.traces[3].frames > 1240:
                 break

@@ -1,7 +1,6 @@
 """The replay engine over real log files: the live daemon's frames, faults, formats, paths."""
 
 import threading
-import time
 
 import can
 import numpy as np
@@ -14,6 +13,7 @@ from can_mass.core.pipeline import PipelineConfig
 from can_mass.estimation import PceConfig
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.replay import Outputs, replay_drive
+from can_mass.testing import ProgressDeadline
 from can_mass.wire.codec import Encoder, decode_reference
 from can_mass.wire.dbc import MASS_EST_IDS, SUSP_ACCEL_IDS
 from can_mass.wire.logs import LOG_SUFFIXES, write_log
@@ -58,8 +58,10 @@ def test_replay_equals_the_live_daemon_on_the_same_frames(frames, drive_log):
                 while (m := listener.recv(timeout=0)) is not None:
                     live.append(m)
         want = len(_estimates(sent.frames))
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and len(_estimates(live)) < want:
+        # Waits for as long as the daemon keeps sending: a loaded machine made a 60 s
+        # deadline fail it (issue 22); only 60 s without a frame is a stuck daemon.
+        stalled = ProgressDeadline(60.0)
+        while len(_estimates(live)) < want and not stalled.expired(len(live)):
             m = listener.recv(timeout=1.0)
             while m is not None:  # take what is queued before counting again
                 live.append(m)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import gzip
-import subprocess
 import sys
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from can_mass.wire.logs import (
     scan_numbered,
     write_log,
 )
+from tests.support import run_while_working
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -107,21 +107,12 @@ def test_a_python_can_candump_log_decodes_with_stock_cantools(tmp_path):
     ]
     log = tmp_path / "drive.log"
     write_log(log, frames)
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "cantools",
-            "decode",
-            "--single-line",
-            str(REPO / "dbc" / "can_mass.dbc"),
-        ],
-        input=log.read_text(),
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=60,
-    ).stdout.splitlines()
+    dbc = str(REPO / "dbc" / "can_mass.dbc")
+    done = run_while_working(
+        [sys.executable, "-m", "cantools", "decode", "--single-line", dbc], input=log.read_text()
+    )
+    assert done.returncode == 0, done.stderr
+    out = done.stdout.splitlines()
     assert len(out) == 5
     decoded = [_parse(line) for line in out]
     crcs = [f.data[0] for f in frames]
