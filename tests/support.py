@@ -13,12 +13,13 @@ import urllib.request
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Self
+from typing import Any, Self
 
 import can
 
 from can_mass.services.simulator import log_frames
 from can_mass.sim import Scenario
+from can_mass.testing import ProgressDeadline
 from can_mass.wire.codec import Encoder
 
 MASSES = (803.0, 880.0, 1100.0, 1250.0)
@@ -122,14 +123,82 @@ def notify_socket() -> Iterator[tuple[str, socket.socket]]:
             sock.close()
 
 
-def datagrams(sock: socket.socket, until: str, timeout: float) -> list[str]:
-    """The notify messages that arrive until one contains ``until`` or ``timeout`` [s]."""
+def datagrams(
+    sock: socket.socket,
+    until: str,
+    timeout: float,
+    working: tuple[subprocess.Popen[str], ...] = (),
+) -> list[str]:
+    """The notify messages that arrive until one contains ``until`` or ``timeout`` [s].
+
+    With ``working`` processes, ``timeout`` is wall time in which none of them has used
+    CPU (a hang): a loaded machine that starts them slowly does not end the wait early.
+    """
     got: list[str] = []
-    deadline = time.monotonic() + timeout
-    while not any(until in g for g in got) and time.monotonic() < deadline:
-        sock.settimeout(max(0.01, deadline - time.monotonic()))
+    stalled = ProgressDeadline(timeout)
+    while not any(until in g for g in got):
+        if stalled.expired(cpu_ticks(*working) if working else None):
+            break
+        sock.settimeout(0.1)
         try:
             got.append(sock.recv(4096).decode())
         except TimeoutError:
-            break
+            continue
     return got
+
+
+def cpu_ticks(*procs: subprocess.Popen[str]) -> int:
+    """CPU time the processes have used so far, in clock ticks (Linux ``/proc``): it
+    grows for as long as they work, however slowly a loaded machine lets them."""
+    total = 0
+    for proc in procs:
+        try:
+            with open(f"/proc/{proc.pid}/stat", encoding="ascii") as stat:
+                fields = stat.read().rsplit(")", 1)[1].split()
+        except OSError:  # it has exited
+            continue
+        total += int(fields[11]) + int(fields[12])  # utime, stime
+    return total
+
+
+def wait_while_working(
+    proc: subprocess.Popen[str], *working: subprocess.Popen[str], stall_s: float = 60.0
+) -> int:
+    """Wait for ``proc`` to exit; AssertionError only when neither it nor the processes
+    ``working`` with it have used any CPU for ``stall_s`` [s] (a hang, not a slow
+    machine). Returns its exit code. Its output should go to files, not pipes."""
+    stalled = ProgressDeadline(stall_s)
+    while proc.poll() is None:
+        if stalled.expired(cpu_ticks(proc, *working)):
+            proc.kill()
+            raise AssertionError(f"{proc.args} used no CPU for {stall_s:g} s: hung")
+        time.sleep(0.2)
+    return proc.returncode
+
+
+def run_while_working(
+    command: list[str], *, input: str | None = None, **kw: Any
+) -> subprocess.CompletedProcess[str]:
+    """:func:`subprocess.run` (text, output captured, not checked) that waits for as long
+    as the process works (:func:`wait_while_working`), not for a fixed wall time."""
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen(
+            command,
+            stdin=subprocess.PIPE if input is not None else subprocess.DEVNULL,
+            stdout=out,
+            stderr=err,
+            text=True,
+            **kw,
+        )
+        try:
+            if input is not None and proc.stdin is not None:
+                proc.stdin.write(input)
+                proc.stdin.close()
+            code = wait_while_working(proc)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        out.seek(0)
+        err.seek(0)
+        return subprocess.CompletedProcess(command, code, out.read(), err.read())
