@@ -128,7 +128,8 @@ def _do_replay(args: argparse.Namespace) -> int:
     finally:
         progress.close()
     if len(results) == 1 and results[0].frames == 0 and results[0].error:
-        raise ConfigError(results[0].error)  # nothing was read: one error line
+        # Nothing was read: one error line, naming the file (issue 21).
+        raise ConfigError(f"{results[0].file}: {results[0].error}")
     if args.summary:
         with open_output(args.summary) as out:
             rows = write_summary(out, results, jsonl=args.summary.lower().endswith(".jsonl"))

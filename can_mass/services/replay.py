@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -55,6 +56,8 @@ from can_mass.wire.dbc import (
     EstStatus,
 )
 from can_mass.wire.logs import CHUNK_FRAMES, ReadReport, log_format, read_chunks, scan_log
+
+log = logging.getLogger(__name__)
 
 #: The columns of ``--summary`` (one row per file and corner).
 SUMMARY_COLUMNS = (
@@ -208,6 +211,14 @@ def replay_drive(
             return _drive(paths, _FastEngine(cfg, opts), on_file_done, on_bytes)
         except StreamingNeeded:
             pass  # replayed whole through the streaming node
+        except Exception as err:  # noqa: BLE001  (a defect of the fast path: not the end)
+            log.warning(
+                "warning: the fast path failed on %s (%s: %s); replaying it through the "
+                "streaming node",
+                ", ".join(str(p) for p in paths),
+                type(err).__name__,
+                err,
+            )
     return _drive(paths, _StreamingEngine(cfg, outs, opts), on_file_done, on_bytes)
 
 
@@ -455,7 +466,13 @@ def replay_one_file(
     options: NodeOptions | None = None,
 ) -> FileResult:
     """One file as its own drive (the unit of work of ``--jobs`` and ``--dask``)."""
-    (result,) = replay_drive([path], _shared(config), streaming=streaming, options=options)
+    try:
+        (result,) = replay_drive([path], _shared(config), streaming=streaming, options=options)
+    except (LogFileError, OSError) as err:
+        return FileResult(file=str(path), error=str(err))
+    except Exception as err:  # a defect, not the file's: still that file's row only
+        log.exception("replay of %s failed", path)
+        return FileResult(file=str(path), error=f"replay failed: {type(err).__name__}: {err}")
     return result
 
 

@@ -41,6 +41,8 @@ _DIGIT = np.full(256, -1, dtype=np.int16)
 _DIGIT[48:58] = np.arange(10)
 _CAN_ERR_FLAG = 0x20000000
 _CAN_ERR_BUSERROR = 0x80
+#: Length of the shortest plain line, ``(0.0) c 1#``: shorter ones are never plain.
+_SHORTEST_PLAIN = 10
 _EXACT = 2**53  # integers below this are exact doubles: int / 10**k is then float(text)
 
 
@@ -113,13 +115,24 @@ def _blocks(stream: IO[bytes], file: Path, report: ReadReport) -> Iterator[tuple
             carry = block
             continue
         carry = block[cut + 1 :]
-        lines = block[:cut].split(b"\n")
+        lines = _universal(block[: cut + 1])[:-1].split(b"\n")
         yield line_no + 1, lines
         line_no += len(lines)
     if carry:
-        if report.truncated_at is None:
-            report.truncated_at = line_no + 1
-        yield line_no + 1, [carry]
+        carry = _universal(carry)
+        if carry.endswith(b"\n"):  # a lone CR ends the last line
+            carry = carry[:-1]
+        elif report.truncated_at is None:
+            report.truncated_at = line_no + carry.count(b"\n") + 1
+        yield line_no + 1, carry.split(b"\n")
+
+
+def _universal(text: bytes) -> bytes:
+    """``text`` with CR LF and lone CR as LF: the lines Python's text files give (the
+    streaming path reads through one), so that both paths number lines alike."""
+    if b"\r" not in text:
+        return text
+    return text.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
 
 
 def parse_lines(lines: list[bytes], first_line: int, report: ReadReport) -> FrameArrays:
@@ -132,7 +145,9 @@ def parse_lines(lines: list[bytes], first_line: int, report: ReadReport) -> Fram
         rows = np.flatnonzero(lengths == length)
         if length == 0:
             continue  # an empty line: python-can skips it too
-        if length > 255:  # beyond the byte-wide positions of a layout key
+        if not _SHORTEST_PLAIN <= length <= 255:
+            # Too short for the plain layout (a damaged line: issue 21's 1-character
+            # line), or beyond the byte-wide positions of a layout key.
             rest.append(rows)
             continue
         buf = np.frombuffer(b"".join([lines[i] for i in rows]), dtype=np.uint8)

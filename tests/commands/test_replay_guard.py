@@ -21,7 +21,10 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 #: sha256 of "<timestamp> <ID> <payload>" lines of every frame ``--log-out`` wrote.
 #: ICD v1.2 (issue 11) added EstimatorDiag page 5; the other frames, and every page 0..4
 #: payload past its E2E bytes, are those main wrote before (checked by comparing the logs).
-FRAMES_SHA256 = "92cffbcea67081951e59a512b7d2a104e59d1d122279891af87430a0ab04cb6e"
+#: ICD v1.3 (issue 21): LostFrames counts the cyclic messages only, no longer the gaps of
+#: the log's EstimatorCmd counters: EstimatorDiag page 0 says 2 frames fewer from 18.9 s
+#: on (its CRC with it); every other byte of every frame is as before (logs compared).
+FRAMES_SHA256 = "e0e1bcc9128c690e76e29e48e47af7fcfb7ec89e3a745466a0dd71a9ba8a980c"
 
 
 def _frames_digest(path: Path) -> str:
