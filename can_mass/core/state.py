@@ -88,18 +88,27 @@ class StateStore:
         if self.path.exists() and not self.path.is_file():
             raise ConfigError(f"state file {self.path} exists and is not a regular file")
 
+    @property
+    def target(self) -> Path:
+        """The file the state is in: :attr:`path`, or where it links to when it is a
+        symbolic link (issue 21: a save replaced the link by a regular file, so the
+        link's target stopped being updated)."""
+        return Path(os.path.realpath(self.path)) if self.path.is_symlink() else self.path
+
     def save(self, state: dict[str, Any]) -> None:
-        """Write ``state`` atomically (temp file, fsync, rename)."""
-        directory = self.path.parent
+        """Write ``state`` atomically (temp file, fsync, rename), through a symbolic link
+        to its :attr:`target`."""
+        target = self.target
+        directory = target.parent
         try:
             directory.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=directory)
+            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
             try:
                 with os.fdopen(fd, "w", encoding="utf-8") as f:
                     json.dump(state, f, separators=(",", ":"))
                     f.flush()
                     os.fsync(f.fileno())
-                os.replace(tmp, self.path)
+                os.replace(tmp, target)
             except BaseException:
                 Path(tmp).unlink(missing_ok=True)
                 raise
@@ -156,8 +165,9 @@ class StateStore:
         file then belongs to a save that died. Returns the files removed.
         """
         removed = []
+        target = self.target
         try:
-            candidates = list(self.path.parent.glob(f".{self.path.name}.*.tmp"))
+            candidates = list(target.parent.glob(f".{target.name}.*.tmp"))
         except OSError:
             return []
         for tmp in candidates:
@@ -170,18 +180,20 @@ class StateStore:
         return removed
 
     def set_aside(self) -> Path | None:
-        """Move an unusable state file out of the way; returns where it went."""
-        if not self.path.is_file():
+        """Move an unusable state file out of the way; returns where it went (through a
+        symbolic link: its target, so the link stays and the next save goes through it)."""
+        path = self.target
+        if not path.is_file():
             return None  # never move a directory (or a device) out of the way
         # The wall clock only names the file set aside, for the person who finds it.
         stamp = time.strftime("%Y%m%dT%H%M%S")
-        target = self.path.with_name(f"{self.path.name}.bad-{stamp}")
+        target = path.with_name(f"{path.name}.bad-{stamp}")
         n = 1
         while target.exists():
-            target = self.path.with_name(f"{self.path.name}.bad-{stamp}-{n}")
+            target = path.with_name(f"{path.name}.bad-{stamp}-{n}")
             n += 1
         try:
-            os.replace(self.path, target)
+            os.replace(path, target)
         except OSError as err:
             raise StateFileError(f"cannot move aside {self.path}: {err.strerror or err}") from err
         return target

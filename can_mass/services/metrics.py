@@ -46,6 +46,8 @@ log = logging.getLogger(__name__)
 #: Sensor frames are fresh while the last one is younger than this [s] (the node calls
 #: a silent corner DEGRADED after 0.1 s and FAULT after 2 s).
 STALE_AFTER_S = 1.0
+#: Connections the metrics server's socket queues before it accepts them.
+LISTEN_BACKLOG = 512
 #: Seconds between two updates of the metrics.
 UPDATE_S = 1.0
 #: Latency histogram buckets [s]: the estimate frames go out every 100 ms.
@@ -321,6 +323,9 @@ class _Server(ThreadingMixIn, WSGIServer):
     # Requests end quickly; joining them on close keeps a stopped exporter thread-free.
     daemon_threads = False
     block_on_close = True
+    # socketserver's listen backlog of 5 refused connections of a burst of scrapes and
+    # health checks (issue 21: 113 errors of 200 concurrent requests).
+    request_queue_size = LISTEN_BACKLOG
 
 
 class _ServerV6(_Server):

@@ -90,3 +90,24 @@ def test_temporary_files_of_unfinished_saves_are_removed_and_nothing_else(tmp_pa
         ["state.json", *(p.name for p in keep)]
     )
     assert store.load() == {"a": 1}
+
+
+def test_a_symlinked_state_path_keeps_its_link_and_updates_its_target(tmp_path):
+    """Issue 21: a save replaced the link by a regular file, and the target went stale."""
+    (tmp_path / "real").mkdir()
+    target = tmp_path / "real" / "state.json"
+    link = tmp_path / "state.json"
+    link.symlink_to(target)  # dangling until the first save
+    store = StateStore(link)
+    store.save({"kind": "x", "n": 1})
+    store.save({"kind": "x", "n": 2})
+    assert link.is_symlink() and link.resolve() == target.resolve()
+    assert StateStore(target).load() == {"kind": "x", "n": 2} == store.load()
+    (tmp_path / "real" / ".state.json.123.tmp").write_text("{")  # a save that died
+    assert [p.name for p in store.remove_stale_temporaries()] == [".state.json.123.tmp"]
+    target.write_text("not json")
+    moved = store.set_aside()
+    assert moved is not None and moved.parent == target.parent
+    assert link.is_symlink() and not target.exists()
+    store.save({"kind": "x", "n": 3})
+    assert link.is_symlink() and StateStore(target).load() == {"kind": "x", "n": 3}

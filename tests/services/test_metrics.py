@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import threading
 import time
 
 import can
@@ -148,3 +149,34 @@ def test_no_frame_yet_is_503_and_a_busy_port_is_a_config_error():
                 MetricsExporter(daemon, port=first.port).start()
     finally:
         bus.shutdown()
+
+
+def _burst(url: str, count: int) -> list[str]:
+    """``count`` GETs at once (a barrier releases them together); the failures."""
+    barrier = threading.Barrier(count)
+    failures: list[str] = []
+
+    def get() -> None:
+        barrier.wait()
+        try:
+            status, _ = http_get(url)
+            if status not in (200, 503):
+                failures.append(str(status))
+        except OSError as err:
+            failures.append(repr(err))
+
+    workers = [threading.Thread(target=get) for _ in range(count)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join(60)
+    return failures
+
+
+def test_200_concurrent_requests_all_get_an_answer(fed_daemon):
+    """Issue 21: with socketserver's listen backlog of 5, 113 of 200 failed."""
+    pytest.importorskip("prometheus_client")
+    with MetricsExporter(fed_daemon, port=0) as exporter:
+        failures = _burst(f"http://127.0.0.1:{exporter.port}/health", 200)
+        backlog = exporter._server.request_queue_size
+    assert failures == [] and backlog >= 200
