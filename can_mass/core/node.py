@@ -138,7 +138,8 @@ class EstimatorNode:
         self._corner_of = {fid: i for i, fid in enumerate(SUSP_ACCEL_IDS)}
         self.overruns = 0
         self.published: list[Published] = []  # drained by the caller
-        self._last_sensor_at: float | None = None
+        self._last_sensor_at: float | None = None  # any sensor frame with E2E good
+        self._last_usable_at: float | None = None  # one the pipeline may take
         self._last_idle_at: float | None = None
         self._last_idle_diag_at: float | None = None
         self._last_publish_at: float | None = None
@@ -182,12 +183,11 @@ class EstimatorNode:
             values = res.values
             if values is not None:
                 self._last_sensor_at = now
-                self._last_idle_at = None
                 return self._sample(corner, bytes(msg.data), values, now)
             if res.frame_class == FrameClass.REPEATED:
                 self.senders[corner].repeated(bytes(msg.data))
             elif res.frame_class == FrameClass.STATUS_NOT_OK and res.status is not None:
-                self._last_sensor_at = now
+                self._last_sensor_at = self._last_usable_at = now
                 self.pipeline.sensor_status(corner, res.status)
             return []
         if res.frame_id == ESTIMATOR_CMD_ID and res.values is not None:
@@ -226,6 +226,12 @@ class EstimatorNode:
             # (SecondSender in EstimatorDiag says why) until one alone is left.
             self.pipeline.sensor_status(corner, SensorStatus.FAULT)
             return []
+        # A frame the pipeline may use: the sensors are not silent. A taken-over ID's
+        # frames are not: with every corner taken over (a second simulator on the bus)
+        # the silence makes tick() publish them FAULT, values not available (ICD), where
+        # the last estimates, with values, were left standing (issue 21).
+        self._last_usable_at = now
+        self._last_idle_at = None
         if not self.plausibility.plausible(corner, index, zu, zs):
             return []
         batches = self.pipeline.push(corner, index, zu, zs)
@@ -269,7 +275,7 @@ class EstimatorNode:
         if self._started_at is None:
             self._started_at = now
         frames: list[can.Message] = []
-        last = self._last_sensor_at
+        last = self._last_usable_at
         silent = last is None or now - last > IDLE_AFTER_S
         if silent and (self._last_idle_at is None or now - self._last_idle_at >= IDLE_AFTER_S):
             self._last_idle_at = now

@@ -15,6 +15,7 @@ from can_mass.wire.codec import Encoder
 from can_mass.wire.dbc import ESTIMATOR_CMD_ID, Command, EstStatus
 from can_mass.wire.e2e import e2e_crc
 from can_mass.wire.logs import write_log
+from tests.support import drive
 
 KEY = bytes(range(16))
 FL = 0x110
@@ -209,3 +210,27 @@ def test_error_remote_extended_and_unknown_frames_are_counted_by_kind():
         "unknown_id_frames": 2,
     }
     assert node.diag_counters()["RxFrames"] == 5
+
+
+def test_a_second_simulator_on_every_id_is_fault_with_values_not_available():
+    """Issue 21: a second sender on every sensor ID (a second simulator on the bus) left
+    the last estimates standing, with values; the ICD says FAULT, values not available."""
+    genuine, second = drive(duration=30.0, seed=7), drive(duration=20.0, seed=8)
+    node = EstimatorNode()
+    for f in genuine[:8000]:
+        node.receive(f, f.timestamp)
+    node.take_published()
+    both = sorted(
+        [(f.timestamp, 0, f) for f in genuine[8000:]]
+        + [(f.timestamp + 10.0, 1, f) for f in second[:16000]],
+        key=lambda t: t[:2],
+    )
+    for t, _, f in both:
+        node.receive(f, t)
+        node.tick(t)
+    last = node.take_published()[-20:]
+    assert node.taken_over == [True] * 4
+    assert len(last) == 20  # estimates still go out, every 100 ms of the node's clock
+    for pub in last:
+        assert all(c.status == EstStatus.FAULT and c.mass is None for c in pub.batch.corners)
+        assert pub.batch.vehicle.total_mass is None
