@@ -15,6 +15,7 @@ publishes. All times are in samples of ``Ts``; nothing here knows a clock.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 from can_mass.wire.dbc import EstStatus
@@ -27,6 +28,9 @@ class Mode(enum.Enum):
     GAP = "gap"
     RESETTLE = "resettle"
 
+
+#: Samples (1 s) a signal must stay exactly the same to count as stuck.
+STUCK_SAMPLES = 200
 
 # Module globals for the per-sample code: an attribute of an Enum class costs some 70 ns
 # a look-up here, a global a few (the trick of wire/codec.py's frame classes).
@@ -83,6 +87,13 @@ class CornerState:
         The current silence has already been counted as a timeout.
     far_index : int or None
         A far-off SampleIndex this corner sent, waiting for a second corner to agree.
+    last_zu, last_zs : float
+        The corner's last sample [m/s^2], for :meth:`watch` (NaN before the first).
+    same_for : int
+        Samples in a row in which one of the two signals has not moved (a stuck sensor
+        when it reaches :data:`STUCK_SAMPLES`).
+    stuck_counted : bool
+        This stuck stretch has been counted (StuckSensor).
     """
 
     last_k: int = -(10**9)
@@ -95,6 +106,26 @@ class CornerState:
     degraded_until: int = -1
     timed_out: bool = False
     far_index: int | None = None
+    last_zu: float = math.nan
+    last_zs: float = math.nan
+    same_zu: int = 0
+    same_zs: int = 0
+    stuck_counted: bool = False
+
+    def watch(self, zu_dd: float, zs_dd: float) -> None:
+        """Follow the corner's signals: how long each has stayed exactly the same."""
+        self.same_zu = self.same_zu + 1 if zu_dd == self.last_zu else 0
+        self.same_zs = self.same_zs + 1 if zs_dd == self.last_zs else 0
+        self.last_zu, self.last_zs = zu_dd, zs_dd
+        if not self.stuck:
+            self.stuck_counted = False
+
+    @property
+    def stuck(self) -> bool:
+        """One of its signals has not moved for :data:`STUCK_SAMPLES` samples: no sensor
+        on a moving vehicle reads exactly the same value for 1 s (the wire's resolution
+        is 0.005 m/s^2), a stuck or dead one does (issue 21)."""
+        return max(self.same_zu, self.same_zs) >= STUCK_SAMPLES
 
     def heard(self, k: int, zu_dd: float, resettle: int) -> bool:
         """Take the corner's sample ``k``; True when its filter must restart first."""
@@ -153,7 +184,8 @@ def judge(
 ) -> EstStatus:
     """The status a corner publishes at sample ``k``.
 
-    In this order: FAULT (sensor fault, silent too long), DEGRADED (a gap, silent, a
+    In this order: FAULT (sensor fault, silent too long; a stuck sensor is judged by
+    :func:`vehicle_validity`), DEGRADED (a gap, silent, a
     saturated sensor, or a mass beyond the prior: never a silent wrong value), HOLD (by
     command), INIT (too little learnt), HOLD (parked: nothing is learnt), CONVERGED or
     CONVERGING.
@@ -182,3 +214,34 @@ def judge(
     if not validity.excited:
         return EstStatus.HOLD
     return EstStatus.CONVERGED if validity.converged else EstStatus.CONVERGING
+
+
+def vehicle_validity(
+    corners: list[CornerState], validity: list[Validity]
+) -> tuple[list[bool], list[Validity]]:
+    """The four corners judged together: which are stuck, and the validity to judge by.
+
+    A corner whose sensor is stuck (:attr:`CornerState.stuck`) while another corner is
+    excited is FAULT: on a moving vehicle its quiet is the sensor's, not the road's
+    (issue 21: a stuck FL read as parked). And a vehicle is parked only when all four
+    axles are quiet: a quiet corner beside excited ones is judged as excited (its
+    estimate stands as it is; the estimator learns only from excited data anyway).
+
+    Returns
+    -------
+    stuck : list of bool
+        Per corner: FAULT for a stuck sensor.
+    validity : list of Validity
+        Per corner: ``validity`` with ``excited`` True when any corner is excited.
+    """
+    excited = [v.excited for v in validity]
+    moving = any(excited)
+    stuck = [
+        state.stuck and any(e for j, e in enumerate(excited) if j != c)
+        for c, state in enumerate(corners)
+    ]
+    judged = [
+        v if v.excited or not moving else Validity(v.converged, v.ready, True, v.out_of_prior)
+        for v in validity
+    ]
+    return stuck, judged

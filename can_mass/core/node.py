@@ -376,6 +376,7 @@ class EstimatorNode:
             overruns=self.overruns,
             implausible=self.plausibility.implausible,
             second_sender=self.second_sender_frames,
+            stuck_sensor=self.pipeline.counters.stuck_sensors,
         )
 
     def diag_frames(self, now: float) -> list[can.Message]:

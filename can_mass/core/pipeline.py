@@ -35,7 +35,16 @@ from typing import Any
 
 import numpy as np
 
-from can_mass.core.corners import GAP, RESETTLE, RUN, CornerState, Thresholds, Validity, judge
+from can_mass.core.corners import (
+    GAP,
+    RESETTLE,
+    RUN,
+    CornerState,
+    Thresholds,
+    Validity,
+    judge,
+    vehicle_validity,
+)
 from can_mass.core.estimates import CornerEstimate, EstimateBatch, vehicle_estimate
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import ConfigError, InputError, StateFileError, reading_state
@@ -127,6 +136,7 @@ class PipelineCounters:
     timeouts: int = 0
     commands: int = 0
     rejected_commands: int = 0
+    stuck_sensors: int = 0  # times a corner was found stuck (EstimatorDiag.StuckSensor)
 
 
 @dataclass(slots=True)
@@ -404,6 +414,7 @@ class EstimatorPipeline:
         resettle = self.limits.resettle
         for c, state in enumerate(self.corners):
             if present[c]:
+                state.watch(zu[c], sample.zs[c])
                 restart[c] = state.heard(k, zu[c], resettle)
                 adapt[c] = state.mode is RUN and not state.hold  # HOLD: no update
             else:
@@ -480,8 +491,15 @@ class EstimatorPipeline:
             )
         )
         corners = []
-        for c, (state, validity) in enumerate(zip(self.corners, _validity(est), strict=True)):
-            status = judge(state, k, self.limits, validity, extra_silence)
+        stuck, judged = vehicle_validity(self.corners, _validity(est))
+        for c, (state, validity) in enumerate(zip(self.corners, judged, strict=True)):
+            if stuck[c]:
+                status = EstStatus.FAULT
+                if not state.stuck_counted:
+                    state.stuck_counted = True
+                    self.counters.stuck_sensors += 1
+            else:
+                status = judge(state, k, self.limits, validity, extra_silence)
             if status == EstStatus.FAULT:
                 corners.append(CornerEstimate(c, status, None, None, None))
             else:

@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from can_mass.core.bulk import BulkPipeline, StreamingNeeded
+from can_mass.core.corners import STUCK_SAMPLES
 from can_mass.core.estimates import EstimateBatch
 from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.node import EstimatorNode, NodeOptions, Published
@@ -423,6 +424,8 @@ class _StreamGuard:
     def __init__(self, limits: PlausibilityLimits, n_corners: int) -> None:
         self.limits = limits
         self._last: list[tuple[int, float, float] | None] = [None] * n_corners
+        #: Per corner and signal (zu, zs): samples in a row equal to the one before.
+        self._same = np.zeros((n_corners, 2), dtype=np.int64)
 
     def check(
         self,
@@ -450,7 +453,27 @@ class _StreamGuard:
             jump = self.limits.max_step
             if (np.abs(np.diff(cu)) > jump).any() or (np.abs(np.diff(cz)) > jump).any():
                 raise StreamingNeeded("an implausible step of an acceleration")
+            for j, signal in enumerate((cu, cz)):
+                self._same[c, j] = _same_in_a_row(signal, int(self._same[c, j]), last is None)
             self._last[c] = (int(k[-1]), float(cu[-1]), float(cz[-1]))
+
+
+def _same_in_a_row(signal: NDArray[np.float64], carried: int, first: bool) -> int:
+    """Of ``signal`` (the last value of the chunk before first, unless ``first``), the
+    samples in a row equal to the one before them at its end, with ``carried`` before.
+    Raises StreamingNeeded as soon as any such run inside is long enough to be stuck."""
+    equal = signal[1:] == signal[:-1]
+    if first:
+        carried = 0
+    n = equal.size
+    if not n:
+        return carried
+    steps = np.arange(n)
+    last_change = np.maximum.accumulate(np.where(equal, -1, steps))
+    run = np.where(last_change < 0, steps + 1 + carried, steps - last_change)
+    if run.max() >= STUCK_SAMPLES - 1:
+        raise StreamingNeeded("a signal that may be stuck (CornerState.stuck)")
+    return int(run[-1])
 
 
 def reset_after(node: EstimatorNode) -> dict[int, float]:

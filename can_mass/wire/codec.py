@@ -660,7 +660,7 @@ class Encoder:
         )
 
     def encode_diag(self, counters: Mapping[str, int], timestamp: float = 0.0) -> list[can.Message]:
-        """The six EstimatorDiag frames (pages 0..5) of one 1000 ms cycle.
+        """The EstimatorDiag frames (one per page of :data:`DIAG_PAGES`) of one 1000 ms cycle.
 
         Parameters
         ----------
@@ -687,12 +687,11 @@ class Encoder:
                 ESTIMATOR_DIAG_NAME,
                 {
                     "DiagPage": page,
-                    first: counters[first] % DIAG_COUNTER_MODULUS,
-                    second: counters[second] % DIAG_COUNTER_MODULUS,
+                    **{name: counters[name] % DIAG_COUNTER_MODULUS for name in names},
                 },
                 timestamp,
             )
-            for page, (first, second) in enumerate(DIAG_PAGES)
+            for page, names in enumerate(DIAG_PAGES)
         ]
 
     def _checked(self, msg: Message, sig_name: str, value: Any) -> Any:
@@ -785,12 +784,13 @@ def diag_counters(
     overruns: int,
     implausible: int = 0,
     second_sender: int = 0,
+    stuck_sensor: int = 0,
 ) -> dict[str, int]:
     """EstimatorDiag counters from a checker's total :class:`FrameStats`.
 
-    ``timeouts``, ``rejected_cmds``, ``overruns``, ``implausible`` and ``second_sender``
-    are the daemon's own counts (the checker has no clock, does not know which frames
-    are commands, and judges one frame at a time).
+    ``timeouts``, ``rejected_cmds``, ``overruns``, ``implausible``, ``second_sender`` and
+    ``stuck_sensor`` are the daemon's own counts (the checker has no clock, does not know
+    which frames are commands, and judges one frame at a time).
     """
     return {
         "RxFrames": stats.received,
@@ -805,6 +805,7 @@ def diag_counters(
         "StatusNotOk": stats[FrameClass.STATUS_NOT_OK],
         "Implausible": implausible,
         "SecondSender": second_sender,
+        "StuckSensor": stuck_sensor,
     }
 
 

@@ -62,14 +62,16 @@ SAMPLE_PERIOD_S = 0.005
 #: SampleIndex is a uint16 and wraps at this value.
 SAMPLE_INDEX_MODULUS = 1 << 16
 
-#: EstimatorDiag pages (its multiplexer DiagPage) and the two counters each carries.
-DIAG_PAGES: tuple[tuple[str, str], ...] = (
+#: EstimatorDiag pages (its multiplexer DiagPage) and the counters each carries (two, or
+#: one on the last page: its bits 40-63 are free).
+DIAG_PAGES: tuple[tuple[str, ...], ...] = (
     ("RxFrames", "LostFrames"),
     ("CrcErrors", "Timeouts"),
     ("RejectedCmds", "Overruns"),
     ("RepeatedFrames", "WrongDlc"),
     ("OutOfRange", "StatusNotOk"),
     ("Implausible", "SecondSender"),  # ICD v1.2
+    ("StuckSensor",),  # ICD v1.3
 )
 #: Every EstimatorDiag counter, page by page.
 DIAG_COUNTERS: tuple[str, ...] = tuple(name for page in DIAG_PAGES for name in page)

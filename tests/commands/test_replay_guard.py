@@ -22,9 +22,10 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 #: ICD v1.2 (issue 11) added EstimatorDiag page 5; the other frames, and every page 0..4
 #: payload past its E2E bytes, are those main wrote before (checked by comparing the logs).
 #: ICD v1.3 (issue 21): LostFrames counts the cyclic messages only, no longer the gaps of
-#: the log's EstimatorCmd counters: EstimatorDiag page 0 says 2 frames fewer from 18.9 s
-#: on (its CRC with it); every other byte of every frame is as before (logs compared).
-FRAMES_SHA256 = "e0e1bcc9128c690e76e29e48e47af7fcfb7ec89e3a745466a0dd71a9ba8a980c"
+#: the log's EstimatorCmd counters (EstimatorDiag page 0 says 2 frames fewer from 18.9 s
+#: on), and EstimatorDiag has a seventh page (StuckSensor, 0 here), so its E2E counters
+#: and CRCs move on; every other frame is as before, byte for byte (logs compared).
+FRAMES_SHA256 = "73273825985d9497118d5be063907b05dd75afe887e1ee51d491e3cd8bc68ac6"
 
 
 def _frames_digest(path: Path) -> str:
