@@ -46,6 +46,8 @@ from tests.support import can_mass as _can_mass  # noqa: E402  (this checkout, a
 PAGE_TICKS = os.sysconf("SC_CLK_TCK")
 #: RSS growth [MB/h] above which the soak fails (issue 11).
 MAX_GROWTH_MB_PER_H = 5.0
+#: Minutes after the warm-up below which the RSS growth is shown but not judged.
+MIN_JUDGED_MIN = 10.0
 
 
 def rss_mb(pid: int) -> float:
@@ -254,7 +256,9 @@ def soak(  # noqa: C901, PLR0912, PLR0915
     for name, samples in rss.items():
         growth = _growth_per_hour(samples)
         span = (samples[-1][1] - samples[0][1]) if samples else float("nan")
-        bounded = name in ("bus", "estimate")
+        # A fit over less than 10 min after the warm-up (a --storm run) is no growth rate.
+        long_enough = minutes - warmup_min >= MIN_JUDGED_MIN
+        bounded = name in ("bus", "estimate") and long_enough
         over = bounded and not growth < MAX_GROWTH_MB_PER_H
         failed |= over
         print(
