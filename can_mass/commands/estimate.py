@@ -191,7 +191,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_do_estimate)
 
 
-def _do_estimate(args: argparse.Namespace) -> int:
+def _check_numbers(args: argparse.Namespace) -> None:
+    """ConfigError naming the first option whose value is out of its range."""
     if not args.save_every > 0:
         raise ConfigError(f"save interval {args.save_every} s must be > 0")
     if not 0 <= args.poll_ms <= 50:
@@ -202,6 +203,10 @@ def _do_estimate(args: argparse.Namespace) -> int:
         raise ConfigError(f"speedup {args.speedup} must be in (0, 100]")
     if args.stats_every is not None and not args.stats_every > 0:
         raise ConfigError(f"stats interval {args.stats_every} s must be > 0")
+
+
+def _do_estimate(args: argparse.Namespace) -> int:
+    _check_numbers(args)
     state_path = Path(args.state) if args.state else default_state_path()
     freshness = AcceptedFreshnessFile(args.cmd_freshness_file or default_freshness_path(state_path))
     if args.reset_freshness is not None:

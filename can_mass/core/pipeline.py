@@ -37,13 +37,22 @@ from typing import Any
 
 import numpy as np
 
-from can_mass.core.corners import GAP, RESETTLE, RUN, CornerState, Thresholds, Validity, judge
+from can_mass.core.corners import (
+    GAP,
+    RESETTLE,
+    RUN,
+    CornerState,
+    Thresholds,
+    Validity,
+    judge,
+    vehicle_validity,
+)
 from can_mass.core.estimates import NO_VALUES, CornerEstimate, EstimateBatch, vehicle_estimate
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import ConfigError, InputError, StateFileError, reading_state
 from can_mass.estimation import PceMlConfig, estimator_for, method_of
 from can_mass.estimation.methods import EstimatorConfigs
-from can_mass.wire.dbc import CORNERS, SAMPLE_INDEX_MODULUS, Command, SensorStatus
+from can_mass.wire.dbc import CORNERS, SAMPLE_INDEX_MODULUS, Command, EstStatus, SensorStatus
 
 N_CORNERS = len(CORNERS)
 #: Version of :meth:`EstimatorPipeline.state_dict` (2: learned values and counters only).
@@ -129,6 +138,7 @@ class PipelineCounters:
     timeouts: int = 0
     commands: int = 0
     rejected_commands: int = 0
+    stuck_sensors: int = 0  # times a corner was found stuck (EstimatorDiag.StuckSensor)
 
 
 @dataclass(slots=True)
@@ -406,6 +416,7 @@ class EstimatorPipeline:
         resettle = self.limits.resettle
         for c, state in enumerate(self.corners):
             if present[c]:
+                state.watch(zu[c], sample.zs[c])
                 restart[c] = state.heard(k, zu[c], resettle)
                 adapt[c] = state.mode is RUN and not state.hold  # HOLD: no update
             else:
@@ -482,8 +493,15 @@ class EstimatorPipeline:
             )
         )
         corners = []
-        for c, (state, validity) in enumerate(zip(self.corners, _validity(est), strict=True)):
-            status = judge(state, k, self.limits, validity, extra_silence)
+        stuck, judged = vehicle_validity(self.corners, _validity(est))
+        for c, (state, validity) in enumerate(zip(self.corners, judged, strict=True)):
+            if stuck[c]:
+                status = EstStatus.FAULT
+                if not state.stuck_counted:
+                    state.stuck_counted = True
+                    self.counters.stuck_sensors += 1
+            else:
+                status = judge(state, k, self.limits, validity, extra_silence)
             if status in NO_VALUES:
                 corners.append(CornerEstimate(c, status, None, None, None))
             else:

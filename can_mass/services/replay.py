@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -37,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from can_mass.core.bulk import BulkPipeline, StreamingNeeded
+from can_mass.core.corners import STUCK_SAMPLES
 from can_mass.core.estimates import EstimateBatch
 from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.node import EstimatorNode, NodeOptions, Published
@@ -55,6 +57,8 @@ from can_mass.wire.dbc import (
     EstStatus,
 )
 from can_mass.wire.logs import CHUNK_FRAMES, ReadReport, log_format, read_chunks, scan_log
+
+log = logging.getLogger(__name__)
 
 #: The columns of ``--summary`` (one row per file and corner).
 SUMMARY_COLUMNS = (
@@ -208,6 +212,14 @@ def replay_drive(
             return _drive(paths, _FastEngine(cfg, opts), on_file_done, on_bytes)
         except StreamingNeeded:
             pass  # replayed whole through the streaming node
+        except Exception as err:  # noqa: BLE001  (a defect of the fast path: not the end)
+            log.warning(
+                "warning: the fast path failed on %s (%s: %s); replaying it through the "
+                "streaming node",
+                ", ".join(str(p) for p in paths),
+                type(err).__name__,
+                err,
+            )
     return _drive(paths, _StreamingEngine(cfg, outs, opts), on_file_done, on_bytes)
 
 
@@ -412,6 +424,8 @@ class _StreamGuard:
     def __init__(self, limits: PlausibilityLimits, n_corners: int) -> None:
         self.limits = limits
         self._last: list[tuple[int, float, float] | None] = [None] * n_corners
+        #: Per corner and signal (zu, zs): samples in a row equal to the one before.
+        self._same = np.zeros((n_corners, 2), dtype=np.int64)
 
     def check(
         self,
@@ -439,7 +453,27 @@ class _StreamGuard:
             jump = self.limits.max_step
             if (np.abs(np.diff(cu)) > jump).any() or (np.abs(np.diff(cz)) > jump).any():
                 raise StreamingNeeded("an implausible step of an acceleration")
+            for j, signal in enumerate((cu, cz)):
+                self._same[c, j] = _same_in_a_row(signal, int(self._same[c, j]), last is None)
             self._last[c] = (int(k[-1]), float(cu[-1]), float(cz[-1]))
+
+
+def _same_in_a_row(signal: NDArray[np.float64], carried: int, first: bool) -> int:
+    """Of ``signal`` (the last value of the chunk before first, unless ``first``), the
+    samples in a row equal to the one before them at its end, with ``carried`` before.
+    Raises StreamingNeeded as soon as any such run inside is long enough to be stuck."""
+    equal = signal[1:] == signal[:-1]
+    if first:
+        carried = 0
+    n = equal.size
+    if not n:
+        return carried
+    steps = np.arange(n)
+    last_change = np.maximum.accumulate(np.where(equal, -1, steps))
+    run = np.where(last_change < 0, steps + 1 + carried, steps - last_change)
+    if run.max() >= STUCK_SAMPLES - 1:
+        raise StreamingNeeded("a signal that may be stuck (CornerState.stuck)")
+    return int(run[-1])
 
 
 def reset_after(node: EstimatorNode) -> dict[int, float]:
@@ -455,7 +489,13 @@ def replay_one_file(
     options: NodeOptions | None = None,
 ) -> FileResult:
     """One file as its own drive (the unit of work of ``--jobs`` and ``--dask``)."""
-    (result,) = replay_drive([path], _shared(config), streaming=streaming, options=options)
+    try:
+        (result,) = replay_drive([path], _shared(config), streaming=streaming, options=options)
+    except (LogFileError, OSError) as err:
+        return FileResult(file=str(path), error=str(err))
+    except Exception as err:  # a defect, not the file's: still that file's row only
+        log.exception("replay of %s failed", path)
+        return FileResult(file=str(path), error=f"replay failed: {type(err).__name__}: {err}")
     return result
 
 
