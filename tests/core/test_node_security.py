@@ -42,9 +42,7 @@ def _forged_commands(n, rate_hz, seed=21):
 
 def _acks(frames):
     checker = FrameChecker(ids=[ESTIMATOR_CMD_ACK_ID])
-    return [
-        checker.check(f).values for f in frames if f.arbitration_id == ESTIMATOR_CMD_ACK_ID
-    ]
+    return [checker.check(f).values for f in frames if f.arbitration_id == ESTIMATOR_CMD_ACK_ID]
 
 
 def test_a_flood_of_forged_commands_costs_a_bounded_number_of_cmacs(monkeypatch):
