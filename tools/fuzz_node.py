@@ -2,6 +2,7 @@
 
     python tools/fuzz_node.py                   # 10^6 fuzz frames, seed 0
     python tools/fuzz_node.py --frames 10000 --seed 3
+    python tools/fuzz_node.py --live-flood      # forged commands on live processes (below)
 
 The fuzz frames are interleaved with a genuine four-corner drive (so that there are
 estimates to corrupt), in bursts: for 1 s of every 5 s of the drive one fuzz frame after
@@ -13,20 +14,38 @@ drawn from every ID the node reads (SuspAccel_*, EstimatorCmd) and the gateway r
 
 * a half carry random bytes (any length 0..8 one time in ten),
 * a half carry random bytes with a valid E2E CRC, a quarter of those with a counter
-  that follows the ID's previous one (so that the counter check lets them in).
+  that follows the ID's previous one (so that the counter check lets them in);
+* and every burst (issue 21) is followed by a flood of forged commands: EstimatorCmd
+  frames whose E2E, Command, CornerMask and Reserved are right and whose freshness and
+  MAC are random, :data:`FLOOD` of them at 10^4 per second of node time. They must all
+  be refused (none obeyed), and past the node's check budget dropped unchecked.
 
 Every frame goes to an :class:`EstimatorNode` (with a command key, as in production)
 and to a :class:`GatewayView`. The run fails, exit 1, on any exception, on any
 published mass outside the estimator's prior (PCE-ML reports a mass beyond it at the
 prior's edge) or not finite, and on any value the gateway accepts outside the DBC's
 physical limits. It prints the frames per second and what the node counted.
+
+``--live-flood`` measures the same flood on live processes (issue 21's acceptance): two
+stacks side by side, each a bus server (``can-mass bus``), a daemon with a command key
+and a simulator on the loopback bus, the same drive; one of them is also sent
+``--rate`` forged commands per second for ``--seconds`` by a sender process of its own
+(``--kind foreign`` sends frames of an ID no one reads instead, to tell the cost of
+carrying 10^4 frames/s from that of judging them). It prints each daemon's CPU [% of a
+core] over the flood and its latency p99 (``--stats-every``), and exits 1 when the
+flooded daemon used more than 5 % of a core more than the quiet one, or its p99 went
+over 100 ms.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import re
+import subprocess
 import sys
+import tempfile
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -66,6 +85,8 @@ DRIVE_S = 60.0
 #: Genuine frames per fuzz cycle (5 s), of which the first BURST each carry a fuzz frame
 #: and the others one in SPARSE_EVERY.
 CYCLE, BURST, SPARSE_EVERY = 4000, 800, 16
+#: Forged commands after each burst, 10^4 per second of node time (issue 21).
+FLOOD, FLOOD_RATE_HZ = 2000, 10_000.0
 
 
 @dataclass
@@ -76,6 +97,7 @@ class FuzzReport:
     fuzz_frames: int = 0
     seconds: float = 0.0
     estimates: int = 0  # published corner masses checked against the prior
+    forged_cmds: int = 0  # forged commands of the floods
     failures: list[str] = field(default_factory=list)
     diag: dict[str, int] = field(default_factory=dict)
 
@@ -91,6 +113,17 @@ def _fuzz_frame(rng: np.random.Generator, counters: dict[int, int], t: float) ->
             data[1] = (data[1] & 0xF0) | counter
         data[0] = e2e_crc(fid, data)
     return can.Message(timestamp=t, arbitration_id=fid, is_extended_id=False, data=bytes(data))
+
+
+def forged_command(rng: np.random.Generator, counter: int, t: float) -> can.Message:
+    """An EstimatorCmd whose E2E and ranges pass and whose freshness and MAC are random."""
+    data = bytearray(rng.integers(0, 256, 8, dtype=np.uint8).tobytes())
+    data[1] = (counter % COUNTER_MODULUS) | int(rng.integers(1, 4)) << 4
+    data[2] = int(rng.integers(1, 16))  # CornerMask 1..15, Reserved 0
+    data[0] = e2e_crc(ESTIMATOR_CMD_ID, data)
+    return can.Message(
+        timestamp=t, arbitration_id=ESTIMATOR_CMD_ID, is_extended_id=False, data=bytes(data)
+    )
 
 
 def _check_published(node: EstimatorNode, lo: float, hi: float, report: FuzzReport) -> None:
@@ -142,6 +175,14 @@ def fuzz(n_frames: int, seed: int = 0, key: bytes = bytes(range(16))) -> FuzzRep
         if phase < BURST or phase % SPARSE_EVERY == 0:
             msgs.append(_fuzz_frame(rng, counters, t))
             report.fuzz_frames += 1
+        if phase == BURST:  # a flood of forged commands, one every 100 us of node time
+            commands = node.pipeline.counters.commands
+            for k in range(FLOOD):
+                at = t + k / FLOOD_RATE_HZ
+                node.receive(forged_command(rng, k, at), at)
+            report.forged_cmds += FLOOD
+            if node.pipeline.counters.commands != commands:
+                report.failures.append("a forged command was obeyed")
         for msg in msgs:
             try:
                 node.receive(msg, t)
@@ -174,11 +215,21 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=1_000_000, help="fuzz frames")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--live-flood", action="store_true", help="measure on live processes")
+    parser.add_argument("--rate", type=float, default=10_000.0, help="flood frames/s")
+    parser.add_argument("--seconds", type=float, default=30.0, help="flood duration [s]")
+    parser.add_argument("--kind", choices=("forged", "foreign"), default="forged")
+    parser.add_argument("--send-forged", metavar="URL", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.send_forged:
+        return send_flood(args.send_forged, args.rate, args.seconds, args.kind)
+    if args.live_flood:
+        return live_flood(args.rate, args.seconds, args.kind)
     report = fuzz(args.frames, args.seed)
     rate = report.frames / report.seconds if report.seconds else float("nan")
     print(
-        f"fuzz_node: {report.fuzz_frames} fuzz frames among {report.frames} frames, seed "
+        f"fuzz_node: {report.fuzz_frames} fuzz frames and {report.forged_cmds} forged "
+        f"commands among {report.frames} frames, seed "
         f"{args.seed}, in {report.seconds:.1f} s ({rate:,.0f} frames/s); "
         f"{report.estimates} published corner masses checked against the prior"
     )
@@ -187,6 +238,153 @@ def main() -> int:
         print(f"fuzz_node: FAILURE {failure}")
     print(f"fuzz_node: {len(report.failures)} failures")
     return 1 if report.failures else 0
+
+
+#: An ID no one on the bus reads, for ``--kind foreign``.
+FOREIGN_ID = 0x7F0
+
+
+def send_flood(url: str, rate: float, seconds: float, kind: str) -> int:
+    """The flooder process: ``rate`` frames/s for ``seconds`` on the loopback bus at ``url``,
+    in batches every 10 ms on absolute deadlines; prints the rate it reached."""
+    rng = np.random.default_rng(21)
+    bus = can.Bus(interface="remote", channel=url)
+    per_batch = max(1, round(rate / 100.0))
+    sent, start = 0, time.monotonic()
+    due = start
+    try:
+        while (now := time.monotonic()) - start < seconds:
+            for _ in range(per_batch):
+                if kind == "forged":
+                    msg = forged_command(rng, sent, 0.0)
+                else:
+                    msg = can.Message(
+                        arbitration_id=FOREIGN_ID, is_extended_id=False, data=bytes(8)
+                    )
+                bus.send(msg)
+                sent += 1
+            due += 0.01
+            if due > now:
+                time.sleep(due - now)
+    finally:
+        bus.shutdown()
+    elapsed = time.monotonic() - start
+    print(f"flood: {sent} {kind} frames in {elapsed:.1f} s ({sent / elapsed:,.0f}/s)", flush=True)
+    return 0
+
+
+def live_flood(rate: float, seconds: float, kind: str) -> int:
+    """Two live stacks side by side, one flooded; see the module docstring (over 50 lines:
+    a script that starts seven processes and reports)."""
+    from tests.support import can_mass  # noqa: PLC0415
+    from tools.soak import Lines, cpu_s  # noqa: PLC0415
+
+    warmup_s, stats_s = 15.0, 5.0
+    procs: list[subprocess.Popen[str]] = []
+    with tempfile.TemporaryDirectory(prefix="can-mass-flood-") as tmp:
+        key = Path(tmp) / "cmd.key"
+        subprocess.run(
+            [sys.executable, "-m", "can_mass", "command", "--new-key", str(key)],
+            check=True,
+            capture_output=True,
+            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])},
+        )
+        stacks = {}
+        for name in ("quiet", "flooded"):
+            bus = can_mass("bus", "--port", "0")
+            procs.append(bus)
+            url = bus.stdout.readline().split(" at ", 1)[1].split()[0]  # type: ignore[union-attr]
+            remote = ["--interface", "remote", "--channel", url]
+            fresh = f"{tmp}/{name}.cmd-freshness.json"
+            keyed = ["--cmd-key-file", str(key), "--cmd-freshness-file", fresh]
+            subprocess.run(
+                [sys.executable, "-m", "can_mass", "estimate", *keyed, "--reset-freshness", "0"],
+                check=True,
+                capture_output=True,
+                env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])},
+            )
+            est = can_mass(
+                "estimate", *remote, *keyed, "--no-state", "--stats-every", f"{stats_s:g}"
+            )
+            procs.append(est)
+            stacks[name] = (url, est, Lines(est.stderr))
+        time.sleep(3.0)
+        total = warmup_s + seconds + 2 * stats_s
+        for url, _, _ in stacks.values():
+            sim = can_mass(
+                "simulate",
+                "--interface",
+                "remote",
+                "--channel",
+                url,
+                "--duration",
+                f"{total:g}",
+                "--seed",
+                "11",
+            )
+            procs.append(sim)
+            Lines(sim.stderr)
+        time.sleep(warmup_s)
+        flood_url = stacks["flooded"][0]
+        flooder = subprocess.Popen(
+            [
+                sys.executable,
+                __file__,
+                "--send-forged",
+                flood_url,
+                "--rate",
+                f"{rate:g}",
+                "--seconds",
+                f"{seconds:g}",
+                "--kind",
+                kind,
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        procs.append(flooder)
+        t0 = time.monotonic()
+        cpu0 = {name: cpu_s(est.pid) for name, (_, est, _) in stacks.items()}
+        lines0 = {name: len(lines.lines) for name, (_, _, lines) in stacks.items()}
+        flooder_out = flooder.communicate(timeout=seconds + 120)[0].strip()
+        elapsed = time.monotonic() - t0
+        cpu = {
+            name: 100.0 * (cpu_s(est.pid) - cpu0[name]) / elapsed
+            for name, (_, est, _) in stacks.items()
+        }
+        time.sleep(stats_s + 1.0)  # the stats line that covers the flood's end
+        p99 = {
+            name: _worst_p99(lines.lines[lines0[name] :]) for name, (_, _, lines) in stacks.items()
+        }
+        last = {name: lines.last("stats:") or "" for name, (_, _, lines) in stacks.items()}
+        for proc in reversed(procs):
+            if proc.poll() is None:
+                proc.send_signal(2)
+        for proc in procs:
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    print(f"live flood: {flooder_out}")
+    for name in stacks:
+        print(
+            f"live flood: {name} daemon {cpu[name]:.1f} % of a core over {elapsed:.1f} s, "
+            f"worst latency p99 {p99[name]:.1f} ms ({stats_s:g} s windows)"
+        )
+    extra = cpu["flooded"] - cpu["quiet"]
+    print(
+        f"live flood: the flood cost the daemon {extra:+.1f} % of a core; "
+        f"flooded daemon's last stats: {last['flooded'].split('stats: ', 1)[-1]}"
+    )
+    return 0 if extra <= 5.0 and p99["flooded"] < 100.0 else 1
+
+
+def _worst_p99(lines: list[str]) -> float:
+    """The largest latency_p99_ms of the daemon's stats lines (nan without one)."""
+    values = [
+        float(m.group(1)) for line in lines if (m := re.search(r"latency_p99_ms ([\d.]+)", line))
+    ]
+    return max(values, default=float("nan"))
 
 
 if __name__ == "__main__":
