@@ -219,12 +219,13 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=10_000.0, help="flood frames/s")
     parser.add_argument("--seconds", type=float, default=30.0, help="flood duration [s]")
     parser.add_argument("--kind", choices=("forged", "foreign"), default="forged")
+    parser.add_argument("--senders", type=int, default=2, help="flooder processes")
     parser.add_argument("--send-forged", metavar="URL", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.send_forged:
         return send_flood(args.send_forged, args.rate, args.seconds, args.kind)
     if args.live_flood:
-        return live_flood(args.rate, args.seconds, args.kind)
+        return live_flood(args.rate, args.seconds, args.kind, args.senders)
     report = fuzz(args.frames, args.seed)
     rate = report.frames / report.seconds if report.seconds else float("nan")
     print(
@@ -246,22 +247,22 @@ FOREIGN_ID = 0x7F0
 
 def send_flood(url: str, rate: float, seconds: float, kind: str) -> int:
     """The flooder process: ``rate`` frames/s for ``seconds`` on the loopback bus at ``url``,
-    in batches every 10 ms on absolute deadlines; prints the rate it reached."""
+    in batches every 10 ms on absolute deadlines; says when it starts, and the rate it
+    reached. The frames are made before (a pool of 4096), so that sending is all it does."""
     rng = np.random.default_rng(21)
+    if kind == "forged":
+        pool = [forged_command(rng, k, 0.0) for k in range(4096)]
+    else:
+        pool = [can.Message(arbitration_id=FOREIGN_ID, is_extended_id=False, data=bytes(8))]
     bus = can.Bus(interface="remote", channel=url)
     per_batch = max(1, round(rate / 100.0))
-    sent, start = 0, time.monotonic()
-    due = start
+    sent = 0
+    print("flood: start", flush=True)
+    start = due = time.monotonic()
     try:
         while (now := time.monotonic()) - start < seconds:
             for _ in range(per_batch):
-                if kind == "forged":
-                    msg = forged_command(rng, sent, 0.0)
-                else:
-                    msg = can.Message(
-                        arbitration_id=FOREIGN_ID, is_extended_id=False, data=bytes(8)
-                    )
-                bus.send(msg)
+                bus.send(pool[sent % len(pool)])
                 sent += 1
             due += 0.01
             if due > now:
@@ -273,35 +274,28 @@ def send_flood(url: str, rate: float, seconds: float, kind: str) -> int:
     return 0
 
 
-def live_flood(rate: float, seconds: float, kind: str) -> int:
+def live_flood(rate: float, seconds: float, kind: str, senders: int) -> int:
     """Two live stacks side by side, one flooded; see the module docstring (over 50 lines:
     a script that starts seven processes and reports)."""
     from tests.support import can_mass  # noqa: PLC0415
     from tools.soak import Lines, cpu_s  # noqa: PLC0415
 
     warmup_s, stats_s = 15.0, 5.0
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
     procs: list[subprocess.Popen[str]] = []
     with tempfile.TemporaryDirectory(prefix="can-mass-flood-") as tmp:
         key = Path(tmp) / "cmd.key"
-        subprocess.run(
-            [sys.executable, "-m", "can_mass", "command", "--new-key", str(key)],
-            check=True,
-            capture_output=True,
-            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])},
-        )
+        cli = [sys.executable, "-m", "can_mass"]
+        subprocess.run([*cli, "command", "--new-key", str(key)], check=True, env=env)
         stacks = {}
         for name in ("quiet", "flooded"):
             bus = can_mass("bus", "--port", "0")
             procs.append(bus)
             url = bus.stdout.readline().split(" at ", 1)[1].split()[0]  # type: ignore[union-attr]
             remote = ["--interface", "remote", "--channel", url]
-            fresh = f"{tmp}/{name}.cmd-freshness.json"
-            keyed = ["--cmd-key-file", str(key), "--cmd-freshness-file", fresh]
+            keyed = ["--cmd-key-file", str(key), "--cmd-freshness-file", f"{tmp}/{name}.json"]
             subprocess.run(
-                [sys.executable, "-m", "can_mass", "estimate", *keyed, "--reset-freshness", "0"],
-                check=True,
-                capture_output=True,
-                env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])},
+                [*cli, "estimate", *keyed, "--reset-freshness", "0"], check=True, env=env
             )
             est = can_mass(
                 "estimate", *remote, *keyed, "--no-state", "--stats-every", f"{stats_s:g}"
@@ -309,7 +303,7 @@ def live_flood(rate: float, seconds: float, kind: str) -> int:
             procs.append(est)
             stacks[name] = (url, est, Lines(est.stderr))
         time.sleep(3.0)
-        total = warmup_s + seconds + 2 * stats_s
+        total = warmup_s + seconds + 60.0
         for url, _, _ in stacks.values():
             sim = can_mass(
                 "simulate",
@@ -325,28 +319,32 @@ def live_flood(rate: float, seconds: float, kind: str) -> int:
             procs.append(sim)
             Lines(sim.stderr)
         time.sleep(warmup_s)
-        flood_url = stacks["flooded"][0]
-        flooder = subprocess.Popen(
-            [
-                sys.executable,
-                __file__,
-                "--send-forged",
-                flood_url,
-                "--rate",
-                f"{rate:g}",
-                "--seconds",
-                f"{seconds:g}",
-                "--kind",
-                kind,
-            ],
-            stdout=subprocess.PIPE,
-            text=True,
-        )
-        procs.append(flooder)
+        flooders = [
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    __file__,
+                    "--send-forged",
+                    stacks["flooded"][0],
+                    "--rate",
+                    f"{rate / senders:g}",
+                    "--seconds",
+                    f"{seconds:g}",
+                    "--kind",
+                    kind,
+                ],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            for _ in range(senders)
+        ]
+        procs += flooders
+        for flooder in flooders:  # the window opens when every sender is sending
+            flooder.stdout.readline()  # type: ignore[union-attr]
         t0 = time.monotonic()
         cpu0 = {name: cpu_s(est.pid) for name, (_, est, _) in stacks.items()}
         lines0 = {name: len(lines.lines) for name, (_, _, lines) in stacks.items()}
-        flooder_out = flooder.communicate(timeout=seconds + 120)[0].strip()
+        said = [f.communicate(timeout=seconds + 120)[0].strip() for f in flooders]
         elapsed = time.monotonic() - t0
         cpu = {
             name: 100.0 * (cpu_s(est.pid) - cpu0[name]) / elapsed
@@ -365,7 +363,11 @@ def live_flood(rate: float, seconds: float, kind: str) -> int:
                 proc.wait(30)
             except subprocess.TimeoutExpired:
                 proc.kill()
-    print(f"live flood: {flooder_out}")
+    sent = sum(int(line.split()[1]) for line in said if line.startswith("flood:"))
+    print(
+        f"live flood: {senders} senders: {'; '.join(said)}; {sent / elapsed:,.0f} frames/s "
+        f"over {elapsed:.1f} s"
+    )
     for name in stacks:
         print(
             f"live flood: {name} daemon {cpu[name]:.1f} % of a core over {elapsed:.1f} s, "
