@@ -60,6 +60,7 @@ from can_mass.core.node import EstimatorNode
 from can_mass.services.gateway import GatewayView
 from can_mass.services.simulator import log_frames
 from can_mass.sim import Scenario
+from can_mass.wire.bus import BUS_FAULTS, close_bus
 from can_mass.wire.dbc import (
     DAMPER_EST_ID,
     ESTIMATOR_CMD_ID,
@@ -259,6 +260,7 @@ def send_flood(url: str, rate: float, seconds: float, kind: str) -> int:
     sent = 0
     print("flood: start", flush=True)
     start = due = time.monotonic()
+    dropped = ""
     try:
         while (now := time.monotonic()) - start < seconds:
             for _ in range(per_batch):
@@ -267,10 +269,15 @@ def send_flood(url: str, rate: float, seconds: float, kind: str) -> int:
             due += 0.01
             if due > now:
                 time.sleep(due - now)
+    except (*BUS_FAULTS, OSError) as err:  # the bus server dropped this sender (issue 21 #3)
+        dropped = f", then dropped by the bus server ({type(err).__name__})"
     finally:
-        bus.shutdown()
+        close_bus(bus)
     elapsed = time.monotonic() - start
-    print(f"flood: {sent} {kind} frames in {elapsed:.1f} s ({sent / elapsed:,.0f}/s)", flush=True)
+    print(
+        f"flood: {sent} {kind} frames in {elapsed:.1f} s ({sent / elapsed:,.0f}/s){dropped}",
+        flush=True,
+    )
     return 0
 
 
