@@ -22,7 +22,7 @@ import numpy as np
 
 from can_mass.core.node import EstimatorNode
 from can_mass.wire.dbc import ESTIMATOR_CMD_ID
-from can_mass.wire.secoc import KeyedCmac
+from can_mass.wire.secoc import EstimateSigner, EstimateVerifier, KeyedCmac
 from tools.fuzz_node import forged_command
 
 KEY = bytes(range(16))
@@ -71,6 +71,11 @@ def main() -> int:
         clock[0] += 1e-4
         node_flooded.receive(frames[next(it) % len(frames)], clock[0])
 
+    cycle = [(0x300 + k, bytes(range(k, k + 8))) for k in range(4)] + [(0x310, bytes(8))]
+    ticks = iter(range(1 << 62))
+    signer = EstimateSigner(KEY, lambda: next(ticks))
+    verifier = EstimateVerifier(KEY, lambda: 10**9, tolerance=1 << 62)
+
     figures = {
         "old mac() per call (import + key schedule + CMAC)": best_us(
             lambda: old_mac(KEY, b"ab", 5), 2000
@@ -79,6 +84,12 @@ def main() -> int:
         "old: one forged frame, 16 candidates": best_us(old_verify, 200),
         "new: one forged frame within the check budget": best_us(checked, 5000),
         "new: one forged frame past the budget (a flood)": best_us(limited, 20000),
+        "EstimateAuth: one estimate cycle signed (5 frames)": best_us(
+            lambda: signer.sign(cycle), 20000
+        ),
+        "EstimateAuth: one forged cycle verified by the gateway": best_us(
+            lambda: verifier.verify(cycle, 0, 0), 20000
+        ),
     }
     for what, us in figures.items():
         print(f"bench_secoc: {what}: {us:.2f} us")
