@@ -281,7 +281,7 @@ def send_flood(url: str, rate: float, seconds: float, kind: str) -> int:
     return 0
 
 
-def live_flood(rate: float, seconds: float, kind: str, senders: int) -> int:
+def live_flood(rate: float, seconds: float, kind: str, senders: int) -> int:  # noqa: PLR0915
     """Two live stacks side by side, one flooded; see the module docstring (over 50 lines:
     a script that starts seven processes and reports)."""
     from tests.support import can_mass  # noqa: PLC0415
@@ -381,6 +381,13 @@ def live_flood(rate: float, seconds: float, kind: str, senders: int) -> int:
             f"worst latency p99 {p99[name]:.1f} ms ({stats_s:g} s windows)"
         )
     extra = cpu["flooded"] - cpu["quiet"]
+    reached = sent / elapsed
+    per_frame_us = 1e4 * extra / reached if reached else float("nan")
+    print(
+        f"live flood: {per_frame_us:.1f} us of the daemon's CPU per flood frame at "
+        f"{reached:,.0f}/s: {per_frame_us * 1e-2 * rate / 100:.1f} % of a core at {rate:,.0f}/s "
+        "(extrapolated when the senders could not reach the rate)"
+    )
     print(
         f"live flood: the flood cost the daemon {extra:+.1f} % of a core; "
         f"flooded daemon's last stats: {last['flooded'].split('stats: ', 1)[-1]}"
