@@ -144,11 +144,11 @@ def _do_command(args: argparse.Namespace) -> int:
             "--counter is for --insecure frames: an authenticated command's counter is "
             "its freshness value modulo 15 (ICD v1.3)"
         )
-    key = None if args.insecure else _key(args)
     sent = f"sent {command.name} for {' '.join(args.corners)}"
     bus = open_bus_from_args(args, consumes=ack_filters() if wait else NO_FRAMES)
     try:
         # After the bus is open: a bus that cannot be opened spends no freshness value.
+        key = None if args.insecure else _key(args)
         frame, freshness = _frame(args, command, key)
         send_command(bus, frame)
         if not wait:
