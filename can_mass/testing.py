@@ -89,9 +89,15 @@ class CanMassBus:
 
 class DaemonThread:
     """An :class:`~can_mass.services.daemon.EstimatorDaemon` on its own end of the bus,
-    running in a thread until :meth:`stop`."""
+    running in a thread until :meth:`stop`.
 
-    def __init__(self, channel: str, config: PipelineConfig | None = None) -> None:
+    ``send_speedup``: the daemon's (``estimate --speedup``): a simulator driving K times
+    faster than real time gets every estimate frame with K, one in K with 1 (the default).
+    """
+
+    def __init__(
+        self, channel: str, config: PipelineConfig | None = None, send_speedup: float = 1.0
+    ) -> None:
         import can  # noqa: PLC0415
 
         from can_mass.core.node import EstimatorNode  # noqa: PLC0415
@@ -99,7 +105,9 @@ class DaemonThread:
 
         self.node: EstimatorNode = EstimatorNode(config, keep_published=False)
         self._bus = can.Bus(interface="virtual", channel=channel)
-        self.daemon: EstimatorDaemon = EstimatorDaemon(self._bus, self.node, store=None)
+        self.daemon: EstimatorDaemon = EstimatorDaemon(
+            self._bus, self.node, store=None, send_speedup=send_speedup
+        )
         self._stop = threading.Event()
         self._failure: Exception | None = None
         self._thread = threading.Thread(target=self._run, name="can-mass-daemon", daemon=True)

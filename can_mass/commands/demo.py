@@ -5,12 +5,17 @@
 2. The estimator daemon and the vehicle simulator, as two separate processes.
 3. The gateway view, here: the MassEst / VehicleMass / EstimatorDiag frames, decoded.
 4. At the end, true against estimated mass per corner and the time each took to come
-   within 10 %, and a PNG of the convergence. Everything started is stopped.
+   within 10 %, a PNG of the convergence and a drive report (report.html, figures inline
+   SVG). Everything started is stopped.
+
+With --web the gateway's live web view is served too while the demo runs (open
+http://127.0.0.1:8765/ in a browser).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -21,12 +26,15 @@ from can_mass.services.demo import (
     DEFAULT_MASSES,
     DemoRig,
     DemoSettings,
+    demo_report,
     final_table,
     plot_convergence,
     write_traces,
 )
 from can_mass.services.gateway import GatewayView
+from can_mass.services.report import render_report
 from can_mass.services.signals import graceful_stop
+from can_mass.services.web import DEFAULT_WEB_ADDRESS, LiveFeed, LiveServer, parse_address
 from can_mass.wire.bus import DEFAULT_REMOTE_PORT
 
 EXAMPLES = """\
@@ -34,6 +42,7 @@ examples:
   can-mass demo
   can-mass demo --duration 300 --speedup 5 --out /tmp/demo
   can-mass demo --interface socketcan --channel vcan0
+  can-mass demo --web              # and watch it at http://127.0.0.1:8765/
 """
 
 
@@ -88,6 +97,16 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help=f"port of the loopback remote bus (default {DEFAULT_REMOTE_PORT}; "
         "a free one if taken)",
     )
+    p.add_argument(
+        "--web",
+        nargs="?",
+        const="{}:{}".format(*DEFAULT_WEB_ADDRESS),
+        default=None,
+        metavar="HOST:PORT",
+        help="also serve the live web view, as `gateway --web` does (default {}:{})".format(
+            *DEFAULT_WEB_ADDRESS
+        ),
+    )
     p.set_defaults(func=_do_demo)
 
 
@@ -117,7 +136,12 @@ def _do_demo(args: argparse.Namespace) -> int:
     settings = _settings(args)
     live = sys.stdout.isatty()
     view = GatewayView()
-    with DemoRig(settings) as rig:
+    web = parse_address(args.web) if args.web is not None else None
+    feed = LiveFeed() if web is not None else None
+    server = LiveServer(feed, *web) if feed is not None and web is not None else None
+    with DemoRig(settings) as rig, server or contextlib.nullcontext():
+        if server is not None:
+            print(f"live web view: {server.url}")
         print(rig.start_bus())
         rig.start_estimator()
         rig.start_simulator()
@@ -128,7 +152,7 @@ def _do_demo(args: argparse.Namespace) -> int:
             "estimator: the paper's PCE, S = 7"
         )
         with graceful_stop() as stop:
-            rig.watch(view, stop, lambda v: _draw(v, live), 0.5 if live else 10.0)
+            rig.watch(view, stop, lambda v: _draw(v, live), 0.5 if live else 10.0, feed)
         rig.stop_processes()
     return _report(view, settings)
 
@@ -154,6 +178,9 @@ def _report(view: GatewayView, settings: DemoSettings) -> int:
         print(f"\nplot: {png}")
     else:
         print("\nplot: skipped (pip install 'can-mass[plot]' for matplotlib)")
+    report = out_dir / "report.html"
+    report.write_text(render_report(demo_report(view, settings)), encoding="utf-8")
+    print(f"report: {report}")
     print(f"estimates: {out_dir / 'estimates.csv'}; process logs: {out_dir}")
     if not any(tr.frames for tr in view.traces):
         raise CanMassError(f"no estimate frames were received; see {out_dir}/estimator.log")

@@ -23,18 +23,29 @@ from can_mass.commands._options import (
     add_j1939_options,
     open_bus_from_args,
 )
-from can_mass.commands._output import open_output
+from can_mass.commands._output import open_output, say
 from can_mass.errors import ConfigError
 from can_mass.services.gateway import GatewayView, RecordWriter
 from can_mass.services.receive import ReceiveLoop
 from can_mass.services.signals import graceful_stop
+from can_mass.services.web import (
+    DEFAULT_WEB_ADDRESS,
+    DEFAULT_WINDOW_S,
+    PUSH_S,
+    LiveFeed,
+    LiveServer,
+    parse_address,
+)
 from can_mass.wire.bus import close_bus
+
+WEB_DEFAULT = "{}:{}".format(*DEFAULT_WEB_ADDRESS)
 
 EXAMPLES = """\
 examples:
   can-mass gateway --interface remote --channel ws://127.0.0.1:54701/
   can-mass gateway -i socketcan -c vcan0 --format json > estimates.jsonl
   can-mass gateway -i remote -c ws://127.0.0.1:54701/ --format csv --duration 60 --out est.csv
+  can-mass gateway -i remote -c ws://127.0.0.1:54701/ --web    # open http://127.0.0.1:8765/
 """
 
 
@@ -66,6 +77,22 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help="table refresh period [s] (default 0.5)",
     )
+    p.add_argument(
+        "--web",
+        nargs="?",
+        const=WEB_DEFAULT,
+        default=None,
+        metavar="HOST:PORT",
+        help=f"also serve the live web view at HOST:PORT (default {WEB_DEFAULT}: this "
+        "machine only; 0.0.0.0:PORT lets the network see it, read-only)",
+    )
+    p.add_argument(
+        "--web-window",
+        type=float,
+        default=DEFAULT_WINDOW_S,
+        metavar="S",
+        help=f"sample time [s] of history the web view draws (default {DEFAULT_WINDOW_S:g})",
+    )
     add_j1939_options(p, sending=False)
     add_bus_options(p)
     p.set_defaults(func=_do_gateway)
@@ -74,15 +101,23 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 def _do_gateway(args: argparse.Namespace) -> int:
     if not args.refresh > 0:
         raise ConfigError(f"refresh period {args.refresh} s must be > 0")
+    web = parse_address(args.web) if args.web is not None else None
     out: IO[str] = open_output(args.out) if args.out else sys.stdout
+    server: LiveServer | None = None
     try:
         # It runs for good: no history (the issue 11 soak saw it grow 19 MB/h).
         view = GatewayView(args.j1939_source_address, keep_history=False)
+        feed = LiveFeed(args.j1939_source_address, args.web_window) if web else None
         bus = open_bus_from_args(args, consumes=view.can_filters())
         try:
+            if feed is not None and web is not None:
+                server = LiveServer(feed, *web)
+                say("gateway", f"live web view at {server.url}")
             with graceful_stop() as stop:
-                _serve(bus, view, out, args, stop)
+                _serve(bus, view, out, args, stop, feed)
         finally:
+            if server is not None:
+                server.close()
             close_bus(bus)
     finally:
         if out is not sys.stdout:
@@ -96,14 +131,19 @@ def _serve(
     out: IO[str],
     args: argparse.Namespace,
     stop: threading.Event,
+    feed: LiveFeed | None = None,
 ) -> None:
-    """Receive until stopped, writing in ``args.format``; the table at the end too."""
+    """Receive until stopped, writing in ``args.format`` (and feeding the web view);
+    the table at the end too."""
     live = args.format == "table" and out is sys.stdout and sys.stdout.isatty()
+    listeners: list[can.Listener] = [feed] if feed is not None else []
     if args.format == "table":
-        loop = ReceiveLoop(bus, [view])
+        loop = ReceiveLoop(bus, [view, *listeners])
         loop.every(args.refresh, lambda now: _draw(out, view, live))
     else:
-        loop = ReceiveLoop(bus, [RecordWriter(view, out, args.format)])
+        loop = ReceiveLoop(bus, [RecordWriter(view, out, args.format), *listeners])
+    if feed is not None:
+        loop.every(PUSH_S, feed.publish)
     loop.run(stop, args.duration)
     if args.format == "table" and not live:
         out.write(view.render() + "\n")

@@ -41,6 +41,8 @@ examples:
   can-mass replay day1.blf day2.blf --out est.csv --log-out est.log
   can-mass replay fleet/ --per-file --jobs 2 --summary masses.csv
   can-mass replay fleet/ --per-file --dask local --summary masses.jsonl
+  can-mass replay drive.log --report report.html     # figures inline SVG, one file
+  can-mass replay fleet/ --per-file --report reports/  # one per file + reports/index.html
   can-mass replay drive.asc --method paper --order 5 --gains 0.05 0.05
   can-mass replay drive.log --j1939 --log-out est.log   # + VW and CVW, every 1 s
 """
@@ -67,6 +69,14 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "--per-file", action="store_true", help="each file is its own drive, with its own state"
     )
     p.add_argument("--summary", metavar="PATH", default=None, help=SUMMARY_HELP)
+    p.add_argument(
+        "--report",
+        metavar="PATH",
+        default=None,
+        help="write a self-contained HTML report of the drive (convergence with 2-sigma "
+        "bands, statuses over time, fault counters, summary; figures inline SVG); with "
+        "--per-file PATH is a directory: one report per file and an index.html",
+    )
     p.add_argument(
         "--jobs", type=int, default=1, metavar="N", help="with --per-file: N worker processes"
     )
@@ -133,8 +143,23 @@ def _do_replay(args: argparse.Namespace) -> int:
         with open_output(args.summary) as out:
             rows = write_summary(out, results, jsonl=args.summary.lower().endswith(".jsonl"))
         say("replay", f"wrote {rows} summary rows to {args.summary}")
+    if args.report:
+        _write_reports(results, args.report, args.per_file)
     print(_report(results, args.per_file))
     return 1 if any(r.failed for r in results) else 0
+
+
+def _write_reports(results: list[Any], path: str, per_file: bool) -> None:
+    from can_mass.commands._output import say  # noqa: PLC0415
+    from can_mass.errors import ConfigError  # noqa: PLC0415
+    from can_mass.services.replay import write_reports  # noqa: PLC0415
+
+    try:
+        written = write_reports(results, path, per_file)
+    except OSError as err:
+        raise ConfigError(f"cannot write the report {path}: {err.strerror}") from err
+    where = written[0] if len(written) == 1 else f"{len(written) - 1} reports and {written[-1]}"
+    say("replay", f"wrote {where}")
 
 
 def _run(

@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Self
+from typing import Any, Self
 
 import can
 
@@ -27,6 +27,8 @@ from can_mass.errors import BusError, CanMassError
 from can_mass.services.bus_server import RemoteBusServer
 from can_mass.services.gateway import CSV_HEADER, GatewayView, csv_row
 from can_mass.services.receive import ReceiveLoop
+from can_mass.services.report import TOTAL, DriveReport, Trace
+from can_mass.services.web import PUSH_S, LiveFeed
 from can_mass.wire.bus import close_bus, open_bus
 from can_mass.wire.dbc import CORNERS
 from can_mass.wire.secoc import write_new_key
@@ -188,8 +190,10 @@ class DemoRig:
         stop: threading.Event,
         on_draw: Callable[[GatewayView], None],
         draw_every_s: float,
+        feed: LiveFeed | None = None,
     ) -> None:
-        """Feed ``view`` until the simulator has finished (plus :data:`GRACE_S`)."""
+        """Feed ``view`` (and the web view's ``feed``) until the simulator has finished
+        (plus :data:`GRACE_S`)."""
         assert self.bus is not None and self.simulator is not None
         simulator = self.simulator
         done_at: list[float] = []
@@ -200,7 +204,9 @@ class DemoRig:
             if done_at and now - done_at[0] > GRACE_S:
                 stop.set()
 
-        loop = ReceiveLoop(self.bus, [view])
+        loop = ReceiveLoop(self.bus, [view] if feed is None else [view, feed])
+        if feed is not None:
+            loop.every(PUSH_S, feed.publish)
         loop.every(0.0, simulator_done)
         loop.every(draw_every_s, lambda now: on_draw(view))
         loop.run(stop)
@@ -229,46 +235,91 @@ class DemoRig:
 FRESH = ("CONVERGING", "CONVERGED", "HOLD")
 
 
-def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
-    """The closing table, and whether every corner ended within 10 %.
+def final_rows(view: GatewayView, truths: Sequence[float]) -> list[dict[str, Any]]:
+    """Per corner: the true mass, the last estimate published with a fresh status (once the
+    simulator has stopped, the daemon re-publishes its estimates as stale, DEGRADED) and
+    its 1-sigma [kg], the error [%], when it came within 10 % for good and first CONVERGED
+    [s of sample time]; None where there is none."""
+    rows: list[dict[str, Any]] = []
+    for c, name in enumerate(CORNERS):
+        tr = view.traces[c]
+        truth = truths[c]
+        fresh = [i for i, st in enumerate(tr.status) if st in FRESH and tr.mass[i] is not None]
+        last = float(tr.mass[fresh[-1]]) if fresh else None  # type: ignore[arg-type]
+        conv = next((tr.times[i] for i, st in enumerate(tr.status) if st == "CONVERGED"), None)
+        within = [tr.mass[i] for i in fresh]
+        rows.append(
+            {
+                "corner": name,
+                "true kg": truth,
+                "estimate kg": last,
+                "+/- kg": (tr.std[fresh[-1]] or 0.0) if fresh else None,
+                "error %": None if last is None else 100 * (last / truth - 1.0),
+                "within 10% from s": time_within([tr.times[i] for i in fresh], within, truth)
+                if fresh
+                else None,
+                "CONVERGED at s": conv,
+            }
+        )
+    return rows
 
-    The estimate shown is the last one published with a fresh status: once the
-    simulator has stopped, the daemon re-publishes its estimates as stale (DEGRADED).
-    """
+
+def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
+    """The closing table of :func:`final_rows`, and whether every corner ended within 10 %."""
     header = (
         f"{'corner':<7}{'true kg':>9}{'estimate kg':>13}{'+/- kg':>8}{'error':>8}"
         f"{'within 10% from':>17}{'CONVERGED at':>14}"
     )
-    rows = [header]
+    lines = [header]
     all_ok = True
     tot_true = tot_est = 0.0
-    for c, name in enumerate(CORNERS):
-        tr = view.traces[c]
-        truth = truths[c]
-        tot_true += truth
-        fresh = [i for i, st in enumerate(tr.status) if st in FRESH and tr.mass[i] is not None]
-        if not fresh:
+
+    def when(t: float | None) -> str:
+        return "never" if t is None else f"{t:.1f} s"
+
+    for row in final_rows(view, truths):
+        tot_true += row["true kg"]
+        if row["estimate kg"] is None:
             all_ok = False
-            rows.append(f"{name:<7}{truth:>9.1f}{'n/a':>13}")
+            lines.append(f"{row['corner']:<7}{row['true kg']:>9.1f}{'n/a':>13}")
             continue
-        last = float(tr.mass[fresh[-1]])  # type: ignore[arg-type]
-        std = tr.std[fresh[-1]] or 0.0
-        tot_est += last
-        err = last / truth - 1.0
-        t10 = time_within([tr.times[i] for i in fresh], [tr.mass[i] for i in fresh], truth)
-        conv = next((tr.times[i] for i, st in enumerate(tr.status) if st == "CONVERGED"), None)
-        all_ok &= abs(err) <= 0.10
-        rows.append(
-            f"{name:<7}{truth:>9.1f}{last:>13.1f}{std:>8.1f}{100 * err:>+7.1f}%"
-            f"{'never' if t10 is None else f'{t10:.1f} s':>17}"
-            f"{'never' if conv is None else f'{conv:.1f} s':>14}"
+        tot_est += row["estimate kg"]
+        all_ok &= abs(row["error %"]) <= 10.0
+        lines.append(
+            f"{row['corner']:<7}{row['true kg']:>9.1f}{row['estimate kg']:>13.1f}"
+            f"{row['+/- kg']:>8.1f}{row['error %']:>+7.1f}%"
+            f"{when(row['within 10% from s']):>17}{when(row['CONVERGED at s']):>14}"
         )
     if tot_est:
-        rows.append(
+        lines.append(
             f"{'total':<7}{tot_true:>9.1f}{tot_est:>13.1f}{'':>8}"
             f"{100 * (tot_est / tot_true - 1):>+7.1f}%"
         )
-    return "\n".join(rows), all_ok
+    return "\n".join(lines), all_ok
+
+
+def demo_report(view: GatewayView, settings: DemoSettings) -> DriveReport:
+    """The demo's drive report: the traces the gateway view kept, the true masses, the
+    daemon's last EstimatorDiag counters, the closing table's rows."""
+    traces = [
+        Trace.from_points(name, tr.times, tr.mass, tr.std, tr.status)
+        for name, tr in zip(CORNERS, view.traces, strict=True)
+    ]
+    vt = view.vehicle_trace
+    traces.append(Trace.from_points(TOTAL, vt.times, vt.mass, vt.std, vt.status))
+    truths = dict(zip(CORNERS, settings.masses, strict=True))
+    truths[TOTAL] = sum(settings.masses)
+    masses = " ".join(f"{m:g}" for m in settings.masses)
+    about = (
+        f"{settings.duration_s:g} s of simulated off-road driving at {settings.speedup:g}x "
+        f"real time, seed {settings.seed}, true masses {masses} kg; the estimates as the "
+        "gateway decoded them from the bus"
+    )
+    summary = [
+        {k: v for k, v in row.items() if k != "within 10% from s"}
+        for row in final_rows(view, settings.masses)
+    ]
+    return DriveReport("can-mass demo", traces, dict(view.diag), summary, truths, [about])
 
 
 def write_traces(path: Path, view: GatewayView) -> None:

@@ -28,7 +28,6 @@ from can_mass.wire.dbc import (
     CORNERS,
     DAMPER_EST_ID,
     DIAG_PAGES,
-    ESTIMATOR_DIAG_ID,
     MASS_EST_IDS,
     MASS_EST_NAMES,
     NOT_AVAILABLE_RAW,
@@ -52,6 +51,15 @@ _MASS_EST_CYCLE = cycle_time_s(MASS_EST_NAMES[0])
 assert _MASS_EST_CYCLE is not None  # MassEst_* are cyclic in ICD v1
 #: Estimate frames are sent once per MassEst cycle (100 ms) of sample time.
 ESTIMATE_PERIOD_S: float = _MASS_EST_CYCLE
+
+
+def estimate_message_ids() -> tuple[int, ...]:
+    """Every message the DBC says the estimator sends (MASS_EST), in the DBC's order.
+
+    Read from the DBC, not listed here: a message added to the ICD (the vehicle's CG, its
+    axle loads) is then decoded, checked and shown (``--format json``, ``--web``) as it is.
+    """
+    return tuple(m.frame_id for m in load_database().messages if "MASS_EST" in m.senders)
 
 
 def status_name(value: Any) -> str:
@@ -116,9 +124,7 @@ class GatewayView(can.Listener):
         keep_history: bool = True,
     ) -> None:
         self.keep_history = keep_history
-        self.checker = FrameChecker(
-            ids=(*MASS_EST_IDS, DAMPER_EST_ID, VEHICLE_MASS_ID, ESTIMATOR_DIAG_ID)
-        )
+        self.checker = FrameChecker(ids=estimate_message_ids())
         #: Decodes the J1939 weights from that source address (None: from any).
         self.j1939 = J1939Decoder(j1939_source_address)
         #: The latest J1939 weights: "front", "rear" (VW), "powered", "gross" (CVW).
@@ -130,6 +136,9 @@ class GatewayView(can.Listener):
         self.vehicle: dict[str, Any] | None = None
         self.diag: dict[str, int] = {}
         self.traces = [CornerTrace() for _ in CORNERS]
+        #: The VehicleMass history if kept (mass: TotalMass, std: TotalMassStd), at the
+        #: sample time of the corner furthest on.
+        self.vehicle_trace = CornerTrace()
         #: Why the latest frame outside the DBC's limits was refused (None before one).
         self.refusal: str | None = None
 
@@ -168,7 +177,7 @@ class GatewayView(can.Listener):
         if corner is not None:
             t = self._take_estimate(corner, values, res.lost)
         elif res.frame_id == VEHICLE_MASS_ID:
-            self.vehicle = values
+            self._take_vehicle(values)
         elif res.frame_id == DAMPER_EST_ID:
             self.dampers[int(values["Corner"])] = values  # type: ignore[arg-type]
         else:
@@ -186,12 +195,14 @@ class GatewayView(can.Listener):
         t = (trace.frames - 1) * ESTIMATE_PERIOD_S
         self.corners[corner] = values
         if self.keep_history:
-            trace.times.append(t)
-            trace.mass.append(values.get("SprungMass"))
+            _append(trace, t, values, "SprungMass", "MassStd")
             trace.damping.append(values.get("Damping"))
-            trace.std.append(values.get("MassStd"))
-            trace.status.append(status_name(values.get("EstStatus")))
         return t
+
+    def _take_vehicle(self, values: dict[str, Any]) -> None:
+        self.vehicle = values
+        if self.keep_history:
+            _append(self.vehicle_trace, self.sample_time_s, values, "TotalMass", "TotalMassStd")
 
     def _take_j1939(self, rec: J1939Record) -> dict[str, Any]:
         values: dict[str, Any] = {
@@ -248,6 +259,13 @@ class GatewayView(can.Listener):
             f"{stats.lost} lost"
         )
         return "\n".join(lines)
+
+
+def _append(trace: CornerTrace, t: float, values: dict[str, Any], mass: str, std: str) -> None:
+    trace.times.append(t)
+    trace.mass.append(values.get(mass))
+    trace.std.append(values.get(std))
+    trace.status.append(status_name(values.get("EstStatus")))
 
 
 def _indicated(value: float | Indicator) -> float | str | None:
@@ -337,6 +355,7 @@ __all__ = [
     "GatewayView",
     "RecordWriter",
     "csv_row",
+    "estimate_message_ids",
     "format_value",
     "out_of_range_reason",
     "status_name",

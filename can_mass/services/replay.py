@@ -44,6 +44,7 @@ from can_mass.core.pipeline import PipelineConfig
 from can_mass.core.plausibility import PlausibilityLimits
 from can_mass.errors import LogFileError
 from can_mass.services.gateway import CSV_HEADER, csv_row
+from can_mass.services.report import DriveReport, TraceRecorder, index_html, render_report
 from can_mass.wire.arrays import ArrayChecker
 from can_mass.wire.codec import FrameClass, decode_reference
 from can_mass.wire.dbc import (
@@ -105,6 +106,8 @@ class FileResult:
     engine: str = "fast"
     sample_time_s: float = 0.0
     wall_s: float = 0.0
+    #: What a drive report draws of the file (bounded; services/report.py).
+    trace: TraceRecorder = field(default_factory=TraceRecorder, compare=False, repr=False)
 
     @property
     def failed(self) -> bool:
@@ -152,6 +155,7 @@ class _Judge:
                 self.result.corners[ce.corner] = seen
                 seen.first_converged_s = batch.time_s if first is None else first
         self.result.sample_time_s = batch.time_s
+        self.result.trace(batch)
 
     def close(self) -> None:
         """A corner that never converged reports its last estimate."""
@@ -507,6 +511,68 @@ def write_summary(out: IO[str], results: Iterable[FileResult], jsonl: bool) -> i
     return len(rows)
 
 
+def drive_report(results: Sequence[FileResult], title: str) -> DriveReport:
+    """The report of one drive over ``results`` (its files, in order)."""
+    trace = TraceRecorder()
+    counters: dict[str, int] = {}
+    for result in results:
+        trace.extend(result.trace)
+        for key, value in result.counters.items():
+            counters[key] = counters.get(key, 0) + value
+    last = results[-1]
+    summary = []
+    for name, c in zip(CORNERS, last.corners, strict=True):
+        summary.append(
+            {
+                "corner": name,
+                "mass kg": c.mass,
+                "+/- kg (1 sigma)": c.mass_std,
+                "damping N*s/m": None if c.damping is None else round(c.damping),
+                "status": "-" if c.status is None else c.status.name,
+                "at s": c.sample_time_s,
+                "first CONVERGED s": c.first_converged_s,
+            }
+        )
+    frames = sum(r.frames for r in results)
+    about = (
+        f"{len(results)} file{'s' if len(results) > 1 else ''}, {frames} frames, "
+        f"{last.sample_time_s:.1f} s of sample time ({last.engine} path); the mass is each "
+        "corner's last CONVERGED estimate (else its last one)"
+    )
+    notes = [about]
+    notes += [f"{r.file}: error: {r.error}" for r in results if r.error]
+    if trace.changes_dropped:
+        notes.append(f"{trace.changes_dropped} status changes beyond the report's bound not drawn")
+    return DriveReport(title, list(trace.traces.values()), counters, summary, notes=notes)
+
+
+def write_reports(results: Sequence[FileResult], path: str | Path, per_file: bool) -> list[Path]:
+    """``--report``: one HTML report of the drive at ``path``, or with ``per_file`` one per
+    file in the directory ``path`` with an ``index.html``; the files written."""
+    out = Path(path)
+    if not per_file:
+        title = "can-mass drive report: " + ", ".join(Path(r.file).name for r in results)
+        out.write_text(render_report(drive_report(results, title)), encoding="utf-8")
+        return [out]
+    out.mkdir(parents=True, exist_ok=True)
+    written, entries = [], []
+    for i, result in enumerate(results):
+        page = out / f"{i + 1:04d}-{Path(result.file).name}.html"
+        report = drive_report([result], f"can-mass drive report: {result.file}")
+        page.write_text(render_report(report), encoding="utf-8")
+        written.append(page)
+        masses = ", ".join(f"{r['corner']} {_text(r['mass kg'])}" for r in report.summary)
+        about = f"error: {result.error}" if result.error else f"{masses} kg"
+        entries.append((page.name, result.file, about))
+    index = out / "index.html"
+    index.write_text(index_html("can-mass drive reports", entries), encoding="utf-8")
+    return [*written, index]
+
+
+def _text(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"
+
+
 class CsvSink:
     """Writes every MassEst frame of each published batch as a row of :data:`CSV_HEADER`.
 
@@ -534,8 +600,10 @@ __all__ = [
     "CsvSink",
     "FileResult",
     "Outputs",
+    "drive_report",
     "expand_paths",
     "replay_drive",
     "replay_one_file",
+    "write_reports",
     "write_summary",
 ]
