@@ -201,7 +201,8 @@ class LiveFeed(can.Listener):
             (self._seq, round(time_s, 3), shown.get(signal), shown.get(sigma),
              None if status is None else str(status))
         )  # fmt: skip
-        while series.points and series.points[0][1] < time_s - self.window_s:
+        # (1 ms below the window's edge: 39.9 - 5.0 is 34.900000000000006 in floats)
+        while series.points and series.points[0][1] < time_s - self.window_s - 1e-3:
             series.points.popleft()
 
     def publish(self, now: float | None = None) -> None:
@@ -233,7 +234,7 @@ class LiveFeed(can.Listener):
             messages = {k: v for k, (seq, v) in self._latest.items() if seq > since}
             series = {}
             for key, s in self._series.items():
-                new = [p[1:] for p in _newer(s.points, since)]
+                new = [list(p[1:]) for p in _newer(s.points, since)]
                 if new:
                     series[key] = new
             stats = self.view.checker.total
