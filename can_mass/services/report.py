@@ -316,8 +316,8 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-#: Counters that count good work, not faults: never highlighted.
-_NOT_FAULTS = frozenset({"ok", "samples", "commands"})
+#: Counters that count good work, not faults: never highlighted (here and on the live page).
+NOT_FAULTS = frozenset({"ok", "samples", "commands", "RxFrames"})
 
 
 def _counters(counters: dict[str, int]) -> str:
@@ -325,7 +325,7 @@ def _counters(counters: dict[str, int]) -> str:
         return '<p class="none">no counters</p>'
     cells = "".join(
         f"<tr><td>{html.escape(k)}</td>"
-        f'<td class="{"nz" if v and k not in _NOT_FAULTS else ""}">{v}</td></tr>'
+        f'<td class="{"nz" if v and k not in NOT_FAULTS else ""}">{v}</td></tr>'
         for k, v in counters.items()
     )
     return f"<table>{cells}</table>"
@@ -383,6 +383,7 @@ def index_html(title: str, entries: Iterable[tuple[str, str, str]]) -> str:
 
 
 __all__ = [
+    "NOT_FAULTS",
     "STATUS_COLOURS",
     "TOTAL",
     "DriveReport",

@@ -43,7 +43,7 @@ import can
 
 from can_mass.errors import ConfigError
 from can_mass.services.gateway import ESTIMATE_PERIOD_S, GatewayView
-from can_mass.services.report import STATUS_COLOURS
+from can_mass.services.report import NOT_FAULTS, STATUS_COLOURS
 from can_mass.wire.codec import decimals_of, readable_values
 from can_mass.wire.dbc import CORNERS, MASS_EST_NAMES, load_database
 from can_mass.wire.j1939 import DEFAULT_SOURCE_ADDRESS
@@ -257,6 +257,7 @@ class LiveFeed(can.Listener):
         out.update(
             schema=self.schema,
             status_colours=STATUS_COLOURS,
+            not_faults=sorted(NOT_FAULTS),
             window_s=self.window_s,
             corners=list(MASS_EST_NAMES),
             j1939_source_address=self.view.j1939.source_address,

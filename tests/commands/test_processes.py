@@ -190,6 +190,8 @@ def test_demo_runs_end_to_end(tmp_path):
     assert proc.returncode == 0, out + err
     assert "within 10% from" in out and "total" in out
     assert (tmp_path / "convergence.png").stat().st_size > 10_000
+    report = (tmp_path / "report.html").read_text()  # beside it, the drive report
+    assert report.count('<svg class="fig"') == 6 and "<script" not in report
     rows = (tmp_path / "estimates.csv").read_text().splitlines()
     assert rows[0] == "time_s,corner,mass_kg,damping_Nspm,mass_std_kg,status"
     # Every estimate has a mass and a damping; once the drive ends the sensors fall silent and

@@ -5,7 +5,9 @@
 // times this file and still need the same data plumbing. Every SVG node is made once and
 // only its attributes change on an update, so the DOM does not grow however long the page
 // runs; each series keeps at most the last window of sample time (tests/browser measure
-// both, and the cost of an update, window.canMassStats).
+// both, and the cost of an update, window.canMassStats). Measured in headless Chromium on
+// the project's 2-core machine at load 10: an update redraws the page in 3-4 ms with
+// 5 x 101 points kept, 13 ms with 5 x 1700 (the demo at 170 s); 647 elements throughout.
 //
 // Data-driven: the server's "init" event names every message of the DBC it decodes, with
 // each signal's unit and decimals and which signals carry a 1-sigma. Corner and vehicle
@@ -14,16 +16,15 @@
 "use strict";
 (() => {
   const SVGNS = "http://www.w3.org/2000/svg";
-  const H = 170, L = 52, R = 10, T = 8, B = 34, STRIP = 7;
+  const L = 52, R = 10, T = 8, B = 34, STRIP = 7;
   const MAX_DRAWN = 400;     // points per path: about one per 1.5 px of a chart
   const BUCKETS = 80;        // rectangles of a status strip
   const CORNER_TITLES = {FL: "front left", FR: "front right", RL: "rear left", RR: "rear right"};
   const CG = /cg|gravity/i, AXLE = /axle/i;
-  const NOT_FAULTS = new Set(["RxFrames"]);  // EstimatorDiag counters of good work
   const $ = (id) => document.getElementById(id);
   const stats = window.canMassStats = {updates: 0, renderMs: 0, renderMsMax: 0, points: 0};
 
-  let schema = {}, colours = {}, windowS = 300, nowS = 0;
+  let schema = {}, colours = {}, windowS = 300, nowS = 0, notFaults = new Set();
   const series = new Map();  // "Message.Signal" -> {t: [], v: [], s: [], st: []}
   const latest = new Map();  // message key -> values
   const charts = [];         // {chart, key} drawn on every update
@@ -52,12 +53,12 @@
   }
 
   // ------------------------------------------------------------------ a chart
-  // W: the width in px the chart is about to be shown at, so that its text reads at its size.
+  // W x H: about the size in px the chart is shown at, so that its text reads at its size.
   let clips = 0;
-  function makeChart(parent, label, W = 600) {
+  function makeChart(parent, label, W = 600, H = 170) {
     const svg = el("svg", {viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": label},
                    parent, true);
-    const c = {svg, W, grid: [], ylab: [], xlab: [], strip: []};
+    const c = {svg, W, H, grid: [], ylab: [], xlab: [], strip: []};
     const clip = `clip${clips++}`;
     el("rect", {x: L, y: T, width: W - L - R, height: H - T - B},
        el("clipPath", {id: clip}, svg, true), true);
@@ -86,7 +87,7 @@
   }
 
   function drawChart(c, ser) {
-    const W = c.W, n = ser ? ser.t.length : 0;
+    const W = c.W, H = c.H, n = ser ? ser.t.length : 0;
     c.empty.style.display = n ? "none" : "";
     if (!n) return;
     const t1 = Math.max(ser.t[n - 1], nowS), t0 = Math.max(ser.t[0], t1 - windowS);
@@ -188,7 +189,7 @@
 
   function vehicleCard() {
     const badge = $("vehicle").querySelector(".badge");
-    charts.push({chart: makeChart($("chart-total"), "total sprung mass", 860),
+    charts.push({chart: makeChart($("chart-total"), "total sprung mass", 860, 250),
                  key: "VehicleMass.TotalMass"});
     return () => {
       const v = latest.get("VehicleMass");
@@ -259,7 +260,7 @@
           cells.set(name, cell);
         }
         cell.textContent = value == null ? "n/a" : String(value);
-        cell.parentNode.className = value && !NOT_FAULTS.has(name) ? "nonzero" : "";
+        cell.parentNode.className = value && !notFaults.has(name) ? "nonzero" : "";
       }
     };
   }
@@ -281,7 +282,7 @@
   const SHOWN = /^(MassEst_|VehicleMass$|DamperEst|EstimatorDiag$|VW |VW$|CVW$)/;
 
   function build(init) {
-    schema = init.schema; colours = init.status_colours;
+    schema = init.schema; colours = init.status_colours; notFaults = new Set(init.not_faults);
     const asked = parseFloat(new URLSearchParams(location.search).get("window"));
     windowS = asked > 0 ? Math.min(asked, init.window_s) : init.window_s;
     if (built) return;
