@@ -203,6 +203,19 @@
     };
   }
 
+  // The value element of a labelled row, made on first use: the DOM grows with the names
+  // the DBC has, never with time.
+  function cellOf(cells, parent, name, [rowTag, labelTag, valueTag]) {
+    let cell = cells.get(name);
+    if (!cell) {
+      const row = el(rowTag, {}, parent);
+      el(labelTag, {}, row).textContent = name;
+      cell = el(valueTag, {"data-signal": name}, row);
+      cells.set(name, cell);
+    }
+    return cell;
+  }
+
   // A message without a card of its own: its signals as a table, a chart per banded signal.
   function messageTable(key, parent) {
     let t = tables.get(key);
@@ -226,13 +239,7 @@
     t = (v) => {
       for (const [signal, value] of Object.entries(v)) {
         if (signal === "time_s") continue;
-        let row = rows.get(signal);
-        if (!row) {
-          const tr = el("tr", {}, table);
-          el("td", {}, tr).textContent = signal;
-          row = el("td", {"data-signal": signal}, tr);
-          rows.set(signal, row);
-        }
+        const row = cellOf(rows, table, signal, ["tr", "td", "td"]);
         const unit = unitOf(name, signal);
         row.textContent = fmt(name, signal, value) + (unit && value != null ? ` ${unit}` : "");
         if (signal === "EstStatus") row.style.color = colours[value] || "";
@@ -252,13 +259,7 @@
       if (!grid) { box.innerHTML = ""; grid = el("div", {class: "counters"}, box); }
       for (const [name, value] of Object.entries(v)) {
         if (name === "time_s") continue;
-        let cell = cells.get(name);
-        if (!cell) {
-          const d = el("div", {}, grid);
-          el("span", {}, d).textContent = name;
-          cell = el("b", {"data-signal": name}, d);
-          cells.set(name, cell);
-        }
+        const cell = cellOf(cells, grid, name, ["div", "span", "b"]);
         cell.textContent = value == null ? "n/a" : String(value);
         cell.parentNode.className = value && !notFaults.has(name) ? "nonzero" : "";
       }
