@@ -46,7 +46,6 @@ from can_mass.services.gateway import ESTIMATE_PERIOD_S, GatewayView
 from can_mass.services.report import NOT_FAULTS, STATUS_COLOURS
 from can_mass.wire.codec import decimals_of, readable_values
 from can_mass.wire.dbc import CORNERS, MASS_EST_NAMES, load_database
-from can_mass.wire.j1939 import DEFAULT_SOURCE_ADDRESS
 
 #: Where ``--web`` binds without a value: loopback only.
 DEFAULT_WEB_ADDRESS = ("127.0.0.1", 8765)
@@ -133,8 +132,10 @@ class LiveFeed(can.Listener):
 
     Parameters
     ----------
-    j1939_source_address : int or None
-        Decode the J1939 weights from this source address (None: any).
+    view : GatewayView or None
+        The view that checks and decodes the frames for the page (its J1939 source
+        address, its estimate key and bounds); a :class:`GatewayView` of its own, not
+        the one of a table or a record beside it. None: the defaults, no history.
     window_s : float
         Sample time [s] of history kept per banded signal; older points are dropped, so
         the memory is bounded whatever the run's length.
@@ -146,14 +147,10 @@ class LiveFeed(can.Listener):
     sequence number, so each page takes exactly what is new to it, however slow it is.
     """
 
-    def __init__(
-        self,
-        j1939_source_address: int | None = DEFAULT_SOURCE_ADDRESS,
-        window_s: float = DEFAULT_WINDOW_S,
-    ) -> None:
+    def __init__(self, view: GatewayView | None = None, window_s: float = DEFAULT_WINDOW_S) -> None:
         if not window_s > 0:
             raise ConfigError(f"web history window {window_s} s must be > 0")
-        self.view = GatewayView(j1939_source_address, keep_history=False)
+        self.view = view if view is not None else GatewayView(keep_history=False)
         self.window_s = window_s
         self.schema = schema(self.view.checker.frame_ids)
         self._maxlen = int(window_s / ESTIMATE_PERIOD_S) + 1
@@ -168,9 +165,13 @@ class LiveFeed(can.Listener):
     # ------------------------------------------------------------ the receive loop's side
     def on_message_received(self, msg: can.Message) -> None:
         got = self.view.receive(msg)
-        if got is None:
-            return
-        name, values, t = got
+        # With an estimate key, a cycle's frames come in at its EstimateAuth (RecordWriter).
+        for held in self.view.take_released():
+            self._take(*held)
+        if got is not None:
+            self._take(msg, *got)
+
+    def _take(self, msg: can.Message, name: str, values: dict[str, Any], t: float | None) -> None:
         if msg.is_extended_id:  # J1939: keyed by axle, the values already rounded
             location = values.get("AxleLocation")
             key = name if location is None else f"{name} {location}"
@@ -247,6 +248,12 @@ class LiveFeed(can.Listener):
                     "accepted": stats.accepted + self.view.j1939.accepted,
                     "lost": stats.lost,
                     "refused": self.view.refusal,
+                },
+                "trust": {
+                    "verified": self.view.verifier is not None,
+                    "cycles": self.view.authenticated_cycles,
+                    "refused": {k: v for k, v in self.view.refused.items() if v},
+                    "latest": self.view.distrust,
                 },
             }
         return upto, out

@@ -189,6 +189,8 @@ def test_demo_runs_end_to_end(tmp_path):
         stop(proc)
     assert proc.returncode == 0, out + err
     assert "within 10% from" in out and "total" in out
+    # The banner names the estimator the daemon said it runs (it was hard-coded "PCE, S = 7").
+    assert "estimator: PCE-ML (--method ml): the likelihood's global maximum" in out
     assert (tmp_path / "convergence.png").stat().st_size > 10_000
     report = (tmp_path / "report.html").read_text()  # beside it, the drive report
     assert report.count('<svg class="fig"') == 6 and "<script" not in report

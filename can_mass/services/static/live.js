@@ -280,7 +280,8 @@
   }
 
   let renderers = [], renderWeights = null;
-  const SHOWN = /^(MassEst_|VehicleMass$|DamperEst|EstimatorDiag$|VW |VW$|CVW$)/;
+  // Shown in their own places (EstimateAuth as the header's trust line).
+  const SHOWN = /^(MassEst_|VehicleMass$|DamperEst|EstimatorDiag$|EstimateAuth$|VW |VW$|CVW$)/;
 
   function build(init) {
     schema = init.schema; colours = init.status_colours; notFaults = new Set(init.not_faults);
@@ -312,6 +313,11 @@
     $("sample-time").textContent = nowS.toFixed(1);
     $("frames").textContent = update.frames.accepted;
     $("lost").textContent = update.frames.lost;
+    const trust = update.trust, refused = Object.entries(trust.refused || {});
+    $("trust").textContent = (trust.verified ? `authenticated (${trust.cycles} cycles)` :
+      "unauthenticated") + (refused.length ? `, refused ${refused.map(([k, v]) => `${k} ${v}`).join(", ")}` : "");
+    $("trust").title = trust.latest || "";
+    $("trust").className = refused.length ? "warn" : "";
     renderers.forEach((r) => r());
     renderWeights(update.weights);
     for (const [key, v] of latest) {
