@@ -181,14 +181,16 @@ def test_an_unreachable_bus_is_a_one_line_error():
 def test_demo_runs_end_to_end(tmp_path):
     port = str(free_port())
     proc = can_mass(
-        "demo", "--duration", "125", "--speedup", SPEEDUP, "--out", str(tmp_path), "--port", port
-    )
+        "demo", "--duration", "125", "--speedup", SPEEDUP, "--out", str(tmp_path), "--port", port,
+        "--web", "127.0.0.1:0",
+    )  # fmt: skip
     try:
         out, err = proc.communicate(timeout=150)
     finally:
         stop(proc)
     assert proc.returncode == 0, out + err
     assert "within 10% from" in out and "total" in out
+    assert "live web view: http://127.0.0.1:" in out
     # The banner names the estimator the daemon said it runs (it was hard-coded "PCE, S = 7").
     assert "estimator: PCE-ML (--method ml): the likelihood's global maximum" in out
     assert (tmp_path / "convergence.png").stat().st_size > 10_000

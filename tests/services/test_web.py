@@ -129,3 +129,33 @@ def test_gateway_web_serves_the_page_of_the_bus_it_reads():
         finally:
             code, _, err = stop(gateway)
     assert code == 0, err
+
+
+def test_with_an_estimate_key_the_page_gets_only_cycles_whose_estimate_auth_is_right():
+    from can_mass.services.gateway import GatewayView  # noqa: PLC0415
+    from can_mass.wire.secoc import EstimateSigner, EstimateVerifier  # noqa: PLC0415
+
+    key = bytes(range(16))
+    feed = LiveFeed(GatewayView(keep_history=False, verifier=EstimateVerifier(key)))
+    enc, signer, forger = Encoder(), EstimateSigner(key), EstimateSigner(bytes(16))
+
+    def cycle(sign, mass):
+        frame = _mass_est(enc, 0, mass)
+        trunc, mac = sign.sign([(frame.arbitration_id, bytes(frame.data))])
+        feed.on_message_received(frame)
+        held = "MassEst_FL" not in feed.delta(0)[1]["messages"]
+        auth = {"Reserved": 0, "FreshnessTrunc": trunc, "Mac": mac}
+        feed.on_message_received(enc.encode("EstimateAuth", auth))
+        return held
+
+    assert cycle(signer, 811.1)  # held until its EstimateAuth
+    cycle(forger, 999.9)
+    _, state = feed.delta(0)
+    assert state["messages"]["MassEst_FL"]["SprungMass"] == 811.1  # the forged cycle is not
+    assert state["series"]["MassEst_FL.SprungMass"] == [[0.0, 811.1, 4.2, "CONVERGED"]]
+    assert state["trust"] == {
+        "verified": True,
+        "cycles": 1,
+        "refused": {"forged": 1},
+        "latest": "EstimateAuth forged: cycle not shown",
+    }
