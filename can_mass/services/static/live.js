@@ -7,7 +7,7 @@
 // runs; each series keeps at most the last window of sample time (tests/browser measure
 // both, and the cost of an update, window.canMassStats). Measured in headless Chromium on
 // the project's 2-core machine at load 10: an update redraws the page in 3-4 ms with
-// 5 x 101 points kept, 13 ms with 5 x 1700 (the demo at 170 s); 647 elements throughout.
+// 5 x 101 points kept, 10-60 ms with 5 x 1400-1700 (the demo at 150-170 s); 649 elements.
 //
 // Data-driven: the server's "init" event names every message of the DBC it decodes, with
 // each signal's unit and decimals and which signals carry a 1-sigma. Corner and vehicle
