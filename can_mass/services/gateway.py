@@ -38,7 +38,6 @@ from can_mass.wire.dbc import (
     DAMPER_EST_ID,
     DIAG_PAGES,
     ESTIMATE_AUTH_ID,
-    ESTIMATOR_DIAG_ID,
     MASS_EST_IDS,
     MASS_EST_NAMES,
     MESSAGE_IDS,
@@ -74,6 +73,15 @@ _SIGNED = {
     **dict.fromkeys(MASS_EST_IDS, ("SprungMass", "MassStd")),
     VEHICLE_MASS_ID: ("TotalMass", "TotalMassStd"),
 }
+
+
+def estimate_message_ids() -> tuple[int, ...]:
+    """Every message the DBC says the estimator sends (MASS_EST), in the DBC's order.
+
+    Read from the DBC, not listed here: a message added to the ICD (the vehicle's CG, its
+    axle loads) is then decoded, checked and shown (``--format json``, ``--web``) as it is.
+    """
+    return tuple(m.frame_id for m in load_database().messages if "MASS_EST" in m.senders)
 
 
 def status_name(value: Any) -> str:
@@ -147,15 +155,8 @@ class GatewayView(can.Listener):
         self.keep_history = keep_history
         self.verifier = verifier
         self.converged_max_std = converged_max_std
-        self.checker = FrameChecker(
-            ids=(
-                *MASS_EST_IDS,
-                DAMPER_EST_ID,
-                VEHICLE_MASS_ID,
-                ESTIMATE_AUTH_ID,
-                ESTIMATOR_DIAG_ID,
-            )
-        )
+        # Every message the estimator sends (EstimateAuth among them), from the DBC.
+        self.checker = FrameChecker(ids=estimate_message_ids())
         #: Estimate frames refused, by why: "contradiction" (CONVERGED with a std above
         #: the bound), "forged" (a wrong MAC), "stale" (a replayed cycle), "unsigned" (no
         #: EstimateAuth for them, with a key).
@@ -179,6 +180,9 @@ class GatewayView(can.Listener):
         self.vehicle: dict[str, Any] | None = None
         self.diag: dict[str, int] = {}
         self.traces = [CornerTrace() for _ in CORNERS]
+        #: The VehicleMass history if kept (mass: TotalMass, std: TotalMassStd), at the
+        #: sample time of the corner furthest on.
+        self.vehicle_trace = CornerTrace()
         #: Why the latest frame outside the DBC's limits was refused (None before one).
         self.refusal: str | None = None
 
@@ -233,7 +237,7 @@ class GatewayView(can.Listener):
         if corner is not None:
             t = self._take_estimate(corner, values, res.lost)
         elif res.frame_id == VEHICLE_MASS_ID:
-            self.vehicle = values
+            self._take_vehicle(values)
         elif res.frame_id == DAMPER_EST_ID:
             self.dampers[int(values["Corner"])] = values
         else:
@@ -291,12 +295,14 @@ class GatewayView(can.Listener):
         t = (trace.frames - 1) * ESTIMATE_PERIOD_S
         self.corners[corner] = values
         if self.keep_history:
-            trace.times.append(t)
-            trace.mass.append(values.get("SprungMass"))
+            _append(trace, t, values, "SprungMass", "MassStd")
             trace.damping.append(values.get("Damping"))
-            trace.std.append(values.get("MassStd"))
-            trace.status.append(status_name(values.get("EstStatus")))
         return t
+
+    def _take_vehicle(self, values: dict[str, Any]) -> None:
+        self.vehicle = values
+        if self.keep_history:
+            _append(self.vehicle_trace, self.sample_time_s, values, "TotalMass", "TotalMassStd")
 
     def _take_j1939(self, rec: J1939Record) -> dict[str, Any]:
         values: dict[str, Any] = {
@@ -360,6 +366,13 @@ class GatewayView(can.Listener):
             f"{stats.lost} lost"
         )
         return "\n".join(lines)
+
+
+def _append(trace: CornerTrace, t: float, values: dict[str, Any], mass: str, std: str) -> None:
+    trace.times.append(t)
+    trace.mass.append(values.get(mass))
+    trace.std.append(values.get(std))
+    trace.status.append(status_name(values.get("EstStatus")))
 
 
 def _indicated(value: float | Indicator) -> float | str | None:
@@ -453,6 +466,7 @@ __all__ = [
     "GatewayView",
     "RecordWriter",
     "csv_row",
+    "estimate_message_ids",
     "format_value",
     "out_of_range_reason",
     "status_name",

@@ -189,8 +189,9 @@ def test_an_unreachable_bus_is_a_one_line_error():
 def test_demo_runs_end_to_end(tmp_path):
     port = str(free_port())
     proc = can_mass(
-        "demo", "--duration", "125", "--speedup", SPEEDUP, "--out", str(tmp_path), "--port", port
-    )
+        "demo", "--duration", "125", "--speedup", SPEEDUP, "--out", str(tmp_path), "--port", port,
+        "--web", "127.0.0.1:0",
+    )  # fmt: skip
     try:
         wait_while_working(proc)  # it prints little: its pipes do not fill
         out, err = proc.communicate()
@@ -198,6 +199,7 @@ def test_demo_runs_end_to_end(tmp_path):
         stop(proc)
     assert proc.returncode == 0, out + err
     assert "within 10% from" in out and "total" in out
+    assert "live web view: http://127.0.0.1:" in out
     # The banner names the estimator the daemon said it runs (it was hard-coded "PCE, S = 7").
     assert "estimator: PCE-ML (--method ml): the likelihood's global maximum" in out
     # Frames the gateway missed are explained: held back by the daemon's send pacing.
@@ -205,6 +207,8 @@ def test_demo_runs_end_to_end(tmp_path):
     assert lost == "gateway: no estimate frame lost" or "the daemon held back" in lost, lost
     assert "lost on the bus" not in lost, lost
     assert (tmp_path / "convergence.png").stat().st_size > 10_000
+    report = (tmp_path / "report.html").read_text()  # beside it, the drive report
+    assert report.count('<svg class="fig"') == 6 and "<script" not in report
     rows = (tmp_path / "estimates.csv").read_text().splitlines()
     assert rows[0] == "time_s,corner,mass_kg,damping_Nspm,mass_std_kg,status"
     # Every estimate has a mass and a damping; once the drive ends the sensors fall silent and
