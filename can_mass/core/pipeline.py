@@ -23,6 +23,8 @@ Rules (all in samples of ``Ts``; defaults for 200 Hz):
 * A corner silent for more than ``silent_samples`` (100 ms) while others go on is
   DEGRADED; for more than ``fault_s`` it is FAULT, and its values are published as not
   available. A stale value is never published with a fresh status.
+* A corner that has learnt nothing since the start or a RESET is INIT, its filter's first
+  settling included, and its values are not available: the prior's centre is no estimate.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ from can_mass.core.corners import (
     judge,
     vehicle_validity,
 )
-from can_mass.core.estimates import CornerEstimate, EstimateBatch, vehicle_estimate
+from can_mass.core.estimates import NO_VALUES, CornerEstimate, EstimateBatch, vehicle_estimate
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import ConfigError, InputError, StateFileError, reading_state
 from can_mass.estimation import PceMlConfig, estimator_for, method_of
@@ -500,7 +502,7 @@ class EstimatorPipeline:
                     self.counters.stuck_sensors += 1
             else:
                 status = judge(state, k, self.limits, validity, extra_silence)
-            if status == EstStatus.FAULT:
+            if status in NO_VALUES:
                 corners.append(CornerEstimate(c, status, None, None, None))
             else:
                 corners.append(CornerEstimate(c, status, *values[c]))

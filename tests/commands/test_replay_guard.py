@@ -21,11 +21,15 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 #: sha256 of "<timestamp> <ID> <payload>" lines of every frame ``--log-out`` wrote.
 #: ICD v1.2 (issue 11) added EstimatorDiag page 5; the other frames, and every page 0..4
 #: payload past its E2E bytes, are those main wrote before (checked by comparing the logs).
+#: Issue 22: INIT goes out with its values "not available", and a corner's first settling
+#: after a start or a RESET is INIT, not DEGRADED; the CSV changed in exactly those rows
+#: (154 INIT rows with empty values, 103 of them DEGRADED before; every other row the same).
 #: ICD v1.3 (issue 21): LostFrames counts the cyclic messages only, no longer the gaps of
 #: the log's EstimatorCmd counters (EstimatorDiag page 0 says 2 frames fewer from 18.9 s
 #: on), and EstimatorDiag has a seventh page (StuckSensor, 0 here), so its E2E counters
 #: and CRCs move on; every other frame is as before, byte for byte (logs compared).
-FRAMES_SHA256 = "73273825985d9497118d5be063907b05dd75afe887e1ee51d491e3cd8bc68ac6"
+#: Both together (the merge of issues 21 and 22): the CSV is issue 22's, the frames both changes.
+FRAMES_SHA256 = "d7b4247f7789a48e24e595fc384b246d05ea85a9e5da14c142a177a0751f672e"
 
 
 def _frames_digest(path: Path) -> str:
