@@ -109,3 +109,19 @@ def test_with_the_key_an_unsigned_daemon_is_shown_nothing(frames):
         for m in node.receive(f, f.timestamp):
             view.receive(m)
     assert view.corners == [None] * 4 and view.refused["unsigned"] > 0
+
+
+def test_a_signing_key_others_can_read_is_refused_by_daemon_and_gateway(tmp_path, capsys):
+    from can_mass.cli import main  # noqa: PLC0415
+
+    key = tmp_path / "sign.key"
+    key.write_text(KEY.hex() + "\n")
+    key.chmod(0o644)
+    bus = ["-i", "virtual", "-c", "t-sign", "--duration", "0.1"]
+    assert main(["gateway", "--verify-key-file", str(key), *bus]) == 1
+    assert f"signing key file {key} has mode 0644" in capsys.readouterr().err
+    assert main(["estimate", "--sign-key-file", str(key), "--no-state", *bus]) == 1
+    assert f"signing key file {key} has mode 0644" in capsys.readouterr().err
+    key.chmod(0o600)
+    assert main(["gateway", "--verify-key-file", str(key), *bus]) == 0
+    assert "estimates authenticated: 0 cycles" in capsys.readouterr().out
