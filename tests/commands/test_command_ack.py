@@ -124,3 +124,23 @@ def test_a_daemon_with_a_key_and_no_freshness_file_refuses_to_start(tmp_path, ca
     # A state set aside (here: removed) takes the freshness nowhere.
     state.unlink()
     assert main(argv) == 0 and AcceptedFreshnessFile(fresh).load() == 41
+
+
+def test_a_sender_far_ahead_is_told_and_resyncs_when_asked(tmp_path, capsys):
+    """Main: a sender more than 16 x 256 ahead was locked out for good, and told nothing."""
+    key_file = tmp_path / "cmd.key"
+    assert main(["command", "--new-key", str(key_file)]) == 0
+    accepted = AcceptedFreshnessFile(tmp_path / "accepted.json")
+    accepted.save(100)
+    ahead = tmp_path / "ahead.json"
+    ahead.write_text(json.dumps({"kind": "CommandFreshness", "version": 1, "freshness": 9000}))
+    keyed = ["--cmd-key-file", str(key_file), "--freshness-file", str(ahead)]
+    capsys.readouterr()
+    with _daemon("t-resync", bytes.fromhex(key_file.read_text()), accepted) as node:
+        assert _command("hold", *keyed, channel="t-resync") == 1
+        err = capsys.readouterr().err
+        assert "refused, BAD_MAC" in err and "--resync takes the daemon's value" in err
+        assert "the daemon's last accepted freshness is 100" in err
+        assert _command("hold", *keyed, "--resync", channel="t-resync") == 0
+        assert "accepted (freshness 101)" in capsys.readouterr().err
+        assert node.pipeline.counters.commands == 1 and accepted.load() == 101
