@@ -148,6 +148,8 @@ def _do_gateway(args: argparse.Namespace) -> int:
         # The web view decodes with a view of its own: the same checks, its own state.
         feed = LiveFeed(new_view(), args.web_window) if web else None
         bus = open_bus_from_args(args, consumes=view.can_filters())
+        # On stderr (stdout is the data): from now on no estimate frame is missed.
+        say("gateway", f"reading estimates from {bus.channel_info}")
         try:
             if feed is not None and web is not None:
                 server = LiveServer(feed, *web)

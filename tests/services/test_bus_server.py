@@ -18,7 +18,7 @@ from can_mass.services.receive import ReceiveLoop
 from can_mass.wire.bus import BUS_FAULTS, NO_FRAMES, close_bus, open_bus
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass
 from can_mass.wire.dbc import MESSAGE_IDS
-from tests.support import accel_frame
+from tests.support import accel_frame, wait_while_working
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -121,7 +121,7 @@ def test_two_processes_exchange_over_the_loopback_remote_bus(tmp_path):
                     results.append(checker.check(msg))
             finally:
                 close_bus(rx)
-            assert proc.wait(timeout=20) == 0
+            assert wait_while_working(proc) == 0
         finally:
             if proc.poll() is None:
                 proc.kill()

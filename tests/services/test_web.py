@@ -119,8 +119,11 @@ def test_gateway_web_serves_the_page_of_the_bus_it_reads():
             "gateway", "--interface", "remote", "--channel", bus.url, "--web", "127.0.0.1:0"
         )
         try:
-            line = gateway.stderr.readline() if gateway.stderr else ""
-            assert "live web view at http://127.0.0.1:" in line, line
+            lines = []  # it says where it reads, then where it serves
+            while gateway.stderr and len(lines) < 5 and "live web view at" not in "".join(lines):
+                lines.append(gateway.stderr.readline())
+            line = lines[-1] if lines else ""
+            assert "live web view at http://127.0.0.1:" in line, lines
             url = line.rsplit(" ", 1)[1].strip()
             status, page = http_get(url)
             assert status == 200 and "<title>can-mass live</title>" in page

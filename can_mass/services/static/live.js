@@ -24,7 +24,7 @@
   const $ = (id) => document.getElementById(id);
   const stats = window.canMassStats = {updates: 0, renderMs: 0, renderMsMax: 0, points: 0};
 
-  let schema = {}, colours = {}, windowS = 300, nowS = 0, notFaults = new Set();
+  let schema = {}, colours = {}, windowS = 300, nowS = 0, notFaults = new Set(), drawn = new Set();
   const series = new Map();  // "Message.Signal" -> {t: [], v: [], s: [], st: []}
   const latest = new Map();  // message key -> values
   const charts = [];         // {chart, key} drawn on every update
@@ -80,6 +80,9 @@
     return c;
   }
 
+  // A value without a status (a message with no EstStatus) is drawn as it is.
+  const isEstimate = (status) => status === null || drawn.has(status);
+
   function niceStep(span) {
     const raw = span / 4, mag = Math.pow(10, Math.floor(Math.log10(raw)));
     const f = raw / mag;
@@ -97,7 +100,7 @@
     let lo = Infinity, hi = -Infinity;
     for (let i = 0; i < n; i++) {
       const v = ser.v[i];
-      if (v === null || ser.t[i] < t0) continue;
+      if (v === null || ser.t[i] < t0 || !isEstimate(ser.st[i])) continue;
       if (v < lo) lo = v;
       if (v > hi) hi = v;
     }
@@ -124,7 +127,8 @@
       if (!show) return;
       lab.setAttribute("x", x(t)); lab.textContent = `${t.toFixed(0)} s`;
     });
-    // Thinned to MAX_DRAWN points; a gap (n/a) breaks the line and the band.
+    // Thinned to MAX_DRAWN points; a gap (n/a, or a value that is no estimate: INIT at the
+    // prior's centre, DEGRADED, FAULT) breaks the line and the band.
     const stride = Math.max(1, Math.ceil(n / MAX_DRAWN));
     let line = "", upper = [], lower = [], band = "";
     const flush = () => {
@@ -134,7 +138,7 @@
     let pen = false;
     for (let i = 0; i < n; i++) {
       if (ser.t[i] < t0 || (i % stride && i !== n - 1)) continue;
-      const v = ser.v[i];
+      const v = isEstimate(ser.st[i]) ? ser.v[i] : null;
       if (v === null) { pen = false; flush(); continue; }
       const px = x(ser.t[i]).toFixed(1), s = 2 * (ser.s[i] || 0);
       line += (pen ? "L" : "M") + px + "," + y(v).toFixed(1);
@@ -285,6 +289,7 @@
 
   function build(init) {
     schema = init.schema; colours = init.status_colours; notFaults = new Set(init.not_faults);
+    drawn = new Set(init.drawn_statuses);  // the statuses whose values are estimates
     const asked = parseFloat(new URLSearchParams(location.search).get("window"));
     windowS = asked > 0 ? Math.min(asked, init.window_s) : init.window_s;
     if (built) return;
