@@ -29,7 +29,7 @@ from can_mass.errors import BusError, CanMassError
 from can_mass.services.bus_server import RemoteBusServer
 from can_mass.services.gateway import CSV_HEADER, CornerTrace, GatewayView, csv_row
 from can_mass.services.receive import ReceiveLoop
-from can_mass.services.report import TOTAL, DriveReport, Trace
+from can_mass.services.report import DRAWN_STATUSES, TOTAL, DriveReport, Trace
 from can_mass.services.web import PUSH_S, LiveFeed
 from can_mass.wire.bus import close_bus, open_bus
 from can_mass.wire.dbc import CORNERS
@@ -249,7 +249,7 @@ class DemoRig:
         self.close()
 
 
-FRESH = ("CONVERGING", "CONVERGED", "HOLD")
+FRESH = DRAWN_STATUSES  # the statuses whose values are estimates
 
 
 def fresh_points(trace: CornerTrace) -> list[int]:

@@ -32,6 +32,10 @@ STATUS_COLOURS: dict[str, str] = {
     "DEGRADED": "#e06a1b",
     "FAULT": "#c0392b",
 }
+#: The statuses whose values are estimates, drawn as the line and band (here and on the
+#: live page): not INIT (the prior's centre, nothing learnt), DEGRADED (stale, or at the
+#: prior's edge) or FAULT; the status strip under each figure shows every status.
+DRAWN_STATUSES = frozenset({"CONVERGING", "CONVERGED", "HOLD"})
 #: The name of the vehicle's total in a report.
 TOTAL = "total"
 
@@ -166,14 +170,15 @@ def _fmt_tick(v: float, step: float) -> str:
 def convergence_svg(trace: Trace, truth: float | None = None) -> str:
     """One output against sample time: the value, its 2-sigma band, the truth if known,
     and a strip of its statuses under the axis."""
+    statuses = _statuses_at(trace)
     pts = [
         (t, v, s or 0.0)
-        for t, v, s in zip(trace.times, trace.values, trace.stds, strict=True)
-        if v is not None
+        for t, v, s, st in zip(trace.times, trace.values, trace.stds, statuses, strict=True)
+        if v is not None and st in DRAWN_STATUSES
     ]
     title = html.escape(f"{trace.name} [{trace.unit}]")
     if not pts:
-        return f'<p class="none">{title}: no value published</p>'
+        return f'<p class="none">{title}: no estimate published</p>'
     t0, t1 = trace.times[0], max(trace.end_s, trace.times[-1], trace.times[0] + 1.0)
     # The axis spans the values (and the truth), not the band: the band of the first
     # estimates spans the whole prior and would flatten the convergence; it is clipped.
@@ -216,6 +221,18 @@ def convergence_svg(trace: Trace, truth: float | None = None) -> str:
     out.append(_strip(trace, x, _H - _B + 6, 7, t1))
     out.append("</svg>")
     return "".join(out)
+
+
+def _statuses_at(trace: Trace) -> list[str | None]:
+    """The status at each of ``trace.times``, from its changes."""
+    out: list[str | None] = []
+    changes, j, status = trace.changes, 0, None
+    for t in trace.times:
+        while j < len(changes) and changes[j][0] <= t:
+            status = changes[j][1]
+            j += 1
+        out.append(status)
+    return out
 
 
 def _svg_open(height: float, label: str, width: float = _W) -> str:
@@ -383,6 +400,7 @@ def index_html(title: str, entries: Iterable[tuple[str, str, str]]) -> str:
 
 
 __all__ = [
+    "DRAWN_STATUSES",
     "NOT_FAULTS",
     "STATUS_COLOURS",
     "TOTAL",

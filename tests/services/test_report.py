@@ -50,7 +50,8 @@ def test_a_report_draws_every_value_recorded_and_needs_no_other_file():
     traces = list(recorder.traces.values())
     page = render_report(DriveReport("a drive", traces, {"crc_error": 3, "ok": 9}, [{"a": 1}]))
     polylines = re.findall(r'<polyline class="line" points="([^"]*)"', page)
-    assert [len(p.split()) for p in polylines] == [75] * 5  # 80 batches, 5 without a value
+    # 80 batches: 5 without a value, 5 more INIT (the prior's centre, no estimate) not drawn
+    assert [len(p.split()) for p in polylines] == [70] * 5
     assert "<script" not in page and "src=" not in page and "<link" not in page
     assert page.count(f'fill="{STATUS_COLOURS["CONVERGED"]}"') >= 5
     assert '<td class="nz">3</td>' in page and '<td class="">9</td>' in page
