@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 
+from can_mass.commands._options import vehicle_from_args
 from can_mass.commands._output import say
 from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.node import EstimatorNode, NodeOptions
@@ -62,7 +63,10 @@ def node_options_from_args(args: argparse.Namespace, command: str) -> NodeOption
             "estimates (bench use only)",
         )
     limits = PlausibilityLimits(args.max_accel, args.max_step)
-    return NodeOptions(key, args.insecure_commands, limits)
+    vehicle = vehicle_from_args(args)
+    inputs = None if vehicle is None else vehicle.inputs
+    channel = getattr(args, "log_channel", None)
+    return NodeOptions(key, args.insecure_commands, limits, inputs, channel)
 
 
 def node_from_args(

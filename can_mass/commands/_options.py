@@ -337,3 +337,32 @@ def j1939_from_args(args: argparse.Namespace) -> J1939Publisher | None:
             period_s=args.j1939_period,
         )
     )
+
+
+#: What ``--vehicle``'s ``[inputs]`` does for the commands that estimate.
+INPUTS_HELP = (
+    "with an [inputs] table, the accelerations are read from the vehicle's own messages "
+    "(its DBC, checked by its own counter and checksum) and resampled by timestamp to "
+    "200 Hz instead of SuspAccel (docs/inputs.md)"
+)
+
+
+def add_vehicle_option(parser: argparse.ArgumentParser, inputs_help: str) -> None:
+    """``--vehicle NAME|FILE``: a vehicle profile (issue 18); here what its ``[inputs]``
+    table does for this command (issue 22: the vehicle's own CAN signals, docs/inputs.md).
+
+    Minimal on purpose: the lead merges it with the other uses of the profile."""
+    parser.add_argument(
+        "--vehicle",
+        metavar="NAME|FILE",
+        default=None,
+        help="vehicle profile, a shipped name or a .toml file; " + inputs_help,
+    )
+
+
+def vehicle_from_args(args: argparse.Namespace) -> Any:
+    """The :class:`~can_mass.vehicles.VehicleProfile` of ``--vehicle``, or None."""
+    from can_mass.vehicles import VehicleProfile  # noqa: PLC0415
+
+    name = getattr(args, "vehicle", None)
+    return None if name is None else VehicleProfile.load(name)

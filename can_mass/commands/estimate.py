@@ -32,10 +32,12 @@ from pathlib import Path
 
 from can_mass.commands._node import add_node_options, node_from_args
 from can_mass.commands._options import (
+    INPUTS_HELP,
     add_bus_options,
     add_command_parser,
     add_estimator_options,
     add_j1939_options,
+    add_vehicle_option,
     j1939_from_args,
     open_bus_from_args,
     pipeline_config_from_args,
@@ -136,6 +138,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "each message may go out K times per ICD cycle (default 1: never more often "
         "than the ICD's 100 ms / 1 s, whatever arrives)",
     )
+    add_vehicle_option(p, INPUTS_HELP)
     add_node_options(p)
     add_bus_options(p)
     p.set_defaults(func=_do_estimate)

@@ -30,9 +30,11 @@ from typing import IO, Any
 
 from can_mass.commands._node import add_node_options, node_options_from_args
 from can_mass.commands._options import (
+    INPUTS_HELP,
     add_command_parser,
     add_estimator_options,
     add_j1939_options,
+    add_vehicle_option,
 )
 
 EXAMPLES = """\
@@ -43,6 +45,7 @@ examples:
   can-mass replay fleet/ --per-file --dask local --summary masses.jsonl
   can-mass replay drive.asc --method paper --order 5 --gains 0.05 0.05
   can-mass replay drive.log --j1939 --log-out est.log   # + VW and CVW, every 1 s
+  can-mass replay truck.blf --vehicle examples/truck.toml --channel 1   # its own signals
 """
 
 SUMMARY_HELP = (
@@ -94,6 +97,16 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "--streaming",
         action="store_true",
         help="take the frames one by one through the daemon's node (as --out/--log-out do)",
+    )
+    add_vehicle_option(p, INPUTS_HELP)
+    p.add_argument(
+        "--channel",
+        dest="log_channel",
+        metavar="CHANNEL",
+        default=None,
+        help="take only the frames of this channel of a multi-channel log, as python-can "
+        "reads it (candump: the interface, e.g. can1; .asc/.blf: python-can's channel "
+        "number, 0 for the file's channel 1); the others are counted (other_channel)",
     )
     add_estimator_options(p)
     add_j1939_options(p)

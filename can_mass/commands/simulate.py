@@ -12,8 +12,15 @@ import argparse
 import math
 import time
 from collections.abc import Sequence
+from typing import Any
 
-from can_mass.commands._options import add_bus_options, add_command_parser, open_bus_from_args
+from can_mass.commands._options import (
+    add_bus_options,
+    add_command_parser,
+    add_vehicle_option,
+    open_bus_from_args,
+    vehicle_from_args,
+)
 from can_mass.commands._output import say
 from can_mass.errors import ConfigError
 from can_mass.services.signals import graceful_stop
@@ -28,6 +35,7 @@ examples:
   can-mass simulate --log drive.log --duration 300 --seed 3
   can-mass simulate --log stop.log --stop 100 30 --load-change 110 all 1200
   can-mass simulate --log faults.log --fault dropout FR 50 52 --fault saturation RL 80 81
+  can-mass simulate --log truck.log --vehicle examples/truck.toml   # the truck's own frames
 """
 
 #: Time [s] the speed profile takes to slow down into, and to pull away from, a stop.
@@ -206,6 +214,11 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         metavar="N",
         help="SampleIndex of the first sample (wraps at 65536)",
     )
+    add_vehicle_option(
+        p,
+        "with [inputs], the frames are the vehicle's own input messages (its DBC, "
+        "cycle time, counter and checksum) instead of SuspAccel",
+    )
     add_bus_options(p)
     p.set_defaults(func=_do_simulate)
 
@@ -216,9 +229,16 @@ def _do_simulate(args: argparse.Namespace) -> int:
     if args.start_index < 0:
         raise ConfigError(f"start index {args.start_index} must be >= 0")
     scenario = scenario_from_args(args)
+    vehicle = vehicle_from_args(args)
+    inputs = None if vehicle is None else vehicle.inputs
     if args.log:
         t0 = time.perf_counter()
-        count = write_scenario_log(args.log, scenario, args.start_index)
+        if inputs is not None:
+            from can_mass.services.vehicle_frames import write_vehicle_log  # noqa: PLC0415
+
+            count = write_vehicle_log(args.log, scenario, inputs)
+        else:
+            count = write_scenario_log(args.log, scenario, args.start_index)
         say(
             "simulate",
             f"wrote {count} frames ({scenario.duration:g} s of driving) "
@@ -230,7 +250,9 @@ def _do_simulate(args: argparse.Namespace) -> int:
     say("simulate", f"{scenario.duration:g} s at {args.speedup:g}x real time, masses {masses} kg")
     with graceful_stop() as stop:
         try:
-            report = send_paced(bus, scenario, args.speedup, args.start_index, stop)
+            report = send_paced(
+                bus, scenario, args.speedup, args.start_index, stop, _framer(inputs)
+            )
         finally:
             close_bus(bus)
     rate = report.samples * TS / report.wall_s if report.wall_s > 0 else float("nan")
@@ -240,3 +262,12 @@ def _do_simulate(args: argparse.Namespace) -> int:
         f"{report.wall_s:.1f} s ({rate:.2f}x real time), {report.overruns} overruns",
     )
     return 0
+
+
+def _framer(inputs: Any) -> Any:
+    """The frames of each sample with a profile's ``[inputs]`` (None: SuspAccel)."""
+    if inputs is None:
+        return None
+    from can_mass.services.vehicle_frames import vehicle_framer  # noqa: PLC0415
+
+    return vehicle_framer(inputs)

@@ -28,9 +28,11 @@ from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.pipeline import EstimatorPipeline, PipelineConfig
 from can_mass.core.plausibility import PlausibilityFilter, PlausibilityLimits, SenderWatch
 from can_mass.core.state import count_of, expect_kind, values_of
+from can_mass.core.vehicle_inputs import VehicleInputAdapter, combined_stats
 from can_mass.errors import StateFileError, reading_state
+from can_mass.vehicles.inputs import VehicleInputs
 from can_mass.wire.bus import CanFilter, exact_filters
-from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, diag_counters
+from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, FrameStats, diag_counters
 from can_mass.wire.dbc import (
     DAMPER_EST_NAME,
     ESTIMATOR_CMD_ID,
@@ -66,12 +68,15 @@ class Published:
 @dataclass(frozen=True)
 class NodeOptions:
     """What a node is told besides the pipeline's configuration: the command key, whether
-    to obey ICD v1 commands without one, the plausibility limits (see
-    :class:`EstimatorNode`). Picklable, so that replay's workers get the same."""
+    to obey ICD v1 commands without one, the plausibility limits, the vehicle's own input
+    signals and the one channel to take (see :class:`EstimatorNode`). Picklable, so that
+    replay's workers get the same."""
 
     command_key: bytes | None = None
     insecure_commands: bool = False
     limits: PlausibilityLimits = field(default_factory=PlausibilityLimits)
+    inputs: VehicleInputs | None = None
+    channel: str | None = None
 
     def node(
         self,
@@ -86,6 +91,8 @@ class NodeOptions:
             command_key=self.command_key,
             insecure_commands=self.insecure_commands,
             limits=self.limits,
+            inputs=self.inputs,
+            channel=self.channel,
         )
 
 
@@ -107,6 +114,12 @@ class EstimatorNode:
         Obey unauthenticated (ICD v1) commands when there is no key: bench use only.
     limits : PlausibilityLimits, optional
         What a sensor sample may be (:mod:`can_mass.core.plausibility`).
+    inputs : VehicleInputs, optional
+        Take the accelerations from the vehicle's own messages instead of SuspAccel_*
+        (a profile's ``[inputs]``; :mod:`can_mass.core.vehicle_inputs`).
+    channel : str, optional
+        Take only frames of this channel (``str(Message.channel)``); the others are
+        counted as foreign (``other_channel_frames``).
     """
 
     def __init__(
@@ -118,8 +131,14 @@ class EstimatorNode:
         command_key: bytes | None = None,
         insecure_commands: bool = False,
         limits: PlausibilityLimits | None = None,
+        inputs: VehicleInputs | None = None,
+        channel: str | None = None,
     ) -> None:
         self.pipeline = EstimatorPipeline(config)
+        self.inputs = None if inputs is None else VehicleInputAdapter(inputs)
+        self.channel = channel
+        #: Frames go first to :meth:`_channel_or_inputs` (one test on the hot path).
+        self._diverts = channel is not None or self.inputs is not None
         self.j1939 = j1939
         # Replay and tests read what was published; the daemon only sends it.
         self.keep_published = keep_published
@@ -131,8 +150,9 @@ class EstimatorNode:
         self.senders = [SenderWatch() for _ in SUSP_ACCEL_IDS]
         #: Frames none of ours, by kind (in the daemon's stats line; all are in RxFrames).
         self.foreign = dict.fromkeys(
-            ("error_frames", "remote_frames", "extended_frames", "unknown_id_frames"), 0
-        )
+            ("error_frames", "remote_frames", "extended_frames", "unknown_id_frames",
+             "other_channel_frames"), 0
+        )  # fmt: skip
         self.checker = FrameChecker(ids=(*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
         self.encoder = Encoder()
         self._corner_of = {fid: i for i, fid in enumerate(SUSP_ACCEL_IDS)}
@@ -156,6 +176,8 @@ class EstimatorNode:
         """python-can filters for exactly the frames the node takes (the kernel's, on
         SocketCAN): SuspAccel_*, EstimatorCmd, and with J1939 the Requests to it."""
         filters = exact_filters(self.checker.frame_ids)
+        if self.inputs is not None:
+            filters += self.inputs.can_filters()
         if self.j1939 is not None:
             filters += request_filters(self.j1939.config.source_address)
         return filters
@@ -163,6 +185,8 @@ class EstimatorNode:
     # ------------------------------------------------------------------ input
     def receive(self, msg: can.Message, now: float) -> list[can.Message]:
         """Check one received frame and act on it; returns the frames to send."""
+        if self._diverts and (handled := self._channel_or_inputs(msg, now)) is not None:
+            return handled
         fid = msg.arbitration_id
         reset_after = self._reset_after.get(fid)
         if reset_after is not None:
@@ -215,6 +239,25 @@ class EstimatorNode:
             kind = "unknown_id_frames"
         self.foreign[kind] += 1
 
+    def _channel_or_inputs(self, msg: can.Message, now: float) -> list[can.Message] | None:
+        """A frame of another channel (dropped), or a vehicle's own input frame (a profile's
+        ``[inputs]``); None for the ICD's path."""
+        if self.channel is not None and str(msg.channel) != self.channel:
+            self.foreign["other_channel_frames"] += 1
+            return []
+        taken = None if self.inputs is None else self.inputs.receive(msg)
+        if taken is None:
+            return None
+        if not taken.accepted:
+            return []
+        samples = taken.samples
+        self._last_sensor_at = now
+        self._last_idle_at = None
+        out: list[can.Message] = []
+        for corner, index, zu, zs in samples:
+            out += self._checked_sample(corner, index, zu, zs, now)
+        return out
+
     def _sample(
         self, corner: int, data: bytes, values: dict[str, Any], now: float
     ) -> list[can.Message]:
@@ -226,6 +269,12 @@ class EstimatorNode:
             # (SecondSender in EstimatorDiag says why) until one alone is left.
             self.pipeline.sensor_status(corner, SensorStatus.FAULT)
             return []
+        return self._checked_sample(corner, index, zu, zs, now)
+
+    def _checked_sample(
+        self, corner: int, index: int, zu: float, zs: float, now: float
+    ) -> list[can.Message]:
+        """A sample from a sender judged alone: its plausibility, then the pipeline."""
         if not self.plausibility.plausible(corner, index, zu, zs):
             return []
         batches = self.pipeline.push(corner, index, zu, zs)
@@ -352,11 +401,18 @@ class EstimatorNode:
             for ce in batch.corners
         ]
 
+    def frame_stats(self) -> FrameStats:
+        """Every received frame's class counts: the ICD's checker's and, with ``[inputs]``,
+        the vehicle's input frames'."""
+        if self.inputs is None:
+            return self.checker.total
+        return combined_stats(self.checker.total, self.inputs.stats)
+
     def diag_counters(self) -> dict[str, int]:
         """The EstimatorDiag counters, cumulative since the first start."""
         cmd = self.checker.stats(ESTIMATOR_CMD_ID)
         return diag_counters(
-            self.checker.total,
+            self.frame_stats(),
             timeouts=self.pipeline.counters.timeouts,
             rejected_cmds=cmd.rejected
             + self.pipeline.counters.rejected_commands

@@ -203,7 +203,9 @@ def replay_drive(
     cfg = config if config is not None else PipelineConfig()
     outs = outputs if outputs is not None else Outputs()
     opts = options if options is not None else NodeOptions()
-    if not (streaming or outs.any):
+    # The fast path reads SuspAccel arrays by SampleIndex: a vehicle's own signals
+    # (resampled by timestamp) and a channel filter are the streaming node's.
+    if not (streaming or outs.any or opts.inputs is not None or opts.channel is not None):
         try:
             return _drive(paths, _FastEngine(cfg, opts), on_file_done, on_bytes)
         except StreamingNeeded:
@@ -257,7 +259,7 @@ def _counters_of(node: EstimatorNode) -> dict[str, int]:
     """The drive's cumulative counts: frames by class (and lost), then the pipeline's, then
     the node's own (commands refused, implausible samples, a second sender's frames)."""
     checker = node.checker
-    out = checker.total.as_dict()
+    out = node.frame_stats().as_dict()
     out.update(asdict(node.pipeline.counters))
     diag = node.diag_counters()
     out.update(
@@ -266,6 +268,11 @@ def _counters_of(node: EstimatorNode) -> dict[str, int]:
         second_sender=diag["SecondSender"],
     )
     out["usable"] = sum(checker.stats(fid).accepted for fid in (*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
+    if node.inputs is not None:
+        out.update(node.inputs.counts())
+        out["usable"] += node.inputs.stats.accepted
+    if node.channel is not None:
+        out["other_channel"] = node.foreign["other_channel_frames"]
     return out
 
 

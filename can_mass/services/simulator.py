@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +19,7 @@ import can
 import numpy as np
 
 from can_mass.errors import BusError
-from can_mass.sim import TS, Scenario, VehicleStream, simulate
+from can_mass.sim import TS, Scenario, SimSample, VehicleStream, simulate
 from can_mass.wire.bus import BUS_FAULTS
 from can_mass.wire.codec import Encoder
 from can_mass.wire.dbc import CORNERS, SAMPLE_INDEX_MODULUS, SUSP_ACCEL_NAMES
@@ -86,8 +86,12 @@ def send_paced(
     speedup: float = 1.0,
     start_index: int = 0,
     stop: threading.Event | None = None,
+    framer: Callable[[SimSample, float], list[can.Message]] | None = None,
 ) -> SendReport:
     """Stream the scenario onto ``bus`` at ``speedup`` x real time, on absolute deadlines.
+
+    ``framer`` makes each sample's frames from it and the wall time (default: the ICD's
+    SuspAccel frames; a vehicle's own messages: :mod:`can_mass.services.vehicle_frames`).
 
     A sample whose deadline has passed by more than one period when it is due is an
     overrun: it is still sent (the estimator needs every sample), late.
@@ -112,9 +116,14 @@ def send_paced(
         elif now - due > period_ns:
             report.overruns += 1
         s = stream.step()
-        for frame in sample_frames(
-            encoder, start_index + k, s.zs_dd, s.zu_dd, s.status, s.present, timestamp=time.time()
-        ):
+        frames = (
+            framer(s, time.time())
+            if framer is not None
+            else sample_frames(
+                encoder, start_index + k, s.zs_dd, s.zu_dd, s.status, s.present, time.time()
+            )
+        )
+        for frame in frames:
             try:
                 bus.send(frame)
             except BUS_FAULTS as err:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from can_mass.errors import ConfigError
+from can_mass.vehicles.inputs import VehicleInputs
 
 #: Corner order of every per-corner array (the wire's, ``can_mass.wire.dbc.CORNERS``).
 CORNER_NAMES = ("FL", "FR", "RL", "RR")
@@ -187,6 +188,9 @@ class VehicleProfile:
         Left to right wheel centres [m] (an axle's own ``track`` overrides it).
     front, rear : AxleProfile
     prior : PriorRanges
+    inputs : VehicleInputs or None
+        The vehicle's own CAN signals of the accelerations (``[inputs]``, docs/inputs.md);
+        None: the ICD's SuspAccel frames.
     source : str
         Where it was read from (a path, or ``"shipped:<name>"``); not part of its identity.
     """
@@ -197,6 +201,7 @@ class VehicleProfile:
     front: AxleProfile
     rear: AxleProfile
     prior: PriorRanges
+    inputs: VehicleInputs | None = None
     source: str = field(default="", compare=False)
 
     TOP_REQUIRED = frozenset({"name", "wheelbase", "track", "front", "rear", "prior"})
@@ -215,7 +220,7 @@ class VehicleProfile:
             raise ConfigError(f"vehicle profile {str(path)!r} does not exist") from None
         except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
             raise ConfigError(f"vehicle profile {str(path)!r} cannot be read: {err}") from err
-        return cls.from_dict(data, source=str(path))
+        return cls.from_dict(data, source=str(path), base=path.parent)
 
     @classmethod
     def named(cls, name: str) -> VehicleProfile:
@@ -224,8 +229,9 @@ class VehicleProfile:
             raise ConfigError(
                 f"no shipped vehicle profile {name!r} (shipped: {', '.join(shipped_profiles())})"
             )
-        text = resources.files(__package__).joinpath(f"{name}.toml").read_text(encoding="utf-8")
-        return cls.from_dict(tomllib.loads(text), source=f"shipped:{name}")
+        folder = resources.files(__package__)
+        text = folder.joinpath(f"{name}.toml").read_text(encoding="utf-8")
+        return cls.from_dict(tomllib.loads(text), source=f"shipped:{name}", base=Path(str(folder)))
 
     @classmethod
     def load(cls, name_or_path: str | Path) -> VehicleProfile:
@@ -241,12 +247,15 @@ class VehicleProfile:
         return cls.from_toml(text)
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = "") -> VehicleProfile:
-        """Check and build from the TOML tables (a dict as ``tomllib`` returns it)."""
+    def from_dict(
+        cls, data: Any, source: str = "", base: Path | None = None
+    ) -> VehicleProfile:
+        """Check and build from the TOML tables (a dict as ``tomllib`` returns it); ``base``
+        is the folder the ``[inputs]`` DBC paths are relative to (default: as written)."""
         where = f"vehicle profile {source!r}: " if source else "vehicle profile: "
         if not isinstance(data, Mapping):
             raise ConfigError(f"{where}must be a table, not {type(data).__name__}")
-        _check_keys(where, data, set(cls.TOP_REQUIRED), set())
+        _check_keys(where, data, set(cls.TOP_REQUIRED), {"inputs"})
         name = data["name"]
         if not isinstance(name, str) or not name.strip():
             raise ConfigError(f"{where}name {name!r} must be a non-empty string")
@@ -255,7 +264,10 @@ class VehicleProfile:
         front = AxleProfile.from_dict(data["front"], f"{where}[front] ")
         rear = AxleProfile.from_dict(data["rear"], f"{where}[rear] ")
         prior = cls._prior(data["prior"], f"{where}[prior] ", wheelbase, (front, rear), track)
-        return cls(name.strip(), wheelbase, track, front, rear, prior, source)
+        inputs = None
+        if "inputs" in data:
+            inputs = VehicleInputs.from_dict(data["inputs"], where, base)
+        return cls(name.strip(), wheelbase, track, front, rear, prior, inputs, source)
 
     @staticmethod
     def _prior(
@@ -297,6 +309,7 @@ class VehicleProfile:
     def to_dict(self) -> dict[str, Any]:
         """The TOML tables (``from_dict(p.to_dict())`` equals ``p`` but for ``source``)."""
         prior = self.prior
+        inputs = {} if self.inputs is None else {"inputs": self.inputs.to_dict()}
         return {
             "name": self.name,
             "wheelbase": self.wheelbase,
@@ -310,6 +323,7 @@ class VehicleProfile:
                 "corner_mass": list(prior.corner_mass),
                 "damping": list(prior.damping),
             },
+            **inputs,
         }
 
     def to_toml(self) -> str:
@@ -320,6 +334,8 @@ class VehicleProfile:
         for table in ("front", "rear", "prior"):
             lines += ["", f"[{table}]"]
             lines += [f"{k} = {_toml_value(v)}" for k, v in data[table].items()]
+        if self.inputs is not None:
+            lines += self.inputs.toml_lines(_toml_value)
         return "\n".join(lines) + "\n"
 
     # -- what the profile implies ----------------------------------------------------------
@@ -407,6 +423,8 @@ def _corner_load_range(
 def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, int) and not isinstance(value, bool):
+        return str(value)
     if isinstance(value, list):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     return repr(float(value))
