@@ -38,6 +38,7 @@ which a silent message's counter history is forgotten (as the node does for Susp
 from __future__ import annotations
 
 import functools
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, NamedTuple
@@ -60,9 +61,20 @@ CHECKSUM_TYPES = ("NONE", "CRC8_SAE_J1850", "XOR8")
 DEFAULT_RESET_S = 0.5
 
 
-@functools.cache
 def load_vehicle_dbc(path: str) -> Database:
-    """A vehicle DBC, loaded once, strictly (ConfigError naming the file if it does not)."""
+    """A vehicle DBC, loaded strictly (ConfigError naming the file if it does not); once
+    per version of the file (its modification time and size)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ConfigError(f"vehicle DBC {path!r} does not exist") from None
+    except OSError as err:
+        raise ConfigError(f"vehicle DBC {path!r} cannot be read: {err}") from err
+    return _load_dbc(path, st.st_mtime_ns, st.st_size)
+
+
+@functools.cache
+def _load_dbc(path: str, mtime_ns: int, size: int) -> Database:
     import cantools  # noqa: PLC0415  (the CLI's --help must not pay for it)
 
     try:
