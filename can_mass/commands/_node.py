@@ -66,7 +66,8 @@ def node_options_from_args(args: argparse.Namespace, command: str) -> NodeOption
     vehicle = vehicle_from_args(args)
     inputs = None if vehicle is None else vehicle.inputs
     channel = getattr(args, "log_channel", None)
-    return NodeOptions(key, args.insecure_commands, limits, inputs, channel)
+    speedup = getattr(args, "speedup", 1.0)  # estimate's: the sensors' timestamps run slow
+    return NodeOptions(key, args.insecure_commands, limits, inputs, channel, speedup)
 
 
 def node_from_args(

@@ -77,6 +77,7 @@ class NodeOptions:
     limits: PlausibilityLimits = field(default_factory=PlausibilityLimits)
     inputs: VehicleInputs | None = None
     channel: str | None = None
+    input_speedup: float = 1.0
 
     def node(
         self,
@@ -93,6 +94,7 @@ class NodeOptions:
             limits=self.limits,
             inputs=self.inputs,
             channel=self.channel,
+            input_speedup=self.input_speedup,
         )
 
 
@@ -120,6 +122,9 @@ class EstimatorNode:
     channel : str, optional
         Take only frames of this channel (``str(Message.channel)``); the others are
         counted as foreign (``other_channel_frames``).
+    input_speedup : float
+        With ``inputs``: the sensors run this many times faster than their timestamps say
+        (``estimate --speedup`` beside a sped-up simulator); 1 on a vehicle and in replay.
     """
 
     def __init__(
@@ -133,9 +138,14 @@ class EstimatorNode:
         limits: PlausibilityLimits | None = None,
         inputs: VehicleInputs | None = None,
         channel: str | None = None,
+        input_speedup: float = 1.0,
     ) -> None:
         self.pipeline = EstimatorPipeline(config)
-        self.inputs = None if inputs is None else VehicleInputAdapter(inputs)
+        self.inputs = (
+            None
+            if inputs is None
+            else VehicleInputAdapter(inputs, self.pipeline.config.sample_time, input_speedup)
+        )
         self.channel = channel
         #: Frames go first to :meth:`_channel_or_inputs` (one test on the hot path).
         self._diverts = channel is not None or self.inputs is not None

@@ -13,11 +13,13 @@ log's, or the receiving interface's), never the clock of the process.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import can
 
 from can_mass.core.resample import CornerJoin, LinearResampler, ResampleCounters
+from can_mass.errors import ConfigError
 from can_mass.vehicles.inputs import VehicleInputs
 from can_mass.wire.bus import CanFilter, exact_filters
 from can_mass.wire.codec import FrameStats
@@ -48,16 +50,23 @@ class VehicleInputAdapter:
         The profile's ``[inputs]`` (its DBCs are loaded here).
     sample_time : float
         The estimator's sample time [s].
+    speedup : float
+        Sample time runs this many times faster than the timestamps (a sped-up simulator).
     max_gap_s : float, optional
-        Longest gap interpolated across; default 2.5 periods of the slowest input message.
+        Longest gap interpolated across [s of sample time]; default 2.5 periods of the
+        slowest input message.
     """
 
     def __init__(
         self,
         inputs: VehicleInputs,
         sample_time: float = SAMPLE_PERIOD_S,
+        speedup: float = 1.0,
         max_gap_s: float | None = None,
     ) -> None:
+        if not (math.isfinite(speedup) and speedup > 0):
+            raise ConfigError(f"input speedup {speedup!r} must be a finite number > 0")
+        self.speedup = float(speedup)
         self.checker = VehicleSignalChecker(inputs)
         if max_gap_s is None:
             periods = [p or DEFAULT_PERIOD_S for p in self.checker.cycle_times_s()]
@@ -95,7 +104,7 @@ class VehicleInputAdapter:
             return InputSamples(False)
         if self.t0 is None:
             self.t0 = reading.timestamp
-        t = reading.timestamp - self.t0
+        t = (reading.timestamp - self.t0) * self.speedup
         out = []
         for corner, kind, value in reading.values:
             join = self._joins[corner]

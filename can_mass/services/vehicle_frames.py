@@ -25,15 +25,27 @@ Framer = Callable[[SimSample, float], list[can.Message]]
 
 
 def vehicle_log_frames(
-    scenario: Scenario, inputs: VehicleInputs, jitter_s: float = 0.0, seed: int = 0
+    scenario: Scenario,
+    inputs: VehicleInputs,
+    jitter_s: float = 0.0,
+    seed: int = 0,
+    stagger: bool = True,
 ) -> Iterator[can.Message]:
-    """Every input frame of the scenario, timestamped ``k * 0.005`` s (plus, with
-    ``jitter_s``, a seeded normal jitter of that standard deviation [s])."""
+    """Every input frame of the scenario, timestamped in sample time.
+
+    A sample taken at ``k * 0.005`` s reaches the bus later: with ``stagger`` the messages
+    of one cycle go out one after the other, message ``i`` of ``m`` at ``i / m`` of the
+    cycle after the sample (four unsynchronized sensor ECUs sharing the bus; the receiver
+    then interpolates every corner but the first), and with ``jitter_s`` each frame's
+    timestamp also gets a seeded normal jitter of that standard deviation [s].
+    """
     res = simulate(scenario)
     encoder = VehicleFrameEncoder(inputs, TS)
     rng = np.random.default_rng(seed)
     for k in range(res.time.size):
-        for frame in encoder.frames(k, res.zs_dd[k], res.zu_dd[k], k * TS, res.present[k]):
+        frames = encoder.frames(k, res.zs_dd[k], res.zu_dd[k], k * TS, res.present[k])
+        for frame, delay in zip(frames, encoder.delays_s(frames, stagger), strict=True):
+            frame.timestamp += delay
             if jitter_s > 0:
                 frame.timestamp += jitter_s * float(rng.standard_normal())
             yield frame

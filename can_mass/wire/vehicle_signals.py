@@ -358,6 +358,7 @@ class VehicleFrameEncoder:
     def __init__(self, inputs: VehicleInputs, sample_time: float) -> None:
         self._routes = [r for routes in _routes(inputs).values() for r in routes]
         self._counters = [0] * len(self._routes)
+        self._sample_time = sample_time
         self._every = []
         for route in self._routes:
             cycle = (route.message.cycle_time or 0) / 1000.0
@@ -368,6 +369,19 @@ class VehicleFrameEncoder:
                     f"multiple of the simulator's {sample_time * 1e3:g} ms sample"
                 )
             self._every.append(every)
+
+    def delays_s(self, frames: Sequence[can.Message], stagger: bool) -> list[float]:
+        """Each frame's delay after its sample [s]: 0, or with ``stagger`` message ``i`` of
+        ``m`` at ``i / m`` of its cycle (the bus's schedule of unsynchronized senders)."""
+        if not stagger:
+            return [0.0] * len(frames)
+        order = {(r.message.frame_id, r.channel): i for i, r in enumerate(self._routes)}
+        m = len(self._routes)
+        out = []
+        for frame in frames:
+            i = order[frame.arbitration_id, None if frame.channel is None else str(frame.channel)]
+            out.append(i / m * self._every[i] * self._sample_time)
+        return out
 
     def frames(
         self, index: int, body: Sequence[float] | NDArray[np.float64],

@@ -17,8 +17,14 @@ EXAMPLE = Path(__file__).parents[2] / "can_mass" / "vehicles" / "examples" / "tr
 
 
 @pytest.fixture(scope="module")
-def inputs():
-    profile = VehicleProfile.from_toml(EXAMPLE)
+def inputs(tmp_path_factory):
+    """The example truck with its sensors at 100 Hz instead of 200 Hz (GenMsgCycleTime)."""
+    folder = tmp_path_factory.mktemp("truck100")
+    dbc = (EXAMPLE.parent / "truck.dbc").read_text()
+    assert dbc.count(" 5;\n") == 4  # the four cycle times, and nothing else
+    (folder / "truck.dbc").write_text(dbc.replace(" 5;\n", " 10;\n"))
+    (folder / "truck.toml").write_text(EXAMPLE.read_text())
+    profile = VehicleProfile.from_toml(folder / "truck.toml")
     assert profile.inputs is not None
     return profile.inputs
 

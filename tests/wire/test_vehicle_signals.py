@@ -24,17 +24,17 @@ def inputs():
 
 
 def _frames(inputs, samples):
-    """``samples`` x (one frame per corner) at 100 Hz, timestamped by sample time."""
+    """``samples`` x (one frame per corner) at 200 Hz, timestamped by sample time."""
     encoder = VehicleFrameEncoder(inputs, 0.005)
     out = []
-    for k in range(2 * samples):
+    for k in range(samples):
         out += encoder.frames(k, BODY, AXLE, k * 0.005)
     return out
 
 
 def test_frames_of_the_truck_decode_back_to_the_accelerations_within_the_dbc_resolution(inputs):
     frames = _frames(inputs, 3)
-    assert len(frames) == 12  # 100 Hz: every other 5 ms sample, four messages
+    assert len(frames) == 12  # 200 Hz: every 5 ms sample, four messages
     assert {f.arbitration_id for f in frames} == {0x18FF5A10, 0x18FF5A11, 0x18FF5A12, 0x18FF5A13}
     assert all(f.is_extended_id and len(f.data) == 8 for f in frames)
     checker = VehicleSignalChecker(inputs)
@@ -122,7 +122,7 @@ def test_a_silent_message_starts_a_new_counter_sequence(inputs):
     checker = VehicleSignalChecker(inputs)
     checker.check(fl[0])
     late = _bad(fl[2])
-    late.timestamp = fl[0].timestamp + 16 * 0.010  # 16 cycles: the 4-bit counter came round
+    late.timestamp = fl[0].timestamp + 16 * 0.005  # 16 cycles: the 4-bit counter came round
     assert checker.check(late).frame_class == FrameClass.OK and checker.total.lost == 0
 
 
