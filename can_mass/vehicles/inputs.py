@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from can_mass.errors import ConfigError
+from can_mass.vehicles._tables import _check_keys
 
 #: The two accelerations of a corner, in the order of :attr:`VehicleInputs.signals`.
 KINDS = ("body", "axle")
@@ -74,13 +75,8 @@ class InputSignal:
         """Check one ``{ dbc = ..., message = ..., signal = ... }`` table."""
         if not isinstance(table, Mapping):
             raise ConfigError(f"{where}must be a table, not {type(table).__name__}")
-        for key in table:
-            if key not in _REQUIRED | _OPTIONAL:
-                known = ", ".join(sorted(_REQUIRED | _OPTIONAL))
-                raise ConfigError(f"{where}unknown key {key!r} (known keys: {known})")
+        _check_keys(where, table, set(_REQUIRED), set(_OPTIONAL))
         for key in sorted(_REQUIRED):
-            if key not in table:
-                raise ConfigError(f"{where}missing key {key!r}")
             if not isinstance(table[key], str) or not table[key].strip():
                 raise ConfigError(f"{where}{key} {table[key]!r} must be a non-empty string")
         scale = _finite(where, "scale", table.get("scale", 1.0))

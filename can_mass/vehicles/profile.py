@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from can_mass.errors import ConfigError
+from can_mass.vehicles._tables import _check_keys
 from can_mass.vehicles.inputs import VehicleInputs
 
 #: Corner order of every per-corner array (the wire's, ``can_mass.wire.dbc.CORNERS``).
@@ -62,19 +63,6 @@ def _range(where: str, key: str, value: Any, *, positive: bool) -> tuple[float, 
             f"{where}{key} {list(value)!r}: the low end {lo:g} must be below the high end {hi:g}"
         )
     return lo, hi
-
-
-def _check_keys(
-    where: str, table: Mapping[str, Any], required: set[str], optional: set[str]
-) -> None:
-    """Every required key present and no other key than the known ones (a typo must not pass)."""
-    for key in table:
-        if key not in required | optional:
-            known = ", ".join(sorted(required | optional))
-            raise ConfigError(f"{where}unknown key {key!r} (known keys: {known})")
-    for key in sorted(required):
-        if key not in table:
-            raise ConfigError(f"{where}missing key {key!r}")
 
 
 @dataclass(frozen=True)
@@ -247,9 +235,7 @@ class VehicleProfile:
         return cls.from_toml(text)
 
     @classmethod
-    def from_dict(
-        cls, data: Any, source: str = "", base: Path | None = None
-    ) -> VehicleProfile:
+    def from_dict(cls, data: Any, source: str = "", base: Path | None = None) -> VehicleProfile:
         """Check and build from the TOML tables (a dict as ``tomllib`` returns it); ``base``
         is the folder the ``[inputs]`` DBC paths are relative to (default: as written)."""
         where = f"vehicle profile {source!r}: " if source else "vehicle profile: "

@@ -141,9 +141,19 @@ def load_database(path: str | None = None) -> Database:
     WireError
         If the file is missing or does not parse strictly; the message names the path.
     """
+    return load_strictly(Path(path) if path is not None else DBC_PATH)
+
+
+def load_strictly(file: Path) -> Database:
+    """Load any DBC strictly, uncached (:func:`load_database`; a vehicle's own DBC).
+
+    Raises
+    ------
+    WireError
+        If the file is missing or does not parse strictly; the message names the path.
+    """
     import cantools  # noqa: PLC0415  (imported here: the CLI's --help must not pay for it)
 
-    file = Path(path) if path is not None else DBC_PATH
     try:
         db = cantools.database.load_file(str(file), strict=True)
     except FileNotFoundError as err:

@@ -41,15 +41,17 @@ import functools
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import can
 import numpy as np
 from numpy.typing import NDArray
 
-from can_mass.errors import ConfigError
+from can_mass.errors import ConfigError, WireError
 from can_mass.vehicles.inputs import KINDS, InputSignal, VehicleInputs
 from can_mass.wire.codec import FrameClass, FrameStats
+from can_mass.wire.dbc import load_strictly
 from can_mass.wire.e2e import crc8_sae_j1850
 
 if TYPE_CHECKING:
@@ -75,18 +77,10 @@ def load_vehicle_dbc(path: str) -> Database:
 
 @functools.cache
 def _load_dbc(path: str, mtime_ns: int, size: int) -> Database:
-    import cantools  # noqa: PLC0415  (the CLI's --help must not pay for it)
-
     try:
-        db = cantools.database.load_file(path, strict=True)
-    except FileNotFoundError:
-        raise ConfigError(f"vehicle DBC {path!r} does not exist") from None
-    except Exception as err:  # cantools raises many kinds (ParseError, UnsupportedDatabaseFormat)
-        first = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise ConfigError(f"vehicle DBC {path!r} does not load strictly: {first}") from err
-    if not isinstance(db, cantools.database.can.Database):
-        raise ConfigError(f"vehicle DBC {path!r} is not a CAN database")
-    return db
+        return load_strictly(Path(path))
+    except WireError as err:  # a person's profile names it: a configuration error
+        raise ConfigError(f"vehicle {err}") from err
 
 
 def _attribute(msg: Message, name: str) -> Any:

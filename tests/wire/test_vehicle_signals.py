@@ -179,7 +179,7 @@ def test_what_the_profile_names_must_be_in_the_dbc(tmp_path):
     with pytest.raises(ConfigError, match=r"E2E_CounterSignal 'Cnt' is not a signal of Acc"):
         VehicleSignalChecker(_one_message_inputs(tmp_path, bad_e2e))
     (tmp_path / "broken.dbc").write_text("BO_ x")
-    with pytest.raises(ConfigError, match=r"broken\.dbc' does not load strictly"):
+    with pytest.raises(ConfigError, match=r"broken\.dbc does not load strictly"):
         VehicleSignalChecker(_one_message_inputs(tmp_path, DBC_WITHOUT_E2E, dbc="broken.dbc"))
 
 
