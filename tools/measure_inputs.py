@@ -1,7 +1,7 @@
 """What resampling a vehicle's own signals by timestamp costs (issue 22, docs/inputs.md).
 
     python -m tools.measure_inputs                     # 2 seeds x 300 s, all the cases
-    python -m tools.measure_inputs --seeds 1 --seconds 120
+    python -m tools.measure_inputs --seeds 1 --seconds 120 --jobs 2
 
 One drive is simulated at 4 kHz (the quarter cars integrated with 20 substeps of the 5 ms
 sample, the true accelerations kept at every substep), and its accelerometers are then
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -170,11 +171,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--seconds", type=float, default=300.0)
+    parser.add_argument("--jobs", type=int, default=1, help="seeds run in this many processes")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     rows = []
-    for seed in range(args.seeds):
-        rows += run_seed(seed, args.seconds)
+    with ProcessPoolExecutor(max(args.jobs, 1)) as pool:
+        for part in pool.map(run_seed, range(args.seeds), [args.seconds] * args.seeds):
+            rows += part
     print(
         f"\n{args.seeds} seeds x {args.seconds:g} s (Scenario defaults), PCE-ML; "
         f"{time.perf_counter() - t0:.0f} s\n"
