@@ -208,7 +208,7 @@ class VehicleProfile:
             raise ConfigError(f"vehicle profile {str(path)!r} does not exist") from None
         except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
             raise ConfigError(f"vehicle profile {str(path)!r} cannot be read: {err}") from err
-        return cls.from_dict(data, source=str(path), base=path.parent)
+        return cls.from_dict(data, source=str(path), base=path.absolute().parent)
 
     @classmethod
     def named(cls, name: str) -> VehicleProfile:

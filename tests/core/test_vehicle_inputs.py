@@ -7,7 +7,7 @@ import can
 import numpy as np
 import pytest
 
-from can_mass import VehicleProfile
+from can_mass import ConfigError, VehicleProfile
 from can_mass.core.node import EstimatorNode, NodeOptions
 from can_mass.core.vehicle_inputs import VehicleInputAdapter
 from can_mass.sim import TS, Scenario, simulate
@@ -102,3 +102,15 @@ def test_with_a_channel_the_node_drops_the_other_channels_frames(inputs, drive):
         node.receive(frame, frame.timestamp)
     assert node.foreign["other_channel_frames"] == 200
     assert node.diag_counters()["RxFrames"] == 200
+
+
+def test_a_sped_up_sender_is_resampled_on_sample_time(inputs, drive):
+    """``estimate --speedup 2`` beside ``simulate --speedup 2``: timestamps run at half."""
+    frames = _truck_frames(inputs, drive)[:400]  # 1 s of sample time at 100 Hz
+    for frame in frames:
+        frame.timestamp = 1000.0 + (frame.timestamp - 1000.0) / 2.0
+    adapter = VehicleInputAdapter(inputs, speedup=2.0)
+    ks = [s[1] for f in frames for s in adapter.receive(f).samples if s[0] == 0]
+    assert ks == list(range(199))
+    with pytest.raises(ConfigError, match=r"input speedup 0 must be a finite number > 0"):
+        VehicleInputAdapter(inputs, speedup=0)

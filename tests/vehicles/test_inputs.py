@@ -23,7 +23,7 @@ def test_the_example_truck_reads_each_corner_from_its_own_message_relative_to_th
     fl_body = profile.inputs.body[0]
     assert (fl_body.message, fl_body.signal) == ("SuspSensFL", "AccZ_Body_FL")
     assert fl_body.scale == pytest.approx(9.80665)
-    assert Path(fl_body.dbc_path) == EXAMPLE.parent / "truck.dbc"
+    assert Path(fl_body.dbc_path) == EXAMPLE.absolute().parent / "truck.dbc"
     assert [s.message for s in profile.inputs.axle] == [
         f"SuspSens{c}" for c in ["FL", "FR", "RL", "RR"]
     ]
