@@ -121,7 +121,7 @@ class EstimatorNode:
         (a profile's ``[inputs]``; :mod:`can_mass.core.vehicle_inputs`).
     channel : str, optional
         Take only frames of this channel (``str(Message.channel)``); the others are
-        counted as foreign (``other_channel_frames``).
+        counted (``other_channel_frames``) and dropped.
     input_speedup : float
         With ``inputs``: the sensors run this many times faster than their timestamps say
         (``estimate --speedup`` beside a sped-up simulator); 1 on a vehicle and in replay.
@@ -160,9 +160,10 @@ class EstimatorNode:
         self.senders = [SenderWatch() for _ in SUSP_ACCEL_IDS]
         #: Frames none of ours, by kind (in the daemon's stats line; all are in RxFrames).
         self.foreign = dict.fromkeys(
-            ("error_frames", "remote_frames", "extended_frames", "unknown_id_frames",
-             "other_channel_frames"), 0
-        )  # fmt: skip
+            ("error_frames", "remote_frames", "extended_frames", "unknown_id_frames"), 0
+        )
+        #: Frames of another channel than ``channel`` (dropped before any check).
+        self.other_channel_frames = 0
         self.checker = FrameChecker(ids=(*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
         self.encoder = Encoder()
         self._corner_of = {fid: i for i, fid in enumerate(SUSP_ACCEL_IDS)}
@@ -253,7 +254,7 @@ class EstimatorNode:
         """A frame of another channel (dropped), or a vehicle's own input frame (a profile's
         ``[inputs]``); None for the ICD's path."""
         if self.channel is not None and str(msg.channel) != self.channel:
-            self.foreign["other_channel_frames"] += 1
+            self.other_channel_frames += 1
             return []
         taken = None if self.inputs is None else self.inputs.receive(msg)
         if taken is None:

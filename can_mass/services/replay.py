@@ -272,7 +272,7 @@ def _counters_of(node: EstimatorNode) -> dict[str, int]:
         out.update(node.inputs.counts())
         out["usable"] += node.inputs.stats.accepted
     if node.channel is not None:
-        out["other_channel"] = node.foreign["other_channel_frames"]
+        out["other_channel"] = node.other_channel_frames
     return out
 
 

@@ -100,7 +100,7 @@ def test_with_a_channel_the_node_drops_the_other_channels_frames(inputs, drive):
     for i, frame in enumerate(frames):
         frame.channel = "can1" if i % 2 else "can0"
         node.receive(frame, frame.timestamp)
-    assert node.foreign["other_channel_frames"] == 200
+    assert node.other_channel_frames == 200
     assert node.diag_counters()["RxFrames"] == 200
 
 
