@@ -41,10 +41,12 @@ from pathlib import Path
 
 from can_mass.commands._node import add_node_options, node_from_args
 from can_mass.commands._options import (
+    INPUTS_HELP,
     add_bus_options,
     add_command_parser,
     add_estimator_options,
     add_j1939_options,
+    add_vehicle_option,
     bus_opener_from_args,
     j1939_from_args,
     open_bus_from_args,
@@ -186,6 +188,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help="sign every estimate cycle with an EstimateAuth frame (ICD v1.3): a key of "
         "32 hex digits, mode 0600 (can-mass command --new-key FILE writes one)",
     )
+    add_vehicle_option(p, INPUTS_HELP)
     add_node_options(p)
     add_bus_options(p)
     p.set_defaults(func=_do_estimate)

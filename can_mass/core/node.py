@@ -31,9 +31,11 @@ from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.pipeline import EstimatorPipeline, PipelineConfig
 from can_mass.core.plausibility import PlausibilityFilter, PlausibilityLimits, SenderWatch
 from can_mass.core.state import count_of, expect_kind, values_of
+from can_mass.core.vehicle_inputs import VehicleInputAdapter, combined_stats
 from can_mass.errors import StateFileError, reading_state
+from can_mass.vehicles.inputs import VehicleInputs
 from can_mass.wire.bus import CanFilter, exact_filters
-from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, diag_counters
+from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, FrameStats, diag_counters
 from can_mass.wire.dbc import (
     DAMPER_EST_NAME,
     ESTIMATE_AUTH_NAME,
@@ -86,13 +88,17 @@ class Published:
 @dataclass(frozen=True)
 class NodeOptions:
     """What a node is told besides the pipeline's configuration: the command key, whether
-    to obey ICD v1 commands without one, the plausibility limits (see
-    :class:`EstimatorNode`). Picklable, so that replay's workers get the same."""
+    to obey ICD v1 commands without one, the plausibility limits, the vehicle's own input
+    signals and the one channel to take (see :class:`EstimatorNode`). Picklable, so that
+    replay's workers get the same."""
 
     command_key: bytes | None = None
     insecure_commands: bool = False
     limits: PlausibilityLimits = field(default_factory=PlausibilityLimits)
     signer: EstimateSigner | None = None
+    inputs: VehicleInputs | None = None
+    channel: str | None = None
+    input_speedup: float = 1.0
 
     def node(
         self,
@@ -108,6 +114,9 @@ class NodeOptions:
             insecure_commands=self.insecure_commands,
             limits=self.limits,
             signer=self.signer,
+            inputs=self.inputs,
+            channel=self.channel,
+            input_speedup=self.input_speedup,
         )
 
 
@@ -131,6 +140,15 @@ class EstimatorNode:
         What a sensor sample may be (:mod:`can_mass.core.plausibility`).
     signer : EstimateSigner, optional
         Sign each estimate cycle with an EstimateAuth frame (ICD v1.3, ``--sign-key-file``).
+    inputs : VehicleInputs, optional
+        Take the accelerations from the vehicle's own messages instead of SuspAccel_*
+        (a profile's ``[inputs]``; :mod:`can_mass.core.vehicle_inputs`).
+    channel : str, optional
+        Take only frames of this channel (``str(Message.channel)``); the others are
+        counted (``other_channel_frames``) and dropped.
+    input_speedup : float
+        With ``inputs``: the sensors run this many times faster than their timestamps say
+        (``estimate --speedup`` beside a sped-up simulator); 1 on a vehicle and in replay.
 
     Attributes
     ----------
@@ -151,8 +169,19 @@ class EstimatorNode:
         insecure_commands: bool = False,
         limits: PlausibilityLimits | None = None,
         signer: EstimateSigner | None = None,
+        inputs: VehicleInputs | None = None,
+        channel: str | None = None,
+        input_speedup: float = 1.0,
     ) -> None:
         self.pipeline = EstimatorPipeline(config)
+        self.inputs = (
+            None
+            if inputs is None
+            else VehicleInputAdapter(inputs, self.pipeline.config.sample_time, input_speedup)
+        )
+        self.channel = channel
+        #: Frames go first to :meth:`_channel_or_inputs` (one test on the hot path).
+        self._diverts = channel is not None or self.inputs is not None
         self.j1939 = j1939
         # Replay and tests read what was published; the daemon only sends it.
         self.keep_published = keep_published
@@ -174,6 +203,8 @@ class EstimatorNode:
         self.foreign = dict.fromkeys(
             ("error_frames", "remote_frames", "extended_frames", "unknown_id_frames"), 0
         )
+        #: Frames of another channel than ``channel`` (dropped before any check).
+        self.other_channel_frames = 0
         self.checker = FrameChecker(ids=(*SUSP_ACCEL_IDS, ESTIMATOR_CMD_ID))
         self.encoder = Encoder()
         self._corner_of = {fid: i for i, fid in enumerate(SUSP_ACCEL_IDS)}
@@ -198,6 +229,8 @@ class EstimatorNode:
         """python-can filters for exactly the frames the node takes (the kernel's, on
         SocketCAN): SuspAccel_*, EstimatorCmd, and with J1939 the Requests to it."""
         filters = exact_filters(self.checker.frame_ids)
+        if self.inputs is not None:
+            filters += self.inputs.can_filters()
         if self.j1939 is not None:
             filters += request_filters(self.j1939.config.source_address)
         return filters
@@ -205,22 +238,9 @@ class EstimatorNode:
     # ------------------------------------------------------------------ input
     def receive(self, msg: can.Message, now: float) -> list[can.Message]:
         """Check one received frame and act on it; returns the frames to send."""
-        fid = msg.arbitration_id
-        reset_after = self._reset_after.get(fid)
-        if reset_after is not None:
-            last = self._last_frame_at.get(fid)
-            if last is not None and now - last > reset_after:
-                # Silent for 15 cycles or more: the 0..14 counter may have come round
-                # unseen, so the next frame starts a new sequence instead of being judged
-                # (say, REPEATED) against a stale counter. The samples missed are in
-                # the SampleIndex, and the silence in Timeouts.
-                self.checker.reset(fid)
-            self._last_frame_at[fid] = now
-        elif fid == ESTIMATOR_CMD_ID and not self.insecure_commands:
-            # Commands come from more than one sender, and a sender's counter is its
-            # freshness modulo 15: the freshness, not the E2E counter, tells a replay,
-            # so a counter equal to the previous command's is no reason to refuse.
-            self.checker.reset(fid)
+        if self._diverts and (handled := self._channel_or_inputs(msg, now)) is not None:
+            return handled
+        self._new_sequence_if_due(msg.arbitration_id, now)
         res = self.checker.check(msg)
         if res.frame_class == FrameClass.UNKNOWN_ID:
             return self._not_ours(msg, now)
@@ -239,6 +259,24 @@ class EstimatorNode:
         if res.frame_id == ESTIMATOR_CMD_ID and res.values is not None:
             return self._command(msg.data, res.values, now)
         return []
+
+    def _new_sequence_if_due(self, fid: int, now: float) -> None:
+        """Forget a frame ID's last E2E counter where it no longer tells anything."""
+        reset_after = self._reset_after.get(fid)
+        if reset_after is not None:
+            last = self._last_frame_at.get(fid)
+            if last is not None and now - last > reset_after:
+                # Silent for 15 cycles or more: the 0..14 counter may have come round
+                # unseen, so the next frame starts a new sequence instead of being judged
+                # (say, REPEATED) against a stale counter. The samples missed are in
+                # the SampleIndex, and the silence in Timeouts.
+                self.checker.reset(fid)
+            self._last_frame_at[fid] = now
+        elif fid == ESTIMATOR_CMD_ID and not self.insecure_commands:
+            # Commands come from more than one sender, and a sender's counter is its
+            # freshness modulo 15: the freshness, not the E2E counter, tells a replay,
+            # so a counter equal to the previous command's is no reason to refuse.
+            self.checker.reset(fid)
 
     def _not_ours(self, msg: can.Message, now: float) -> list[can.Message]:
         """A frame of no ICD ID: a J1939 Request for the weights (answered), or foreign."""
@@ -261,6 +299,25 @@ class EstimatorNode:
             kind = "unknown_id_frames"
         self.foreign[kind] += 1
 
+    def _channel_or_inputs(self, msg: can.Message, now: float) -> list[can.Message] | None:
+        """A frame of another channel (dropped), or a vehicle's own input frame (a profile's
+        ``[inputs]``); None for the ICD's path."""
+        if self.channel is not None and str(msg.channel) != self.channel:
+            self.other_channel_frames += 1
+            return []
+        taken = None if self.inputs is None else self.inputs.receive(msg)
+        if taken is None:
+            return None
+        if not taken.accepted:
+            return []
+        samples = taken.samples
+        self._last_sensor_at = now
+        self._last_idle_at = None
+        out: list[can.Message] = []
+        for corner, index, zu, zs in samples:
+            out += self._checked_sample(corner, index, zu, zs, now)
+        return out
+
     def _sample(
         self, corner: int, data: bytes, values: dict[str, Any], now: float
     ) -> list[can.Message]:
@@ -272,11 +329,17 @@ class EstimatorNode:
             # (SecondSender in EstimatorDiag says why) until one alone is left.
             self.pipeline.sensor_status(corner, SensorStatus.FAULT)
             return []
+        return self._checked_sample(corner, index, zu, zs, now)
+
+    def _checked_sample(
+        self, corner: int, index: int, zu: float, zs: float, now: float
+    ) -> list[can.Message]:
+        """A sample from a sender judged alone: its plausibility, then the pipeline."""
         # A frame the pipeline may use: the sensors are not silent. A taken-over ID's
         # frames are not: with every corner taken over (a second simulator on the bus)
         # the silence makes tick() publish them FAULT, values not available (ICD), where
         # the last estimates, with values, were left standing (issue 21).
-        self._last_usable_at = now
+        self._last_sensor_at = self._last_usable_at = now  # also a vehicle's own inputs
         self._last_idle_at = None
         if not self.plausibility.plausible(corner, index, zu, zs):
             return []
@@ -465,11 +528,18 @@ class EstimatorNode:
             for ce in batch.corners
         ]
 
+    def frame_stats(self) -> FrameStats:
+        """Every received frame's class counts: the ICD's checker's and, with ``[inputs]``,
+        the vehicle's input frames'."""
+        if self.inputs is None:
+            return self.checker.total
+        return combined_stats(self.checker.total, self.inputs.stats)
+
     def diag_counters(self) -> dict[str, int]:
         """The EstimatorDiag counters, cumulative since the first start."""
         cmd = self.checker.stats(ESTIMATOR_CMD_ID)
         return diag_counters(
-            self.checker.total,
+            self.frame_stats(),
             timeouts=self.pipeline.counters.timeouts,
             rejected_cmds=cmd.rejected
             + self.pipeline.counters.rejected_commands
