@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 
+from can_mass.commands._options import vehicle_from_args
 from can_mass.commands._output import say
 from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.node import EstimatorNode, NodeOptions
@@ -62,7 +63,18 @@ def node_options_from_args(args: argparse.Namespace, command: str) -> NodeOption
             "estimates (bench use only)",
         )
     limits = PlausibilityLimits(args.max_accel, args.max_step)
-    return NodeOptions(key, args.insecure_commands, limits)
+    vehicle = vehicle_from_args(args)
+    inputs = None if vehicle is None else vehicle.inputs
+    channel = getattr(args, "log_channel", None)
+    speedup = getattr(args, "speedup", 1.0)  # estimate's: the sensors' timestamps run slow
+    return NodeOptions(
+        key,
+        args.insecure_commands,
+        limits,
+        inputs=inputs,
+        channel=channel,
+        input_speedup=speedup,
+    )
 
 
 def node_from_args(

@@ -6,7 +6,7 @@ four suspensions, ``--model quarter-car`` the paper's four quarter cars) are sam
 so the stream does not drift; ``--speedup K`` runs K times faster than real time, and
 ``--log FILE`` writes the frames to a log as fast as the machine allows, without a bus.
 ``--vehicle NAME|FILE`` drives a shipped profile or one described in a TOML file
-(docs/vehicle.md).
+(docs/vehicle.md; default the hmmwv).
 """
 
 from __future__ import annotations
@@ -15,8 +15,16 @@ import argparse
 import math
 import time
 from collections.abc import Sequence
+from typing import Any
 
-from can_mass.commands._options import add_bus_options, add_command_parser, open_bus_from_args
+from can_mass.commands._options import (
+    add_bus_options,
+    add_command_parser,
+    add_vehicle_option,
+    bus_opener_from_args,
+    open_bus_from_args,
+    vehicle_from_args,
+)
 from can_mass.commands._output import say
 from can_mass.errors import ConfigError
 from can_mass.services.signals import graceful_stop
@@ -37,6 +45,7 @@ examples:
   can-mass simulate --log load.log --stop 100 30 --payload 110 800 2.4 -0.3
   can-mass simulate --log twist.log --vehicle truck --frame-torsion 3e5 --coherence 0.5
   can-mass simulate --log paper.log --model quarter-car --masses 803 880 1100 1250
+  can-mass simulate --log truck.log --vehicle examples/truck.toml   # the truck's own frames
 """
 
 #: Time [s] the speed profile takes to slow down into, and to pull away from, a stop.
@@ -123,12 +132,6 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser) -> None:
     """The vehicle, the world and the load (over 50 lines only because it declares ten)."""
     sc = Scenario()
     g = parser.add_argument_group("vehicle and load (docs/vehicle.md)")
-    g.add_argument(
-        "--vehicle",
-        default="hmmwv",
-        metavar="NAME|FILE",
-        help="a shipped vehicle profile (can-mass vehicles) or a .toml file (default hmmwv)",
-    )
     g.add_argument(
         "--model",
         choices=MODELS,
@@ -274,7 +277,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         )
         for at, mass, x, y in args.payload
     )
-    vehicle = VehicleProfile.load(args.vehicle)
+    vehicle = vehicle_from_args(args) or Scenario().vehicle  # --vehicle (_options.py)
     masses, total, cg_x, cg_y = _load_from_args(args, vehicle)
     return Scenario(
         duration=args.duration,
@@ -329,6 +332,13 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         metavar="N",
         help="SampleIndex of the first sample (wraps at 65536)",
     )
+    add_vehicle_option(
+        p,
+        "the vehicle simulated (default hmmwv; with no load option, one known only by its "
+        "file drives at the middle of its prior); with [inputs], the frames are the "
+        "vehicle's own input messages (its DBC, cycle time, counter and checksum) instead of "
+        "SuspAccel",
+    )
     add_bus_options(p)
     p.set_defaults(func=_do_simulate)
 
@@ -363,9 +373,15 @@ def _do_simulate(args: argparse.Namespace) -> int:
         raise ConfigError(f"start index {args.start_index} must be >= 0")
     scenario = scenario_from_args(args)
     say("simulate", describe(scenario))
+    inputs = scenario.vehicle.inputs
     if args.log:
         t0 = time.perf_counter()
-        count = write_scenario_log(args.log, scenario, args.start_index)
+        if inputs is not None:
+            from can_mass.services.vehicle_frames import write_vehicle_log  # noqa: PLC0415
+
+            count = write_vehicle_log(args.log, scenario, inputs)
+        else:
+            count = write_scenario_log(args.log, scenario, args.start_index)
         say(
             "simulate",
             f"wrote {count} frames ({scenario.duration:g} s of driving) "
@@ -376,13 +392,26 @@ def _do_simulate(args: argparse.Namespace) -> int:
     say("simulate", f"{scenario.duration:g} s at {args.speedup:g}x real time")
     with graceful_stop() as stop:
         try:
-            report = send_paced(bus, scenario, args.speedup, args.start_index, stop)
+            reopen = bus_opener_from_args(args, consumes=NO_FRAMES)
+            report = send_paced(
+                bus, scenario, args.speedup, args.start_index, stop, reopen, _framer(inputs)
+            )
         finally:
             close_bus(bus)
     rate = report.samples * TS / report.wall_s if report.wall_s > 0 else float("nan")
     say(
         "simulate",
         f"sent {report.frames} frames, {report.samples} samples in "
-        f"{report.wall_s:.1f} s ({rate:.2f}x real time), {report.overruns} overruns",
+        f"{report.wall_s:.1f} s ({rate:.2f}x real time), {report.overruns} overruns"
+        + (f", {report.reconnects} reconnects" if report.reconnects else ""),
     )
     return 0
+
+
+def _framer(inputs: Any) -> Any:
+    """The frames of each sample with a profile's ``[inputs]`` (None: SuspAccel)."""
+    if inputs is None:
+        return None
+    from can_mass.services.vehicle_frames import vehicle_framer  # noqa: PLC0415
+
+    return vehicle_framer(inputs)
