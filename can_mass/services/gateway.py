@@ -2,9 +2,12 @@
 
 Every frame is checked like any receiver checks it (E2E CRC and counter, length,
 range); only accepted frames are taken in. A value outside the DBC's physical limits
-(SprungMass 0..4000 kg since ICD v1.2: the CRC-8 lets one random frame in 256 through)
+(SprungMass 0..6500 kg since ICD v1.3, 4000 in v1.2: the CRC-8 lets one random frame in 256
+through)
 is refused, and the view says which signal and which limits (:attr:`GatewayView.refusal`).
-The J1939 weight messages (VW, CVW; from one source address) are decoded too, through
+The vehicle estimator's centre of gravity, axle loads and inertias (ICD v1.3: VehicleCg,
+AxleLoad, VehicleInertia) are decoded beside the corners' frames. The J1939 weight messages
+(VW, CVW; from one source address) are decoded too, through
 cantools from ``dbc/j1939_weight.dbc``.
 :class:`GatewayView` keeps the latest values and each corner's history (a live table,
 the demo's plot); :class:`RecordWriter` writes each accepted frame as one JSON object or
@@ -25,17 +28,18 @@ import can
 from can_mass.wire.bus import CanFilter, exact_filters
 from can_mass.wire.codec import FrameChecker, FrameClass, readable_values
 from can_mass.wire.dbc import (
+    BODY_MESSAGE_IDS,
     CORNERS,
     DAMPER_EST_ID,
     DIAG_PAGES,
     ESTIMATOR_DIAG_ID,
     MASS_EST_IDS,
     MASS_EST_NAMES,
-    NOT_AVAILABLE_RAW,
     VEHICLE_MASS_ID,
     EstStatus,
     cycle_time_s,
     load_database,
+    not_available_raw,
 )
 from can_mass.wire.j1939 import (
     AXLE_NAMES,
@@ -117,7 +121,13 @@ class GatewayView(can.Listener):
     ) -> None:
         self.keep_history = keep_history
         self.checker = FrameChecker(
-            ids=(*MASS_EST_IDS, DAMPER_EST_ID, VEHICLE_MASS_ID, ESTIMATOR_DIAG_ID)
+            ids=(
+                *MASS_EST_IDS,
+                DAMPER_EST_ID,
+                VEHICLE_MASS_ID,
+                *BODY_MESSAGE_IDS.values(),
+                ESTIMATOR_DIAG_ID,
+            )
         )
         #: Decodes the J1939 weights from that source address (None: from any).
         self.j1939 = J1939Decoder(j1939_source_address)
@@ -128,6 +138,10 @@ class GatewayView(can.Listener):
         #: The latest DamperEst of each corner (ICD v1.1; None before one arrives).
         self.dampers: list[dict[str, Any] | None] = [None] * len(CORNERS)
         self.vehicle: dict[str, Any] | None = None
+        #: The latest VehicleCg, AxleLoad and VehicleInertia by message name (ICD v1.3: only
+        #: the vehicle estimator sends them; empty before one arrives).
+        self.body: dict[str, dict[str, Any]] = {}
+        self._body_ids = {fid: name for name, fid in BODY_MESSAGE_IDS.items()}
         self.diag: dict[str, int] = {}
         self.traces = [CornerTrace() for _ in CORNERS]
         #: Why the latest frame outside the DBC's limits was refused (None before one).
@@ -169,6 +183,8 @@ class GatewayView(can.Listener):
             t = self._take_estimate(corner, values, res.lost)
         elif res.frame_id == VEHICLE_MASS_ID:
             self.vehicle = values
+        elif res.frame_id in self._body_ids:
+            self.body[self._body_ids[res.frame_id]] = values
         elif res.frame_id == DAMPER_EST_ID:
             self.dampers[int(values["Corner"])] = values  # type: ignore[arg-type]
         else:
@@ -192,6 +208,35 @@ class GatewayView(can.Listener):
             trace.std.append(values.get("MassStd"))
             trace.status.append(status_name(values.get("EstStatus")))
         return t
+
+    def _render_body(self) -> list[str]:
+        """The lines of the vehicle estimator's CG, axle loads and inertias (ICD v1.3)."""
+        num = format_value
+        lines = []
+        axles = self.body.get("AxleLoad")
+        if axles is not None:
+            for axle in ("Front", "Rear"):
+                lines.append(
+                    f"{axle.lower():<7}{num(axles.get(f'{axle}AxleLoad'), '.0f'):>10}"
+                    f"{num(axles.get(f'{axle}AxleLoadStd'), '.0f'):>9}{'':>30}  "
+                    f"{status_name(axles.get('EstStatus'))} (axle load)"
+                )
+        cg = self.body.get("VehicleCg")
+        if cg is not None:
+            lines.append(
+                f"CG: {num(cg.get('CgFromFront'), '.3f')} +/- "
+                f"{num(cg.get('CgFromFrontStd'), '.3f')} m behind the front axle, "
+                f"{num(cg.get('CgLateral'), '+.3f')} +/- {num(cg.get('CgLateralStd'), '.3f')} m "
+                f"left of centre  {status_name(cg.get('EstStatus'))}"
+            )
+        inertia = self.body.get("VehicleInertia")
+        if inertia is not None:
+            lines.append(
+                f"inertia: pitch {num(inertia.get('PitchInertia'), '.0f')} kg*m^2, roll "
+                f"{num(inertia.get('RollInertia'), '.0f')} kg*m^2  "
+                f"{status_name(inertia.get('EstStatus'))}"
+            )
+        return lines
 
     def _take_j1939(self, rec: J1939Record) -> dict[str, Any]:
         values: dict[str, Any] = {
@@ -231,6 +276,7 @@ class GatewayView(can.Listener):
                 f"{num(v.get('TotalMassStd'), '.1f'):>9}{'':>30}  "
                 f"{status_name(v.get('EstStatus'))} (corners {int(v.get('CornerMask', 0)):04b})"
             )
+        lines += self._render_body()
         if self.diag:
             lines.append("diag: " + ", ".join(f"{k} {v}" for k, v in self.diag.items()))
         if self.weights:
@@ -278,8 +324,9 @@ def out_of_range_reason(name: str, data: bytes | bytearray) -> str:
         if not isinstance(value, int | float):
             continue
         choices = set(sig.choices or ())
-        if choices == {NOT_AVAILABLE_RAW}:  # a value signal: 0xFFFF is "not available"
-            if value == NOT_AVAILABLE_RAW:
+        na_raw = not_available_raw(sig.length, dict(sig.choices or {}))
+        if na_raw is not None:  # a value signal: all ones (0xFFFF) is "not available"
+            if value == na_raw:
                 continue
         elif choices and value not in choices:
             return f"{name}: {sig.name} {value} is not in its value table"

@@ -18,7 +18,7 @@ Classification, in this order (the first that applies)::
     out_of_range   Counter = 15 (never sent)
     repeated       same Counter as the previous counter-valid frame of this ID: dropped
     (counter)      the counter state advances here; a gap is measured (see below)
-    out_of_range   a signal outside its DBC [min, max] (0xFFFF "not available" allowed),
+    out_of_range   a signal outside its DBC [min, max] (all-ones "not available" allowed),
                    an enum value outside its value table, an unknown DiagPage
     status_not_ok  SuspAccel_* whose SensorStatus is not OK
     counter_jump   accepted, and ``lost`` > 0 frames are missing before it
@@ -60,6 +60,7 @@ import can
 
 from can_mass.errors import WireError
 from can_mass.wire.dbc import (
+    CORE_DIAG_PAGES,
     DIAG_COUNTER_MODULUS,
     DIAG_COUNTERS,
     DIAG_PAGES,
@@ -68,9 +69,9 @@ from can_mass.wire.dbc import (
     FRAME_LENGTH,
     MESSAGE_IDS,
     NOT_AVAILABLE_NAME,
-    NOT_AVAILABLE_RAW,
     SUSP_ACCEL_IDS,
     load_database,
+    not_available_raw,
 )
 from can_mass.wire.e2e import (
     COUNTER_INVALID,
@@ -84,7 +85,7 @@ if TYPE_CHECKING:
     from cantools.database.can import Message, Signal
 
 #: A decoded physical value: float for scaled signals, int for raw integer ones,
-#: None for "not available" (raw 0xFFFF in a value signal).
+#: None for "not available" (raw all ones in a value signal: 0xFFFF for 16 bits).
 Value = float | int | None
 
 
@@ -199,10 +200,11 @@ class _Sig(NamedTuple):
     scale: float
     offset: float
     scaled: bool  # False: the raw int is the value (factor 1, offset 0)
+    integer: bool  # an integer factor and offset (2 kg*m^2): cantools decodes to int
     raw_lo: int
     raw_hi: int
     choices: frozenset[int] | None  # enum signal: the raw value must be one of these
-    not_available: bool  # raw 0xFFFF decodes to None
+    not_available: bool  # raw all ones (0xFFFF for 16 bits) decodes to None
 
 
 def _compile_signal(sig: Signal) -> _Sig:
@@ -211,7 +213,7 @@ def _compile_signal(sig: Signal) -> _Sig:
     scale = float(sig.scale)
     offset = float(sig.offset)
     choices = {int(k): str(v) for k, v in (sig.choices or {}).items()}
-    not_available = choices.get(NOT_AVAILABLE_RAW) == NOT_AVAILABLE_NAME and sig.length == 16
+    not_available = not_available_raw(sig.length, choices) is not None
     is_enum = bool(choices) and not not_available
     # Raw bounds of [minimum, maximum]; the tolerance is cantools' own (1e-6 of a step).
     mask = (1 << sig.length) - 1
@@ -226,6 +228,7 @@ def _compile_signal(sig: Signal) -> _Sig:
         scale=scale,
         offset=offset,
         scaled=not (scale == 1.0 and offset == 0.0),
+        integer=isinstance(sig.scale, int) and isinstance(sig.offset, int),
         raw_lo=lo,
         raw_hi=hi,
         choices=frozenset(choices) if is_enum else None,
@@ -309,11 +312,12 @@ def _value_lines(i: int, s: _Sig, raw: str, check: str) -> tuple[list[str], str]
     """Lines that check and scale the raw value, and the entry of the result dict."""
     scaled = raw
     if s.scaled:
-        scaled = f"{raw} * {s.scale!r}" + (f" + {s.offset!r}" if s.offset else "")
+        scale, offset = (int(s.scale), int(s.offset)) if s.integer else (s.scale, s.offset)
+        scaled = f"{raw} * {scale!r}" + (f" + {offset!r}" if offset else "")
     if not s.not_available:
         lines = [f"    if {check}:", "        return None"] if check else []
         return lines, f"{s.name!r}: {scaled}"
-    lines = [f"    if {raw} == {NOT_AVAILABLE_RAW}:", f"        v{i} = None", "    else:"]
+    lines = [f"    if {raw} == {s.mask}:", f"        v{i} = None", "    else:"]
     if check:
         lines += [f"        if {check}:", "            return None"]
     lines.append(f"        v{i} = {scaled}")
@@ -605,7 +609,7 @@ class Encoder:
         values
             Physical values of every payload signal (not CRC / Counter). Enums
             take ints, IntEnums or their names; value signals take None for
-            "not available" (raw 0xFFFF).
+            "not available" (raw all ones, 0xFFFF for 16 bits).
         timestamp
             Put on the returned message [s].
 
@@ -652,39 +656,44 @@ class Encoder:
         )
 
     def encode_diag(self, counters: Mapping[str, int], timestamp: float = 0.0) -> list[can.Message]:
-        """The six EstimatorDiag frames (pages 0..5) of one 1000 ms cycle.
+        """The EstimatorDiag frames of one 1000 ms cycle: pages 0..5, and 6 if given.
 
         Parameters
         ----------
         counters
-            Every name of :data:`~can_mass.wire.dbc.DIAG_COUNTERS`, cumulative
-            since start (e.g. from :func:`diag_counters`); sent modulo 2^24.
+            Every counter of pages 0..5 (:data:`~can_mass.wire.dbc.DIAG_PAGES`),
+            cumulative since start (e.g. from :func:`diag_counters`); sent modulo 2^24.
+            The counters of a later page (6: SensorInconsistent, ICD v1.3) send that
+            page too: only the vehicle estimator has them, and a per-corner daemon's
+            frames stay those of v1.2.
 
         Raises
         ------
         WireError
             On a missing, unknown or negative counter.
         """
-        missing = [n for n in DIAG_COUNTERS if n not in counters]
+        pages = [
+            (page, names)
+            for page, names in enumerate(DIAG_PAGES)
+            if page < CORE_DIAG_PAGES or any(n in counters for n in names)
+        ]
+        wanted = [n for _, names in pages for n in names]
+        missing = [n for n in wanted if n not in counters]
         unknown = [n for n in counters if n not in DIAG_COUNTERS]
         if missing or unknown:
             raise WireError(
                 f'message "{ESTIMATOR_DIAG_NAME}": missing counters {missing}, unknown {unknown}'
             )
-        for name in DIAG_COUNTERS:
+        for name in wanted:
             if counters[name] < 0:
                 raise WireError(f'counter "{name}" value {counters[name]} is negative')
         return [
             self.encode(
                 ESTIMATOR_DIAG_NAME,
-                {
-                    "DiagPage": page,
-                    first: counters[first] % DIAG_COUNTER_MODULUS,
-                    second: counters[second] % DIAG_COUNTER_MODULUS,
-                },
+                {"DiagPage": page, **{n: counters[n] % DIAG_COUNTER_MODULUS for n in names}},
                 timestamp,
             )
-            for page, (first, second) in enumerate(DIAG_PAGES)
+            for page, names in pages
         ]
 
     def _checked(self, msg: Message, sig_name: str, value: Any) -> Any:
@@ -714,7 +723,7 @@ class _SignalRule(NamedTuple):
         except KeyError:
             raise WireError(f'signal "{sig_name}" is not in message "{msg.name}"') from None
         choices = {int(k): str(v) for k, v in (sig.choices or {}).items()}
-        not_available = choices.get(NOT_AVAILABLE_RAW) == NOT_AVAILABLE_NAME and sig.length == 16
+        not_available = not_available_raw(sig.length, choices) is not None
         is_enum = bool(choices) and not not_available
         return cls(
             signal=sig_name,
@@ -777,13 +786,16 @@ def diag_counters(
     overruns: int,
     implausible: int = 0,
     second_sender: int = 0,
+    sensor_inconsistent: int | None = None,
 ) -> dict[str, int]:
     """EstimatorDiag counters from a checker's total :class:`FrameStats`.
 
     ``timeouts``, ``rejected_cmds``, ``overruns``, ``implausible`` and ``second_sender``
     are the daemon's own counts (the checker has no clock, does not know which frames
-    are commands, and judges one frame at a time).
+    are commands, and judges one frame at a time). ``sensor_inconsistent`` is the vehicle
+    estimator's (ICD v1.3, page 6); None, a per-corner estimator's, leaves page 6 out.
     """
+    page6 = {} if sensor_inconsistent is None else {"SensorInconsistent": sensor_inconsistent}
     return {
         "RxFrames": stats.received,
         "LostFrames": stats.lost,
@@ -797,6 +809,7 @@ def diag_counters(
         "StatusNotOk": stats[FrameClass.STATUS_NOT_OK],
         "Implausible": implausible,
         "SecondSender": second_sender,
+        **page6,
     }
 
 
@@ -827,8 +840,8 @@ def decode_reference(frame_id: int, data: bytes | bytearray) -> dict[str, Value]
             raise WireError(f'signal "{key}" decoded to {value!r}, not a number')
         sig = msg.get_signal_by_name(key)
         raw = sig.conversion.numeric_scaled_to_raw(value)
-        choices: dict[Any, Any] = dict(sig.choices or {})
-        if raw == NOT_AVAILABLE_RAW and str(choices.get(NOT_AVAILABLE_RAW)) == NOT_AVAILABLE_NAME:
+        na_raw = not_available_raw(sig.length, dict(sig.choices or {}))
+        if na_raw is not None and raw == na_raw:
             out[key] = None
         else:
             out[key] = value

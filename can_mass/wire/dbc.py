@@ -30,6 +30,10 @@ DAMPER_EST_ID = 0x304
 VEHICLE_MASS_ID = 0x310
 ESTIMATOR_DIAG_ID = 0x320
 ESTIMATOR_CMD_ID = 0x0F0
+# ICD v1.3: the vehicle estimator's centre of gravity, axle loads and inertias.
+VEHICLE_CG_ID = 0x311
+AXLE_LOAD_ID = 0x312
+VEHICLE_INERTIA_ID = 0x313
 
 SUSP_ACCEL_NAMES: tuple[str, ...] = tuple(f"SuspAccel_{c}" for c in CORNERS)
 MASS_EST_NAMES: tuple[str, ...] = tuple(f"MassEst_{c}" for c in CORNERS)
@@ -37,14 +41,24 @@ DAMPER_EST_NAME = "DamperEst"
 VEHICLE_MASS_NAME = "VehicleMass"
 ESTIMATOR_DIAG_NAME = "EstimatorDiag"
 ESTIMATOR_CMD_NAME = "EstimatorCmd"
+VEHICLE_CG_NAME = "VehicleCg"
+AXLE_LOAD_NAME = "AxleLoad"
+VEHICLE_INERTIA_NAME = "VehicleInertia"
+#: The messages only the vehicle estimator sends (ICD v1.3), by name and ID.
+BODY_MESSAGE_IDS: dict[str, int] = {
+    VEHICLE_CG_NAME: VEHICLE_CG_ID,
+    AXLE_LOAD_NAME: AXLE_LOAD_ID,
+    VEHICLE_INERTIA_NAME: VEHICLE_INERTIA_ID,
+}
 
-#: Every message of the ICD (v1.1) by name, in frame-ID order.
+#: Every message of the ICD (v1.3) by name, in frame-ID order.
 MESSAGE_IDS: dict[str, int] = {
     ESTIMATOR_CMD_NAME: ESTIMATOR_CMD_ID,
     **dict(zip(SUSP_ACCEL_NAMES, SUSP_ACCEL_IDS, strict=True)),
     **dict(zip(MASS_EST_NAMES, MASS_EST_IDS, strict=True)),
     DAMPER_EST_NAME: DAMPER_EST_ID,
     VEHICLE_MASS_NAME: VEHICLE_MASS_ID,
+    **BODY_MESSAGE_IDS,
     ESTIMATOR_DIAG_NAME: ESTIMATOR_DIAG_ID,
 }
 
@@ -52,7 +66,8 @@ MESSAGE_IDS: dict[str, int] = {
 FRAME_LENGTH = 8
 #: Names of the two E2E signals present in every message.
 E2E_SIGNALS: tuple[str, str] = ("CRC", "Counter")
-#: Raw value of a 16-bit value signal meaning "not available".
+#: Raw value of a 16-bit value signal meaning "not available" (since ICD v1.3 a value signal
+#: of any width says it with all ones: :func:`not_available_raw`).
 NOT_AVAILABLE_RAW = 0xFFFF
 #: Choice name the DBC gives that raw value.
 NOT_AVAILABLE_NAME = "NOT_AVAILABLE"
@@ -62,15 +77,18 @@ SAMPLE_PERIOD_S = 0.005
 #: SampleIndex is a uint16 and wraps at this value.
 SAMPLE_INDEX_MODULUS = 1 << 16
 
-#: EstimatorDiag pages (its multiplexer DiagPage) and the two counters each carries.
-DIAG_PAGES: tuple[tuple[str, str], ...] = (
+#: EstimatorDiag pages (its multiplexer DiagPage) and the counters each carries.
+DIAG_PAGES: tuple[tuple[str, ...], ...] = (
     ("RxFrames", "LostFrames"),
     ("CrcErrors", "Timeouts"),
     ("RejectedCmds", "Overruns"),
     ("RepeatedFrames", "WrongDlc"),
     ("OutOfRange", "StatusNotOk"),
     ("Implausible", "SecondSender"),  # ICD v1.2
+    ("SensorInconsistent",),  # ICD v1.3: sent by the vehicle estimator only
 )
+#: The pages every estimator sends (0..5); the pages after them only the vehicle estimator.
+CORE_DIAG_PAGES = 6
 #: Every EstimatorDiag counter, page by page.
 DIAG_COUNTERS: tuple[str, ...] = tuple(name for page in DIAG_PAGES for name in page)
 #: EstimatorDiag counters are cumulative and wrap modulo this value (24 bits).
@@ -103,6 +121,19 @@ class Command(enum.IntEnum):
     RESET = 1
     HOLD = 2
     RESUME = 3
+
+
+def not_available_raw(length: int, choices: object) -> int | None:
+    """The raw value that says "not available" in a value signal, or None if it has none.
+
+    A value signal of ``length`` bits whose value table names its all-ones raw value
+    ``NOT_AVAILABLE`` (0xFFFF for the 16-bit signals of v1; 0x3FFF for a 14-bit one of
+    v1.3) decodes that raw value to "not available". ``choices`` is cantools'
+    ``Signal.choices`` (a mapping, or None).
+    """
+    raw = (1 << length) - 1
+    table = dict(choices) if isinstance(choices, dict) else {}
+    return raw if str(table.get(raw, "")) == NOT_AVAILABLE_NAME and len(table) == 1 else None
 
 
 def corner_mask(corners: str | tuple[str, ...] | list[str]) -> int:

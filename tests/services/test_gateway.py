@@ -84,15 +84,16 @@ def test_its_filters_pass_exactly_what_it_decodes():
 
 
 def test_a_random_frame_with_a_good_crc_is_refused_beyond_the_physical_limits():
-    # Issue 11 defect 8: main showed SprungMass 5958.5 kg as a valid estimate.
+    # Issue 11 defect 8: main showed SprungMass 5958.5 kg as a valid estimate. ICD v1.3 lets a
+    # 12 t truck's corner through (6500 kg); 6553.4 kg is still no corner's.
     view = GatewayView()
     data = bytearray(8)
     data[1] = 0x10  # Counter 0, EstStatus CONVERGING
-    data[2:4] = (59585).to_bytes(2, "little")
+    data[2:4] = (65534).to_bytes(2, "little")
     data[0] = e2e_crc(0x300, data)
     assert view.receive(can.Message(arbitration_id=0x300, is_extended_id=False, data=data)) is None
     assert view.corners[0] is None
-    assert view.refusal == "MassEst_FL: SprungMass 5958.5 kg outside the DBC's [0, 4000]"
+    assert view.refusal == "MassEst_FL: SprungMass 6553.4 kg outside the DBC's [0, 6500]"
     assert "refused 1 frames out of range, the latest: MassEst_FL: SprungMass" in view.render()
 
 
@@ -106,3 +107,44 @@ def test_a_gateway_without_history_keeps_the_latest_values_only():
         assert view.receive(enc.encode("MassEst_FL", values)) is not None
     assert view.traces[0].frames == 100 and view.traces[0].mass == []
     assert view.corners[0]["SprungMass"] == 900.0
+
+
+def _body_frames(encoder):
+    """A vehicle estimator's ICD v1.3 frames: total, CG, axle loads, inertias."""
+    converged = EstStatus.CONVERGED
+    return [
+        encoder.encode(
+            "VehicleMass",
+            {"EstStatus": converged, "TotalMass": 4033.0, "TotalMassStd": 9.5, "CornerMask": 15},
+        ),
+        encoder.encode(
+            "VehicleCg",
+            {"EstStatus": converged, "CgFromFront": 1.734, "CgLateral": -0.052,
+             "CgFromFrontStd": 0.011, "CgLateralStd": 0.004},
+        ),  # fmt: skip
+        encoder.encode(
+            "AxleLoad",
+            {"EstStatus": converged, "FrontAxleLoad": 1914.0, "RearAxleLoad": 2119.0,
+             "FrontAxleLoadStd": 7.0, "RearAxleLoadStd": 6.0},
+        ),  # fmt: skip
+        encoder.encode(
+            "VehicleInertia", {"EstStatus": converged, "PitchInertia": 6402, "RollInertia": None}
+        ),
+    ]
+
+
+def test_the_vehicle_estimators_cg_axle_loads_and_inertias_are_shown_and_named_in_json():
+    view = GatewayView()
+    records = _records(_body_frames(Encoder()), view)
+    assert [r["message"] for r in records] == [
+        "VehicleMass", "VehicleCg", "AxleLoad", "VehicleInertia",
+    ]  # fmt: skip
+    cg, axles, inertia = records[1:]
+    # The CG on the wire is to 1 mm: -0.052 m, not the -0.052000000000000046 of raw x 0.001 - 2.047.
+    assert cg["CgFromFront"] == 1.734 and cg["CgLateral"] == -0.052 and cg["EstStatus"] == "CONVERGED"
+    assert axles["FrontAxleLoad"] == 1914 and axles["RearAxleLoadStd"] == 6
+    assert inertia["PitchInertia"] == 6402 and inertia["RollInertia"] is None
+    table = view.render()
+    assert "front        1914        7" in table and "rear         2119        6" in table
+    assert "CG: 1.734 +/- 0.011 m behind the front axle, -0.052 +/- 0.004 m left of centre" in table
+    assert "inertia: pitch 6402 kg*m^2, roll n/a kg*m^2  CONVERGED" in table

@@ -43,16 +43,21 @@ def _raw_range(sig):
     return lo, hi
 
 
+def _na(sig):
+    """The "not available" raw value of a value signal: all ones of its width (ICD v1.3)."""
+    return {(1 << sig.length) - 1}
+
+
 def _value_strategy(sig):
     """Physical values the DBC allows for ``sig``, drawn as raw integers (exact steps)."""
     choices = {int(k) for k in (sig.choices or {})}
-    if choices and choices != {0xFFFF}:
+    if choices and choices != _na(sig):
         return st.sampled_from(sorted(choices))
     lo, hi = _raw_range(sig)
     raws = st.integers(lo, hi)
     scale, offset = sig.scale, sig.offset
     values = raws.map(lambda r: r * scale + offset if (scale, offset) != (1, 0) else r)
-    if choices == {0xFFFF}:
+    if choices == _na(sig):
         return st.one_of(st.none(), values)
     return values
 
@@ -159,9 +164,9 @@ def test_fast_decoder_equals_cantools_on_any_payload(name, payload, counter):
         choices = {int(k) for k in (sig.choices or {})}
         if sname in ("CRC", "Counter"):
             continue
-        if choices and choices != {0xFFFF}:
+        if choices and choices != _na(sig):
             in_range &= value in choices
-        elif choices == {0xFFFF} and value == 0xFFFF:
+        elif choices == _na(sig) and {value} == _na(sig):
             continue
         else:
             lo, hi = _raw_range(sig)
@@ -446,7 +451,7 @@ def test_out_of_range_names_signal_value_bounds_and_message():
         r'in message "SuspAccel_FL"',
     ):
         _susp(enc, sprung=170.2)
-    with pytest.raises(WireError, match=r'signal "SprungMass" value -1 outside \[0\.0, 4000\.0\]'):
+    with pytest.raises(WireError, match=r'signal "SprungMass" value -1 outside \[0\.0, 6500\.0\]'):
         enc.encode("MassEst_FL", {"EstStatus": 0, "SprungMass": -1, "Damping": 1, "MassStd": 1})
     with pytest.raises(WireError, match=r"value nan outside"):
         _susp(enc, unsprung=float("nan"))

@@ -34,7 +34,7 @@ SUSP = [
 MASS = [
     *E2E,
     ("EstStatus", 12, 4, False, 1, 0, 0, 5, None),
-    ("SprungMass", 16, 16, False, 0.1, 0, 0, 4000, "kg"),  # ICD v1.2: physical limit
+    ("SprungMass", 16, 16, False, 0.1, 0, 0, 6500, "kg"),  # ICD v1.3: a 12 t truck's corner
     ("Damping", 32, 16, False, 1, 0, 0, 65534, "N*s/m"),
     ("MassStd", 48, 16, False, 0.1, 0, 0, 6553.4, "kg"),
 ]
@@ -45,7 +45,7 @@ VEHICLE = [
     ("TotalMassStd", 32, 16, False, 0.1, 0, 0, 6553.4, "kg"),
     ("CornerMask", 48, 4, False, 1, 0, 0, 15, None),
 ]
-DIAG = [*E2E, ("DiagPage", 12, 4, False, 1, 0, 0, 5, None)] + [
+DIAG = [*E2E, ("DiagPage", 12, 4, False, 1, 0, 0, 6, None)] + [
     (name, 16 if i == 0 else 40, 24, False, 1, 0, 0, 16777215, None)
     for page in DIAG_PAGES
     for i, name in enumerate(page)
@@ -56,6 +56,29 @@ DAMPER = [
     ("DampingExt", 16, 16, False, 1, 0, 0, 65534, "N*s/m"),
     ("DampingCmp", 32, 16, False, 1, 0, 0, 65534, "N*s/m"),
     ("SensorNoise", 48, 16, False, 0.001, 0, 0, 65.534, "m/s^2"),
+]
+# ICD v1.3: the vehicle estimator's centre of gravity, axle loads and inertias.
+CG = [
+    *E2E,
+    ("EstStatus", 12, 4, False, 1, 0, 0, 5, None),
+    ("CgFromFront", 16, 14, False, 0.001, 0, 0, 12, "m"),
+    ("CgLateral", 30, 12, False, 0.001, -2.047, -2, 2, "m"),
+    ("CgFromFrontStd", 42, 11, False, 0.001, 0, 0, 2.046, "m"),
+    ("CgLateralStd", 53, 11, False, 0.001, 0, 0, 2.046, "m"),
+]
+AXLES = [
+    *E2E,
+    ("EstStatus", 12, 4, False, 1, 0, 0, 5, None),
+    ("FrontAxleLoad", 16, 14, False, 1, 0, 0, 16000, "kg"),
+    ("RearAxleLoad", 30, 14, False, 1, 0, 0, 16000, "kg"),
+    ("FrontAxleLoadStd", 44, 10, False, 1, 0, 0, 1022, "kg"),
+    ("RearAxleLoadStd", 54, 10, False, 1, 0, 0, 1022, "kg"),
+]
+INERTIA = [
+    *E2E,
+    ("EstStatus", 12, 4, False, 1, 0, 0, 5, None),
+    ("PitchInertia", 16, 16, False, 2, 0, 0, 120000, "kg*m^2"),
+    ("RollInertia", 32, 16, False, 2, 0, 0, 120000, "kg*m^2"),
 ]
 CMD = [
     *E2E,
@@ -72,6 +95,9 @@ ICD = (
     + [
         ("DamperEst", 0x304, 1000, "MASS_EST", DAMPER),
         ("VehicleMass", 0x310, 100, "MASS_EST", VEHICLE),
+        ("VehicleCg", 0x311, 100, "MASS_EST", CG),
+        ("AxleLoad", 0x312, 100, "MASS_EST", AXLES),
+        ("VehicleInertia", 0x313, 1000, "MASS_EST", INERTIA),
         ("EstimatorDiag", 0x320, 1000, "MASS_EST", DIAG),
         ("EstimatorCmd", 0x0F0, 0, "GATEWAY", CMD),
     ]
@@ -80,6 +106,9 @@ NA_SIGNALS = {
     **{f"MassEst_{c}": {"SprungMass", "Damping", "MassStd"} for c in CORNERS},
     "VehicleMass": {"TotalMass", "TotalMassStd"},
     "DamperEst": {"DampingExt", "DampingCmp", "SensorNoise"},
+    "VehicleCg": {"CgFromFront", "CgLateral", "CgFromFrontStd", "CgLateralStd"},
+    "AxleLoad": {"FrontAxleLoad", "RearAxleLoad", "FrontAxleLoadStd", "RearAxleLoadStd"},
+    "VehicleInertia": {"PitchInertia", "RollInertia"},
 }
 
 
@@ -134,8 +163,9 @@ def test_every_message_and_signal_as_the_icd_states(name, frame_id, cycle, sende
         assert sig.comment, f"{name}.{sname} has no comment"
     for sname in NA_SIGNALS.get(name, ()):
         sig = msg.get_signal_by_name(sname)
-        assert sig.choices == {0xFFFF: "NOT_AVAILABLE"}
-        assert "0xFFFF" in sig.comment and "not available" in sig.comment
+        all_ones = (1 << sig.length) - 1  # ICD v1.3: all ones of any width, 0xFFFF of 16 bits
+        assert sig.choices == {all_ones: "NOT_AVAILABLE"}
+        assert f"0x{all_ones:X}" in sig.comment and "not available" in sig.comment
 
 
 def test_diag_is_multiplexed_by_page():
