@@ -36,6 +36,7 @@ from can_mass.commands._options import (
     add_command_parser,
     add_estimator_options,
     add_j1939_options,
+    bus_opener_from_args,
     j1939_from_args,
     open_bus_from_args,
     pipeline_config_from_args,
@@ -43,6 +44,7 @@ from can_mass.commands._options import (
 from can_mass.commands._output import say
 from can_mass.core.state import StateStore
 from can_mass.errors import ConfigError, StateFileError
+from can_mass.estimation import describe
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.signals import graceful_stop
 from can_mass.services.systemd import SystemdNotifier
@@ -52,7 +54,7 @@ EXAMPLES = """\
 examples:
   can-mass estimate --interface remote --channel ws://127.0.0.1:54701/
   can-mass estimate -i socketcan -c vcan0 --state /var/lib/can-mass/state.json
-  can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --order 5
+  can-mass estimate -i socketcan -c vcan0 --mass-range 500 2500 --method paper --order 5
   can-mass estimate -i socketcan -c vcan0 --cmd-key-file /etc/can-mass/cmd.key  # obeys commands
   CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ can-mass estimate --no-state
   can-mass estimate -i socketcan -c can0 --metrics-port 9640   # curl 127.0.0.1:9640/health
@@ -158,21 +160,32 @@ def _do_estimate(args: argparse.Namespace) -> int:
     )
     store = None if args.no_state else StateStore(args.state or default_state_path())
     bus = open_bus_from_args(args, consumes=node.can_filters())
+    reopen = bus_opener_from_args(args, consumes=node.can_filters())
     # The stop flag from here on: a SIGTERM while the state loads or the servers start
     # ends the run cleanly too, instead of a KeyboardInterrupt at any point of that.
     with contextlib.ExitStack() as cleanup:
         cleanup.callback(close_bus, bus)
         stop = cleanup.enter_context(graceful_stop())
         daemon = EstimatorDaemon(
-            bus, node, store, args.save_every, args.poll_ms / 1000.0, send_speedup=args.speedup
+            bus,
+            node,
+            store,
+            args.save_every,
+            args.poll_ms / 1000.0,
+            send_speedup=args.speedup,
+            reopen=reopen,  # a bus server that restarts or drops it: back with back-off
         )
         systemd = cleanup.enter_context(SystemdNotifier())
         cleanup.callback(systemd.stopping)
         resumed = daemon.resume()
         say("estimate", resumed)
+        # The demo's banner repeats this line: it names the estimator that really runs.
+        say("estimate", f"estimator: {describe(config.estimator)}")
         _monitor(daemon, args, systemd, cleanup)
         systemd.ready(resumed)
         report = daemon.run(stop, args.duration)
+    if daemon.reconnects:
+        say("estimate", f"the bus was lost and opened again {daemon.reconnects} times")
     if report.send_errors:
         say("estimate", f"{report.send_errors} frames could not be sent")
     counts = ", ".join(f"{k} {v}" for k, v in node.diag_counters().items())
