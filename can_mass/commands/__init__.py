@@ -43,6 +43,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "can_mass.commands.dbc",
         "print the paths of the installed DBC files (the wire contract), for cantools",
     ),
+    "vehicles": (
+        "can_mass.commands.vehicles",
+        "list the shipped vehicle profiles (--vehicle NAME): geometry and prior",
+    ),
 }
 #: Modules that contribute a subcommand, in the order ``can-mass --help`` lists them.
 SUBCOMMAND_MODULES: tuple[str, ...] = tuple(module for module, _ in SUBCOMMANDS.values())

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import math
 import sys
 import textwrap
@@ -35,6 +36,7 @@ if TYPE_CHECKING:
     from can_mass.core.j1939 import J1939Publisher
     from can_mass.core.pipeline import PipelineConfig
     from can_mass.estimation import PceConfig, PceMlConfig
+    from can_mass.vehicles import VehicleProfile
 
 #: The options :func:`can.cli.add_bus_arguments` adds, by ``dest``, as
 #: :func:`can.cli.create_bus_from_namespace` reads them.
@@ -192,12 +194,23 @@ def add_estimator_options(parser: argparse.ArgumentParser) -> None:
 
     ml, paper = PceMlConfig(), PceConfig()
     g = parser.add_argument_group("estimator")
+    add_vehicle_option(g)
+    g.add_argument(
+        "--model",
+        choices=MODELS,
+        default=None,
+        help=f"vehicle: one rigid body for the four corners (total mass, centre of gravity, "
+        f"axle and corner loads); corner: one estimator per corner, for quarter-car rigs, "
+        f"with its axle's spring rate from --vehicle (default {DEFAULT_MODEL}; corner "
+        f"when --method is given)",
+    )
     g.add_argument(
         "--method",
         choices=tuple(METHODS),
-        default=DEFAULT_METHOD,
-        help="ml: PCE maximum likelihood with the damper's two branches (default); "
-        "paper: the paper's MIT rule, exactly as published",
+        default=None,
+        help=f"the per-corner estimator of --model corner: ml, PCE maximum likelihood with "
+        f"the damper's two branches (default {DEFAULT_METHOD}); paper: the paper's MIT rule, "
+        f"exactly as published",
     )
     g.add_argument(
         "--mass-range",
@@ -279,12 +292,16 @@ _FIELDS = {
 }
 
 
-def estimator_config_from_args(args: argparse.Namespace) -> PceMlConfig | PceConfig:
-    """The estimator configuration of :func:`add_estimator_options`; ConfigError if bad,
-    naming an option the chosen method does not take."""
+def estimator_config_from_args(
+    args: argparse.Namespace, profile: VehicleProfile | None = None, axle: int = 0
+) -> PceMlConfig | PceConfig:
+    """The per-corner estimator configuration of :func:`add_estimator_options` on one axle
+    (0 front, 1 rear) of ``profile`` (its spring rate and prior, :meth:`for_vehicle`; the
+    defaults' vehicle, the hmmwv, without one); an option given wins over the profile.
+    ConfigError if bad, naming an option the chosen method does not take."""
     from can_mass.estimation import DEFAULT_METHOD, METHODS  # noqa: PLC0415  (lazy: above)
 
-    method = getattr(args, "method", DEFAULT_METHOD)
+    method = getattr(args, "method", None) or DEFAULT_METHOD
     fields = _FIELDS[method]
     given = {
         opt: getattr(args, opt) for opt in _all_fields() if getattr(args, opt, None) is not None
@@ -293,10 +310,14 @@ def estimator_config_from_args(args: argparse.Namespace) -> PceMlConfig | PceCon
     if foreign:
         flags = ", ".join("--" + opt.replace("_", "-") for opt in foreign)
         raise ConfigError(f"{flags} do(es) not apply to --method {method}")
-    values = {fields[opt]: tuple(v) if isinstance(v, list) else v for opt, v in given.items()}
+    values: dict[str, Any] = {
+        fields[opt]: tuple(v) if isinstance(v, list) else v for opt, v in given.items()
+    }
     config_class = METHODS[method][0]
-    config: PceMlConfig | PceConfig = config_class(**values)
-    return config
+    config: PceMlConfig | PceConfig = config_class()
+    if profile is not None:
+        config = config.for_vehicle(profile, axle)
+    return dataclasses.replace(config, **values)
 
 
 def _all_fields() -> list[str]:
@@ -307,16 +328,66 @@ def pipeline_config_from_args(args: argparse.Namespace) -> PipelineConfig:
     """The :class:`PipelineConfig` of :func:`add_estimator_options`; ConfigError if bad."""
     from can_mass.core.pipeline import PipelineConfig  # noqa: PLC0415  (lazy: above)
 
-    estimator = estimator_config_from_args(args)
+    profile = vehicle_from_args(args)
+    model = model_from_args(args)
+    if model != "corner":
+        raise ConfigError(f"--model {model} is not available yet")
+    front, rear = (estimator_config_from_args(args, profile, axle) for axle in (0, 1))
     # Every estimate must fit the wire: refuse a prior that could not be sent.
-    for signal_name, bound, what in (
-        ("SprungMass", estimator.mass_range[1], "mass range upper bound"),
-        ("Damping", estimator.damping_range[1], "damping range upper bound"),
-    ):
-        hi = signal_range("MassEst_FL", signal_name)[1]
-        if bound > hi:
-            raise ConfigError(f"{what} {bound:g} exceeds the wire's {signal_name} maximum {hi:g}")
-    return PipelineConfig(estimator=estimator)
+    for estimator in (front, rear):
+        for signal_name, bound, what in (
+            ("SprungMass", estimator.mass_range[1], "mass range upper bound"),
+            ("Damping", estimator.damping_range[1], "damping range upper bound"),
+        ):
+            hi = signal_range("MassEst_FL", signal_name)[1]
+            if bound > hi:
+                raise ConfigError(
+                    f"{what} {bound:g} exceeds the wire's {signal_name} maximum {hi:g}"
+                )
+    return PipelineConfig(estimator=front, rear_estimator=None if rear == front else rear)
+
+
+# ---------------------------------------------------------------------- vehicle
+#: ``--model``: the vehicle estimator (one rigid body) or one estimator per corner.
+MODELS = ("vehicle", "corner")
+#: The model when neither --model nor --method is given.
+DEFAULT_MODEL = "corner"
+#: ``--vehicle`` when not given: the paper's vehicle (Table I).
+DEFAULT_VEHICLE = "hmmwv"
+
+
+def add_vehicle_option(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """``--vehicle NAME|FILE``: the vehicle profile (``estimate``, ``replay``, ``demo``,
+    ``simulate``), one of ``can-mass vehicles`` or a TOML file (docs/vehicle.md)."""
+    parser.add_argument(
+        "--vehicle",
+        metavar="NAME|FILE",
+        default=DEFAULT_VEHICLE,
+        help=f"the vehicle: a shipped profile (`can-mass vehicles` lists them) or a .toml "
+        f"file (docs/vehicle.md); its springs, tyres, geometry and prior (default "
+        f"{DEFAULT_VEHICLE}, the paper's Table I)",
+    )
+
+
+def vehicle_from_args(args: argparse.Namespace) -> VehicleProfile:
+    """The profile of :func:`add_vehicle_option`; ConfigError naming what is wrong."""
+    from can_mass.vehicles import VehicleProfile  # noqa: PLC0415  (lazy: above)
+
+    return VehicleProfile.load(getattr(args, "vehicle", None) or DEFAULT_VEHICLE)
+
+
+def model_from_args(args: argparse.Namespace) -> str:
+    """``--model`` as given; without it ``corner`` if ``--method`` is given (a per-corner
+    method), else :data:`DEFAULT_MODEL`. ConfigError for ``--model vehicle --method``."""
+    model = getattr(args, "model", None)
+    method = getattr(args, "method", None)
+    if model == "vehicle" and method is not None:
+        raise ConfigError(
+            f"--method {method} chooses a per-corner estimator: it needs --model corner"
+        )
+    if model is not None:
+        return str(model)
+    return "corner" if method is not None else DEFAULT_MODEL
 
 
 # ---------------------------------------------------------------------- J1939

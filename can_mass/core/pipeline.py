@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from can_mass.core.axles import AxlePair
 from can_mass.core.corners import GAP, RESETTLE, RUN, CornerState, Thresholds, Validity, judge
 from can_mass.core.estimates import CornerEstimate, EstimateBatch, vehicle_estimate
 from can_mass.core.state import expect_kind, values_of
@@ -56,7 +57,10 @@ class PipelineConfig:
     ----------
     estimator : PceMlConfig or PceConfig
         The estimator of every corner: PCE maximum likelihood (the default) or the paper's
-        MIT rule.
+        MIT rule. With ``rear_estimator``: that of the front corners.
+    rear_estimator : PceMlConfig or PceConfig, optional
+        The estimator of the rear corners where it differs from the front's (a vehicle
+        whose axles differ, ``--model corner``: :class:`~can_mass.core.axles.AxlePair`).
     bridge_samples : int
         Longest gap [samples] bridged by interpolation; also how long a sample waits for
         a late corner (latency). 4 samples = 20 ms.
@@ -76,6 +80,7 @@ class PipelineConfig:
     """
 
     estimator: EstimatorConfigs = field(default_factory=PceMlConfig)
+    rear_estimator: EstimatorConfigs | None = None
     bridge_samples: int = 4
     resettle_s: float = 2.0
     silent_samples: int = 20
@@ -93,6 +98,16 @@ class PipelineConfig:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
+        rear = self.rear_estimator
+        if rear is not None and (
+            method_of(rear) != method_of(self.estimator)
+            or rear.sample_time != self.estimator.sample_time
+        ):
+            raise ConfigError(
+                f"the rear corners' estimator ({method_of(rear)}, Ts {rear.sample_time:g} s) "
+                f"must be the front's method at its sample time ({method_of(self.estimator)}, "
+                f"Ts {self.estimator.sample_time:g} s)"
+            )
         if self.bridge_samples >= self.silent_samples:
             raise ConfigError(
                 f"bridge_samples {self.bridge_samples} must be below "
@@ -109,6 +124,11 @@ class PipelineConfig:
     def fingerprint(self) -> str:
         d = asdict(self)
         d["estimator"] = {"method": method_of(self.estimator), **self.estimator.to_dict()}
+        if self.rear_estimator is None:
+            del d["rear_estimator"]  # the fingerprint of a state saved before issue 19
+        else:
+            rear = self.rear_estimator
+            d["rear_estimator"] = {"method": method_of(rear), **rear.to_dict()}
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -167,6 +187,15 @@ def _branches(est: Any) -> list[list[float | None]]:
     ]
 
 
+def corner_estimators(config: PipelineConfig) -> Any:
+    """The batch of four corners ``config`` asks for: one estimator of four, or one of two
+    per axle where the rear's configuration differs (:class:`~can_mass.core.axles.AxlePair`)."""
+    rear = config.rear_estimator
+    if rear is None or rear == config.estimator:
+        return estimator_for(config.estimator, N_CORNERS)
+    return AxlePair(config.estimator, rear)
+
+
 class EstimatorPipeline:
     """Four corners of sprung-mass estimation driven by checked sensor samples.
 
@@ -180,7 +209,7 @@ class EstimatorPipeline:
     def __init__(self, config: PipelineConfig | None = None) -> None:
         self.config = config if config is not None else PipelineConfig()
         cfg = self.config
-        self.estimator = estimator_for(cfg.estimator, N_CORNERS)
+        self.estimator = corner_estimators(cfg)
         self.limits = Thresholds(
             bridge=cfg.bridge_samples,
             silent=cfg.silent_samples,
@@ -516,7 +545,7 @@ class EstimatorPipeline:
         with reading_state("state"):
             adapted = values_of(state, "adapted", int, N_CORNERS)
             counters = PipelineCounters(**{k: int(v) for k, v in state["counters"].items()})
-            estimator = estimator_for(self.config.estimator, N_CORNERS)
+            estimator = corner_estimators(self.config)
             estimator.load_state_dict(state["estimator"])
         self._new_stream()
         self.estimator = estimator

@@ -178,22 +178,25 @@ class GatewayView(can.Listener):
             return None
         values = dict(res.values)
         corner = self._corner_of.get(res.frame_id)
-        t = None
         if corner is not None:
-            t = self._take_estimate(corner, values, res.lost)
-        elif res.frame_id == VEHICLE_MASS_ID:
+            return res.name, values, self._take_estimate(corner, values, res.lost)
+        self._take_vehicle_frame(res.frame_id, values)
+        return res.name, values, None
+
+    def _take_vehicle_frame(self, frame_id: int, values: dict[str, Any]) -> None:
+        """An accepted frame that is no corner's MassEst: the vehicle's, a damper's, diag."""
+        if frame_id == VEHICLE_MASS_ID:
             self.vehicle = values
-        elif res.frame_id in self._body_ids:
-            self.body[self._body_ids[res.frame_id]] = values
-        elif res.frame_id == DAMPER_EST_ID:
-            self.dampers[int(values["Corner"])] = values  # type: ignore[arg-type]
+        elif frame_id in self._body_ids:
+            self.body[self._body_ids[frame_id]] = values
+        elif frame_id == DAMPER_EST_ID:
+            self.dampers[int(values["Corner"])] = values
         else:
-            page = int(values.get("DiagPage", -1))  # type: ignore[arg-type]
+            page = int(values.get("DiagPage", -1))
             if 0 <= page < len(DIAG_PAGES):
                 for name in DIAG_PAGES[page]:
                     if values.get(name) is not None:
-                        self.diag[name] = int(values[name])  # type: ignore[arg-type]
-        return res.name, values, t
+                        self.diag[name] = int(values[name])
 
     def _take_estimate(self, corner: int, values: dict[str, Any], lost: int) -> float:
         """One corner's MassEst: its sample time [s], and its history if kept."""

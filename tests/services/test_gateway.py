@@ -109,6 +109,15 @@ def test_a_gateway_without_history_keeps_the_latest_values_only():
     assert view.corners[0]["SprungMass"] == 900.0
 
 
+CG = {"CgFromFront": 1.734, "CgLateral": -0.052, "CgFromFrontStd": 0.011, "CgLateralStd": 0.004}
+AXLES = {
+    "FrontAxleLoad": 1914.0,
+    "RearAxleLoad": 2119.0,
+    "FrontAxleLoadStd": 7.0,
+    "RearAxleLoadStd": 6.0,
+}
+
+
 def _body_frames(encoder):
     """A vehicle estimator's ICD v1.3 frames: total, CG, axle loads, inertias."""
     converged = EstStatus.CONVERGED
@@ -117,16 +126,8 @@ def _body_frames(encoder):
             "VehicleMass",
             {"EstStatus": converged, "TotalMass": 4033.0, "TotalMassStd": 9.5, "CornerMask": 15},
         ),
-        encoder.encode(
-            "VehicleCg",
-            {"EstStatus": converged, "CgFromFront": 1.734, "CgLateral": -0.052,
-             "CgFromFrontStd": 0.011, "CgLateralStd": 0.004},
-        ),  # fmt: skip
-        encoder.encode(
-            "AxleLoad",
-            {"EstStatus": converged, "FrontAxleLoad": 1914.0, "RearAxleLoad": 2119.0,
-             "FrontAxleLoadStd": 7.0, "RearAxleLoadStd": 6.0},
-        ),  # fmt: skip
+        encoder.encode("VehicleCg", {"EstStatus": converged, **CG}),
+        encoder.encode("AxleLoad", {"EstStatus": converged, **AXLES}),
         encoder.encode(
             "VehicleInertia", {"EstStatus": converged, "PitchInertia": 6402, "RollInertia": None}
         ),
@@ -136,12 +137,12 @@ def _body_frames(encoder):
 def test_the_vehicle_estimators_cg_axle_loads_and_inertias_are_shown_and_named_in_json():
     view = GatewayView()
     records = _records(_body_frames(Encoder()), view)
-    assert [r["message"] for r in records] == [
-        "VehicleMass", "VehicleCg", "AxleLoad", "VehicleInertia",
-    ]  # fmt: skip
+    names = [r["message"] for r in records]
+    assert names == ["VehicleMass", "VehicleCg", "AxleLoad", "VehicleInertia"]
     cg, axles, inertia = records[1:]
-    # The CG on the wire is to 1 mm: -0.052 m, not the -0.052000000000000046 of raw x 0.001 - 2.047.
-    assert cg["CgFromFront"] == 1.734 and cg["CgLateral"] == -0.052 and cg["EstStatus"] == "CONVERGED"
+    # The CG to its 1 mm: -0.052 m, not the -0.052000000000000046 of raw x 0.001 - 2.047.
+    assert cg["CgFromFront"] == 1.734 and cg["CgLateral"] == -0.052
+    assert cg["EstStatus"] == "CONVERGED"
     assert axles["FrontAxleLoad"] == 1914 and axles["RearAxleLoadStd"] == 6
     assert inertia["PitchInertia"] == 6402 and inertia["RollInertia"] is None
     table = view.render()

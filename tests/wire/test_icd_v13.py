@@ -1,4 +1,4 @@
-"""ICD v1.3: the vehicle estimator's messages, as stock cantools and can-mass's checker read them."""
+"""ICD v1.3: the vehicle estimator's messages as stock cantools and can-mass's checker read them."""
 
 from __future__ import annotations
 
