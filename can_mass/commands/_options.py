@@ -429,8 +429,9 @@ def add_j1939_options(parser: argparse.ArgumentParser, sending: bool = True) -> 
         type=float,
         default=cfg.unsprung_mass_kg,
         metavar="KG",
-        help="unsprung mass per wheel [kg] added to the sprung sums (default 0: the weights "
-        "are the estimated sprung masses only, less than a scale under the tires reads)",
+        help="unsprung mass per wheel [kg] added to the sprung loads, on every axle (default: "
+        "each axle's from --vehicle, the hmmwv's 98 kg; 0: the sprung loads alone, less "
+        "than a scale under the tires reads)",
     )
     g.add_argument(
         "--j1939-trailer-mass",
@@ -462,5 +463,6 @@ def j1939_from_args(args: argparse.Namespace) -> J1939Publisher | None:
             unsprung_mass_kg=args.j1939_unsprung_mass,
             trailer_mass_kg=args.j1939_trailer_mass,
             period_s=args.j1939_period,
+            profile=vehicle_from_args(args),
         )
     )

@@ -140,12 +140,16 @@ class Validity:
         The road excites the suspension; False: parked, nothing is learnt (HOLD).
     out_of_prior : bool
         The mass lies beyond the prior; the value is the prior's edge.
+    sensor_inconsistent : bool
+        The vehicle estimator found this corner's sensor at odds with the rigid body of the
+        other three, and left it out (issue 19).
     """
 
     converged: bool
     ready: bool = True
     excited: bool = True
     out_of_prior: bool = False
+    sensor_inconsistent: bool = False
 
 
 def judge(
@@ -154,7 +158,8 @@ def judge(
     """The status a corner publishes at sample ``k``.
 
     In this order: FAULT (sensor fault, silent too long), DEGRADED (a gap, silent, a
-    saturated sensor, or a mass beyond the prior: never a silent wrong value), HOLD (by
+    saturated sensor, a mass beyond the prior, or a sensor the vehicle estimator found
+    inconsistent with the others: never a silent wrong value), HOLD (by
     command), INIT (too little learnt), HOLD (parked: nothing is learnt), CONVERGED or
     CONVERGING.
 
@@ -173,7 +178,7 @@ def judge(
     if corner.sensor_fault or silence > limits.fault:
         return EstStatus.FAULT
     stale = corner.mode is not RUN or silence > limits.silent or corner.degraded_until > k
-    if stale or validity.out_of_prior:
+    if stale or validity.out_of_prior or validity.sensor_inconsistent:
         return EstStatus.DEGRADED
     if corner.hold:
         return EstStatus.HOLD

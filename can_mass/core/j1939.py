@@ -5,17 +5,21 @@ weight (SPN 582) is "the total mass imposed by the tires on the road surface at 
 specified axle": the sprung mass plus the unsprung masses (axle, wheels, brakes), which
 the estimator does not see. So the weights sent are
 
-    axle weight     = sprung mass of the axle's two corners + 2 x unsprung mass per wheel
-    powered vehicle = sprung mass of the four corners       + 4 x unsprung mass per wheel
+    axle weight     = sprung load of the axle + 2 x the axle's unsprung mass per wheel
+    powered vehicle = total sprung mass       + both axles' unsprung masses
     gross combined  = powered vehicle + mass of the towed vehicles on their own axles
 
-with the unsprung mass per wheel and the towed mass configured
-(:class:`J1939Config`), both 0 kg by default: then the messages carry the sprung sums,
-which read lower than a scale under the tires would. docs/icd.md says the same.
+The sprung load of an axle is the vehicle estimator's axle load (ICD v1.3 AxleLoad) when it
+runs, else the sum of the axle's two corners; the total likewise its total or the four
+corners' sum. The unsprung mass per wheel of each axle comes from the vehicle profile
+(``--vehicle``: the hmmwv's 98 kg; issue 19), or one configured for every wheel
+(``--j1939-unsprung-mass``, 0 for the sprung sums alone); the towed mass is configured
+(:class:`J1939Config`, 0 kg by default). docs/icd.md says the same.
 
-A weight is sent only when it is worth using: every corner it sums is CONVERGED or
-HOLD (a learned value). A corner that is FAULT makes it J1939's "error indicator"; one
-that is INIT, CONVERGING or DEGRADED, or has no value, makes it "not available".
+A weight is sent only when it is worth using: every corner it sums (the vehicle
+estimator: its body) is CONVERGED or HOLD (a learned value). A corner that is FAULT makes
+it J1939's "error indicator"; one that is INIT, CONVERGING or DEGRADED, or has no value,
+makes it "not available".
 
 Timing is sample time, like every other output of the node: the weights go out with
 every ``period`` of estimate batches (1 s by default; J1939-71 says "On request", and
@@ -25,12 +29,13 @@ every ``period`` of estimate batches (1 s by default; J1939-71 says "On request"
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import can
 
 from can_mass.core.estimates import EstimateBatch
 from can_mass.errors import ConfigError
+from can_mass.vehicles import VehicleProfile
 from can_mass.wire.dbc import MASS_EST_NAMES, EstStatus, cycle_time_s, signal_range
 from can_mass.wire.j1939 import (
     CVW_NAME,
@@ -64,20 +69,24 @@ class J1939Config:
     ----------
     source_address : int
         The sender's J1939 address, 0..253.
-    unsprung_mass_kg : float
-        Unsprung mass per wheel [kg] added to the sprung sums (default 0).
+    unsprung_mass_kg : float or None
+        Unsprung mass per wheel [kg] added to the sprung loads, on every axle; None (the
+        default): each axle's ``unsprung_mass`` from ``profile``.
     trailer_mass_kg : float
         Mass of the towed vehicles on their own axles [kg], added to the powered
         vehicle's for the gross combination weight (default 0: a solo vehicle).
     period_s : float
         Sample time [s] between broadcasts, a multiple of the 100 ms estimate cycle;
         0: only in answer to a Request.
+    profile : VehicleProfile
+        The vehicle (``--vehicle``; default the hmmwv), for its unsprung masses.
     """
 
     source_address: int = DEFAULT_SOURCE_ADDRESS
-    unsprung_mass_kg: float = 0.0
+    unsprung_mass_kg: float | None = None
     trailer_mass_kg: float = 0.0
     period_s: float = 1.0
+    profile: VehicleProfile = field(default_factory=lambda: VehicleProfile.named("hmmwv"))
 
     def __post_init__(self) -> None:
         check_source_address(self.source_address)
@@ -85,8 +94,10 @@ class J1939Config:
         axle_max = maximum(VW_NAME, "AxleWeight")
         gross_max = maximum(CVW_NAME, "GrossCombinationVehicleWeight")
         unsprung_max = (axle_max - 2 * corner_max) / 2
-        _check("unsprung mass per wheel", self.unsprung_mass_kg, unsprung_max)
-        trailer_max = gross_max - 4 * (corner_max + self.unsprung_mass_kg)
+        for axle in (0, 1):
+            _check("unsprung mass per wheel", self.unsprung_per_wheel(axle), unsprung_max)
+        unsprung = 2 * (self.unsprung_per_wheel(0) + self.unsprung_per_wheel(1))
+        trailer_max = gross_max - 4 * corner_max - unsprung
         _check("trailer mass", self.trailer_mass_kg, trailer_max)
         cycle = _estimate_cycle_s()
         if self.period_s != 0 and not cycle <= self.period_s <= MAX_PERIOD_S:
@@ -94,6 +105,12 @@ class J1939Config:
                 f"J1939 period {self.period_s:g} s is not 0 (on request only) or in "
                 f"[{cycle:g}, {MAX_PERIOD_S:g}] s"
             )
+
+    def unsprung_per_wheel(self, axle: int) -> float:
+        """Unsprung mass of one wheel of axle 0 (front) or 1 (rear) [kg]."""
+        if self.unsprung_mass_kg is not None:
+            return self.unsprung_mass_kg
+        return self.profile.axle(axle).unsprung_mass
 
     @property
     def batches_per_send(self) -> int:
@@ -125,7 +142,8 @@ class VehicleWeights:
     gross: Weight
 
 
-def _summed(batch: EstimateBatch, corners: tuple[int, ...], unsprung_kg: float) -> Weight:
+def _summed(batch: EstimateBatch, corners: tuple[int, ...]) -> Weight:
+    """The sprung mass of ``corners``: their sum (per-corner estimators)."""
     total = 0.0
     unusable = False
     for c in corners:
@@ -135,20 +153,43 @@ def _summed(batch: EstimateBatch, corners: tuple[int, ...], unsprung_kg: float) 
         if ce.status not in USABLE or ce.mass is None:
             unusable = True
         else:
-            total += ce.mass + unsprung_kg
+            total += ce.mass
     return Indicator.NOT_AVAILABLE if unusable else total
+
+
+def _of_body(batch: EstimateBatch) -> tuple[Weight, Weight, Weight]:
+    """The vehicle estimator's front and rear axle loads and its total (issue 19)."""
+    body = batch.body
+    assert body is not None
+    if body.status is EstStatus.FAULT:
+        return Indicator.ERROR, Indicator.ERROR, Indicator.ERROR
+    values = (*body.axle_load, batch.vehicle.total_mass)
+    if body.status not in USABLE or any(v is None for v in values):
+        return Indicator.NOT_AVAILABLE, Indicator.NOT_AVAILABLE, Indicator.NOT_AVAILABLE
+    front, rear, total = values
+    assert front is not None and rear is not None and total is not None
+    return front, rear, total
+
+
+def _plus(weight: Weight, kg: float) -> Weight:
+    return weight if isinstance(weight, Indicator) else weight + kg
 
 
 def vehicle_weights(batch: EstimateBatch, config: J1939Config) -> VehicleWeights:
     """The weights ``batch`` gives under ``config`` (see the module docstring)."""
-    u = config.unsprung_mass_kg
-    powered = _summed(batch, (0, 1, 2, 3), u)
-    gross = powered if isinstance(powered, Indicator) else powered + config.trailer_mass_kg
+    if batch.body is not None:
+        front, rear, sprung = _of_body(batch)
+    else:
+        front = _summed(batch, AXLE_CORNERS[FRONT_AXLE])
+        rear = _summed(batch, AXLE_CORNERS[REAR_AXLE])
+        sprung = _summed(batch, (0, 1, 2, 3))
+    u_front, u_rear = 2 * config.unsprung_per_wheel(0), 2 * config.unsprung_per_wheel(1)
+    powered = _plus(sprung, u_front + u_rear)
     return VehicleWeights(
-        front=_summed(batch, AXLE_CORNERS[FRONT_AXLE], u),
-        rear=_summed(batch, AXLE_CORNERS[REAR_AXLE], u),
+        front=_plus(front, u_front),
+        rear=_plus(rear, u_rear),
         powered=powered,
-        gross=gross,
+        gross=_plus(powered, config.trailer_mass_kg),
     )
 
 

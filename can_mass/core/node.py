@@ -6,6 +6,8 @@
                 -> EstimatorPipeline (align, bridge, PCE step, status)
                 -> Encoder -> MassEst_* + VehicleMass (every 100 ms of sample time)
                               DamperEst, EstimatorDiag (every 1 s of sample time)
+                              the vehicle estimator's (ICD v1.3): VehicleCg, AxleLoad
+                              (100 ms), VehicleInertia and EstimatorDiag page 6 (1 s)
                 -> with J1939 (optional): VW front/rear + CVW (every 1 s of sample
                    time, and in answer to a PGN 59904 Request; core/j1939.py)
 
@@ -18,12 +20,13 @@ numbers for the same frames.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import can
 
-from can_mass.core.estimates import EstimateBatch
+from can_mass.core.estimates import BodyEstimate, EstimateBatch
 from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.pipeline import EstimatorPipeline, PipelineConfig
 from can_mass.core.plausibility import PlausibilityFilter, PlausibilityLimits, SenderWatch
@@ -32,6 +35,8 @@ from can_mass.errors import StateFileError, reading_state
 from can_mass.wire.bus import CanFilter, exact_filters
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, diag_counters
 from can_mass.wire.dbc import (
+    AXLE_LOAD_NAME,
+    BODY_MESSAGE_IDS,
     DAMPER_EST_NAME,
     ESTIMATOR_CMD_ID,
     ESTIMATOR_DIAG_NAME,
@@ -39,9 +44,12 @@ from can_mass.wire.dbc import (
     SAMPLE_PERIOD_S,
     SUSP_ACCEL_IDS,
     SUSP_ACCEL_NAMES,
+    VEHICLE_CG_NAME,
+    VEHICLE_INERTIA_NAME,
     VEHICLE_MASS_NAME,
     SensorStatus,
     cycle_time_s,
+    signal_range,
 )
 from can_mass.wire.e2e import COUNTER_MAX, COUNTER_MODULUS
 from can_mass.wire.j1939 import request_filters
@@ -52,7 +60,13 @@ IDLE_AFTER_S = 0.1
 #: Estimate batches between EstimatorDiag cycles (10 x 100 ms = 1 s).
 DIAG_EVERY = 10
 #: The messages the node sends, whose E2E counters a saved state carries on.
-_SENT_NAMES = (*MASS_EST_NAMES, DAMPER_EST_NAME, VEHICLE_MASS_NAME, ESTIMATOR_DIAG_NAME)
+_SENT_NAMES = (
+    *MASS_EST_NAMES,
+    DAMPER_EST_NAME,
+    VEHICLE_MASS_NAME,
+    ESTIMATOR_DIAG_NAME,
+    *BODY_MESSAGE_IDS,
+)
 
 
 @dataclass(frozen=True)
@@ -298,6 +312,8 @@ class EstimatorNode:
             self._batches += 1
             if self._batches % DIAG_EVERY == 0:
                 frames.extend(self._damper_frames(batch, now))
+                if batch.body is not None:
+                    frames.append(self._inertia_frame(batch.body, now))
                 frames.extend(self.diag_frames(now))
             if self.j1939 is not None:
                 frames.extend(self.j1939.on_batch(batch, now))
@@ -335,7 +351,51 @@ class EstimatorNode:
                 timestamp=now,
             )
         )
+        if batch.body is not None:
+            frames.extend(self._body_frames(batch.body, now))
         return frames
+
+    def _body_frames(self, body: BodyEstimate, now: float) -> list[can.Message]:
+        """VehicleCg and AxleLoad of the vehicle estimator (ICD v1.3, every 100 ms)."""
+        (front, rear), (front_std, rear_std) = body.axle_load, body.axle_load_std
+        cg = {
+            "CgFromFront": body.cg_from_front,
+            "CgLateral": body.cg_lateral,
+            "CgFromFrontStd": body.cg_from_front_std,
+            "CgLateralStd": body.cg_lateral_std,
+        }
+        axles = {
+            "FrontAxleLoad": front,
+            "RearAxleLoad": rear,
+            "FrontAxleLoadStd": front_std,
+            "RearAxleLoadStd": rear_std,
+        }
+        return [
+            self._encode_fitted(name, int(body.status), values, now)
+            for name, values in ((VEHICLE_CG_NAME, cg), (AXLE_LOAD_NAME, axles))
+        ]
+
+    def _encode_fitted(
+        self, name: str, status: int, values: dict[str, float | None], now: float
+    ) -> can.Message:
+        """A frame of ICD v1.3 whose values are fitted to their signals: a 1-sigma beyond its
+        range is sent as the range's top (docs/icd.md: read it as "at least"), a value
+        beyond it as not available; never a WireError from an estimate."""
+        fitted: dict[str, Any] = {"EstStatus": status}
+        for signal, value in values.items():
+            lo, hi = signal_range(name, signal)
+            if value is None or not math.isfinite(value):
+                fitted[signal] = None
+            elif signal.endswith("Std"):
+                fitted[signal] = min(max(value, lo), hi)
+            else:
+                fitted[signal] = value if lo <= value <= hi else None
+        return self.encoder.encode(name, fitted, timestamp=now)
+
+    def _inertia_frame(self, body: BodyEstimate, now: float) -> can.Message:
+        """VehicleInertia (ICD v1.3, every second with EstimatorDiag)."""
+        values = {"PitchInertia": body.pitch_inertia, "RollInertia": body.roll_inertia}
+        return self._encode_fitted(VEHICLE_INERTIA_NAME, int(body.status), values, now)
 
     def _damper_frames(self, batch: EstimateBatch, now: float) -> list[can.Message]:
         """DamperEst of the four corners (every second, with EstimatorDiag; ICD v1.1).
@@ -370,6 +430,9 @@ class EstimatorNode:
             overruns=self.overruns,
             implausible=self.plausibility.implausible,
             second_sender=self.second_sender_frames,
+            sensor_inconsistent=(
+                self.pipeline.counters.sensor_inconsistent if self.pipeline.is_body else None
+            ),
         )
 
     def diag_frames(self, now: float) -> list[can.Message]:

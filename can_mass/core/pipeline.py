@@ -37,7 +37,12 @@ import numpy as np
 
 from can_mass.core.axles import AxlePair
 from can_mass.core.corners import GAP, RESETTLE, RUN, CornerState, Thresholds, Validity, judge
-from can_mass.core.estimates import CornerEstimate, EstimateBatch, vehicle_estimate
+from can_mass.core.estimates import (
+    CornerEstimate,
+    EstimateBatch,
+    body_estimates,
+    vehicle_estimate,
+)
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import ConfigError, InputError, StateFileError, reading_state
 from can_mass.estimation import PceMlConfig, estimator_for, method_of
@@ -147,6 +152,7 @@ class PipelineCounters:
     timeouts: int = 0
     commands: int = 0
     rejected_commands: int = 0
+    sensor_inconsistent: int = 0  # a corner newly found inconsistent (vehicle estimator)
 
 
 @dataclass(slots=True)
@@ -163,13 +169,25 @@ class BufferedSample:
         return cls([False] * N_CORNERS, [0.0] * N_CORNERS, [0.0] * N_CORNERS)
 
 
+def _per_corner(values: Any) -> list[Any]:
+    """An estimator's flag or value per corner: the vehicle estimator has one for its body."""
+    out: list[Any] = np.broadcast_to(np.asarray(values), (N_CORNERS,)).tolist()
+    return out
+
+
 def _validity(est: Any) -> list[Validity]:
     """Each corner's validity as the estimator states it (the paper's: its std alone)."""
     converged = est.converged.tolist()
     if not hasattr(est, "ready"):
         return [Validity(c) for c in converged]
+    inconsistent = getattr(est, "sensor_inconsistent", None)
     flags = zip(
-        converged, est.ready.tolist(), est.excited.tolist(), est.out_of_prior.tolist(), strict=True
+        converged,
+        _per_corner(est.ready),
+        _per_corner(est.excited),
+        _per_corner(est.out_of_prior),
+        [False] * N_CORNERS if inconsistent is None else _per_corner(inconsistent),
+        strict=True,
     )
     return [Validity(*f) for f in flags]
 
@@ -183,8 +201,27 @@ def _branches(est: Any) -> list[list[float | None]]:
     return [
         est.damping_ext.tolist(),
         est.damping_cmp.tolist(),
-        [None] * N_CORNERS if noise is None else noise.tolist(),
+        [None] * N_CORNERS if noise is None else _per_corner(noise),
     ]
+
+
+def _body_values(est: Any) -> dict[str, float]:
+    """The vehicle estimator's body, for :func:`~can_mass.core.estimates.body_estimates`."""
+    axle, axle_std = est.axle_load.tolist(), est.axle_load_std.tolist()
+    return {
+        "total_mass": est.total_mass,
+        "total_mass_std": est.total_mass_std,
+        "cg_from_front": est.cg_from_front,
+        "cg_from_front_std": est.cg_from_front_std,
+        "cg_lateral": est.cg_lateral,
+        "cg_lateral_std": est.cg_lateral_std,
+        "front_load": axle[0],
+        "rear_load": axle[1],
+        "front_load_std": axle_std[0],
+        "rear_load_std": axle_std[1],
+        "pitch_inertia": est.pitch_inertia,
+        "roll_inertia": est.roll_inertia,
+    }
 
 
 def corner_estimators(config: PipelineConfig) -> Any:
@@ -218,6 +255,9 @@ class EstimatorPipeline:
             init=cfg.samples(cfg.init_s),
         )
         self.counters = PipelineCounters()
+        #: The estimator is one rigid body (the vehicle estimator): it has a total, a CG.
+        self.is_body = hasattr(self.estimator, "cg_from_front")
+        self._left_out = [False] * N_CORNERS  # corners left out at the last batch
         self._new_stream()
 
     def _new_stream(self) -> None:
@@ -509,14 +549,25 @@ class EstimatorPipeline:
             )
         )
         corners = []
-        for c, (state, validity) in enumerate(zip(self.corners, _validity(est), strict=True)):
+        validities = _validity(est)
+        for c, (state, validity) in enumerate(zip(self.corners, validities, strict=True)):
             status = judge(state, k, self.limits, validity, extra_silence)
             if status == EstStatus.FAULT:
                 corners.append(CornerEstimate(c, status, None, None, None))
             else:
                 corners.append(CornerEstimate(c, status, *values[c]))
         time_s = (self._elapsed - 1 + extra_silence) * self.config.sample_time
-        return EstimateBatch(time_s, k, tuple(corners), vehicle_estimate(corners))
+        if not self.is_body:
+            return EstimateBatch(time_s, k, tuple(corners), vehicle_estimate(corners))
+        left_out = [v.sensor_inconsistent for v in validities]
+        # Counted when a corner is newly named: the same at the same samples in the
+        # streaming and the bulk pipelines, which publish at the same samples.
+        self.counters.sensor_inconsistent += sum(
+            now and not before for now, before in zip(left_out, self._left_out, strict=True)
+        )
+        self._left_out = left_out
+        vehicle, body = body_estimates(corners, left_out, _body_values(est))
+        return EstimateBatch(time_s, k, tuple(corners), vehicle, body)
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:

@@ -78,7 +78,8 @@ def test_replay_with_j1939_sends_vw_and_cvw_that_cantools_decodes_as_the_corner_
             continue
         # MassEst carries 0.1 kg steps, VW 0.5 kg, CVW 10 kg: the sums agree to half of
         # the receiver's resolution plus the MassEst rounding of each corner summed.
-        total = sum(corners[c] for c in summed)
+        # Plus the profile's unsprung masses: the hmmwv's 98 kg a wheel (issue 19).
+        total = sum(corners[c] for c in summed) + 98.0 * len(summed)
         if name == "VW":
             assert values["AxleWeight"] == pytest.approx(total, abs=0.35)
         else:
