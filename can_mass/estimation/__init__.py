@@ -13,6 +13,9 @@
   :mod:`.collocation` (the non-intrusive chaos of the nonlinear model), :mod:`.likelihood`
   (the quadratic form and its global minimum) and :mod:`.confidence` (the sandwich 1-sigma,
   damper pooling across corners).
+* :mod:`.vehicle` — the vehicle estimator: one rigid body (:mod:`.rigid_body`) on four
+  suspensions fitted to all eight accelerometers: total mass, centre of gravity, inertias,
+  axle and static corner loads, and a sensor check.
 
 All of them run ``count`` estimators as one batch behind the same interface (``step``,
 ``run``, ``reset``, ``restart_filter``, ``mass``, ``damping``, ``mass_std``, ``converged``,
@@ -25,6 +28,7 @@ from .methods import DEFAULT_METHOD, METHODS, estimator_for, method_of
 from .pce import PceConfig, PceEstimator
 from .pce_ml import PceMlConfig, PceMlEstimator
 from .rls import RlsConfig, RlsEstimator
+from .vehicle import VehicleConfig, VehicleEstimator, VehicleRun
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -40,6 +44,9 @@ __all__ = [
     "PceMlEstimator",
     "RlsConfig",
     "RlsEstimator",
+    "VehicleConfig",
+    "VehicleEstimator",
+    "VehicleRun",
     "estimator_for",
     "method_of",
 ]

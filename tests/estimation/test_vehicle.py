@@ -1,0 +1,123 @@
+"""The vehicle estimator (issue 19): API, protocol, saved state, accuracy on a rigid-body drive."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+
+import numpy as np
+import pytest
+
+from can_mass import VehicleProfile
+from can_mass.errors import ConfigError, InputError, StateFileError
+from can_mass.estimation import Estimator, VehicleConfig, VehicleEstimator
+from can_mass.estimation.rigid_body import corner_jacobian, mass_matrix, warp_vector
+
+from .vehicle_drive import Drive, simulate
+
+HMMWV = VehicleProfile.named("hmmwv")
+TRUCK = VehicleProfile.named("truck")
+
+
+@cache
+def clean_drive() -> Drive:
+    """20 s, nearly noise-free (0.05 m/s^2), 8 m/s, off-centre load: what the model must fit."""
+    return simulate(HMMWV, 4800.0, 1.8, 0.1, pitch_index=1.1, roll_index=0.9,
+                    duration=20.0, speed=8.0, noise=0.05, seed=5)  # fmt: skip
+
+
+def test_warp_vector_is_the_left_null_space_of_the_body() -> None:
+    for prof in (HMMWV, TRUCK):
+        assert np.abs(warp_vector(prof) @ corner_jacobian(prof)).max() < 1e-12
+
+
+def test_mass_matrix_round_trip() -> None:
+    from can_mass.estimation.rigid_body import body_of_mass_matrix
+
+    theta = np.array([5000.0, 1.7, 0.05, 12000.0, 3000.0, 40.0])
+    assert np.allclose(body_of_mass_matrix(mass_matrix(theta)), theta)
+
+
+def test_api_shapes_and_protocol() -> None:
+    est = VehicleEstimator(VehicleConfig(profile=TRUCK))
+    assert isinstance(est, Estimator)
+    rng = np.random.default_rng(0)
+    zu = rng.normal(0, 3.0, (300, 4))
+    zs = 0.3 * zu + rng.normal(0, 0.5, (300, 4))
+    r = est.run(zu, zs)
+    for name in ("total_mass", "total_mass_std", "cg_from_front", "cg_lateral",
+                 "cg_from_front_std", "cg_lateral_std", "pitch_inertia", "roll_inertia"):  # fmt: skip
+        assert getattr(r, name).shape == (300,), name
+    for name, width in (("corner_load", 4), ("corner_load_std", 4), ("axle_load", 2),
+                        ("axle_load_std", 2), ("mass", 4), ("sensor_inconsistent", 4)):  # fmt: skip
+        assert getattr(r, name).shape == (300, width), name
+    # corner loads sum to the total, axle loads too
+    assert np.allclose(r.corner_load.sum(axis=1), r.total_mass)
+    assert np.allclose(r.axle_load.sum(axis=1), r.total_mass)
+    lo, hi = TRUCK.prior.total_mass
+    assert np.all((r.total_mass >= lo) & (r.total_mass <= hi))
+
+
+def test_step_equals_run_and_bad_input_changes_nothing() -> None:
+    rng = np.random.default_rng(1)
+    zu = rng.normal(0, 3.0, (250, 4))
+    zs = 0.3 * zu + rng.normal(0, 0.5, (250, 4))
+    a, b = VehicleEstimator(), VehicleEstimator()
+    r = a.run(zu, zs)
+    for k in range(250):
+        b.step(zu[k].tolist(), zs[k])
+    assert np.array_equal(b.mass, r.mass[-1])
+    assert b.total_mass == r.total_mass[-1]
+    before = b.state_dict()
+    with pytest.raises(InputError):
+        b.step([0.0, np.nan, 0.0, 0.0], [0.0] * 4)
+    with pytest.raises(InputError):
+        b.step([0.0] * 3, [0.0] * 4)
+    assert b.state_dict() == before
+
+
+def test_one_vehicle_only() -> None:
+    with pytest.raises(ConfigError):
+        VehicleEstimator(count=8)
+
+
+def test_standstill_learns_nothing() -> None:
+    d = clean_drive()
+    est = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    est.run(d.zu, d.zs)
+    rng = np.random.default_rng(2)
+    # Parked: both sensors read their noise alone.
+    r = est.run(rng.normal(0, 0.05, (4000, 4)), rng.normal(0, 0.05, (4000, 4)))
+    # The excitation measure forgets the drive within seconds; from then on nothing moves.
+    assert not r.excited[1000:].any()
+    assert np.all(r.total_mass[1000:] == r.total_mass[1000])
+    assert np.all(r.total_mass_std[1000:] == r.total_mass_std[1000])
+
+
+def test_state_round_trip_and_bad_states() -> None:
+    d = clean_drive()
+    est = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    est.run(d.zu[:2000], d.zs[:2000])
+    state = json.loads(json.dumps(est.state_dict()))
+    other = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    other.load_state_dict(state)
+    assert other.total_mass == pytest.approx(est.total_mass, rel=1e-6)
+    assert other.verifying == other.ready
+    with pytest.raises(StateFileError):
+        VehicleEstimator(VehicleConfig(profile=TRUCK)).load_state_dict(state)
+    bad = dict(state, theta=[float("nan")] * 10)
+    with pytest.raises(StateFileError):
+        other.load_state_dict(bad)
+    bad = dict(state, pp=[[1.0] * 15] * 14)
+    with pytest.raises(StateFileError):
+        other.load_state_dict(bad)
+
+
+def test_reset_returns_to_the_prior() -> None:
+    d = clean_drive()
+    est = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    est.run(d.zu[:2000], d.zs[:2000])
+    est.reset()
+    assert not est.ready
+    fresh = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    assert est.total_mass == fresh.total_mass
