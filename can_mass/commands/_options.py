@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     # which `can-mass command` and `can-mass bus` do not need (tests/commands/test_startup.py).
     from can_mass.core.j1939 import J1939Publisher
     from can_mass.core.pipeline import PipelineConfig
-    from can_mass.estimation import PceConfig, PceMlConfig
+    from can_mass.estimation import PceConfig, PceMlConfig, VehicleConfig
     from can_mass.vehicles import VehicleProfile
 
 #: The options :func:`can.cli.add_bus_arguments` adds, by ``dest``, as
@@ -329,9 +329,8 @@ def pipeline_config_from_args(args: argparse.Namespace) -> PipelineConfig:
     from can_mass.core.pipeline import PipelineConfig  # noqa: PLC0415  (lazy: above)
 
     profile = vehicle_from_args(args)
-    model = model_from_args(args)
-    if model != "corner":
-        raise ConfigError(f"--model {model} is not available yet")
+    if model_from_args(args) == "vehicle":
+        return PipelineConfig(estimator=vehicle_config_from_args(args, profile))
     front, rear = (estimator_config_from_args(args, profile, axle) for axle in (0, 1))
     # Every estimate must fit the wire: refuse a prior that could not be sent.
     for estimator in (front, rear):
@@ -374,6 +373,34 @@ def vehicle_from_args(args: argparse.Namespace) -> VehicleProfile:
     from can_mass.vehicles import VehicleProfile  # noqa: PLC0415  (lazy: above)
 
     return VehicleProfile.load(getattr(args, "vehicle", None) or DEFAULT_VEHICLE)
+
+
+def vehicle_config_from_args(args: argparse.Namespace, profile: VehicleProfile) -> VehicleConfig:
+    """The vehicle estimator on ``profile``; ConfigError for a per-corner option, or for a
+    prior the wire cannot carry."""
+    from can_mass.estimation import VehicleConfig  # noqa: PLC0415  (lazy: above)
+
+    foreign = [opt for opt in _all_fields() if getattr(args, opt, None) is not None]
+    if foreign:
+        flags = ", ".join("--" + opt.replace("_", "-") for opt in foreign)
+        raise ConfigError(
+            f"{flags} do(es) not apply to --model vehicle (its prior and springs are the "
+            "--vehicle profile's; --model corner takes them)"
+        )
+    for signal_name, bound, what in (
+        ("SprungMass", profile.prior.corner_mass[1], "the profile's corner-load prior"),
+        ("Damping", profile.prior.damping[1], "the profile's damping prior"),
+    ):
+        hi = signal_range("MassEst_FL", signal_name)[1]
+        if bound > hi:
+            raise ConfigError(f"{what} {bound:g} exceeds the wire's {signal_name} maximum {hi:g}")
+    total_hi = signal_range("VehicleMass", "TotalMass")[1]
+    if profile.prior.total_mass[1] > total_hi:
+        raise ConfigError(
+            f"the profile's total-mass prior {profile.prior.total_mass[1]:g} exceeds the "
+            f"wire's TotalMass maximum {total_hi:g}"
+        )
+    return VehicleConfig(profile=profile)
 
 
 def model_from_args(args: argparse.Namespace) -> str:

@@ -42,9 +42,9 @@ from can_mass.commands._options import (
     pipeline_config_from_args,
 )
 from can_mass.commands._output import say
+from can_mass.core.pipeline import describe_estimators
 from can_mass.core.state import StateStore
 from can_mass.errors import ConfigError, StateFileError
-from can_mass.estimation import describe
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.signals import graceful_stop
 from can_mass.services.systemd import SystemdNotifier
@@ -180,7 +180,7 @@ def _do_estimate(args: argparse.Namespace) -> int:
         resumed = daemon.resume()
         say("estimate", resumed)
         # The demo's banner repeats this line: it names the estimator that really runs.
-        say("estimate", f"estimator: {describe(config.estimator)}")
+        say("estimate", f"estimator: {describe_estimators(config)}")
         _monitor(daemon, args, systemd, cleanup)
         systemd.ready(resumed)
         report = daemon.run(stop, args.duration)

@@ -20,6 +20,7 @@ numbers for the same frames.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -324,31 +325,23 @@ class EstimatorNode:
         return out
 
     def _estimate_frames(self, batch: EstimateBatch, now: float) -> list[can.Message]:
-        enc = self.encoder
         frames = [
-            enc.encode(
+            self._encode_fitted(
                 MASS_EST_NAMES[ce.corner],
-                {
-                    "EstStatus": int(ce.status),
-                    "SprungMass": ce.mass,
-                    "Damping": ce.damping,
-                    "MassStd": ce.mass_std,
-                },
-                timestamp=now,
+                int(ce.status),
+                {"SprungMass": ce.mass, "Damping": ce.damping, "MassStd": ce.mass_std},
+                now,
             )
             for ce in batch.corners
         ]
         v = batch.vehicle
         frames.append(
-            enc.encode(
+            self._encode_fitted(
                 VEHICLE_MASS_NAME,
-                {
-                    "EstStatus": int(v.status),
-                    "TotalMass": v.total_mass,
-                    "TotalMassStd": v.total_std,
-                    "CornerMask": v.corner_mask,
-                },
-                timestamp=now,
+                int(v.status),
+                {"TotalMass": v.total_mass, "TotalMassStd": v.total_std},
+                now,
+                {"CornerMask": v.corner_mask},
             )
         )
         if batch.body is not None:
@@ -376,20 +369,28 @@ class EstimatorNode:
         ]
 
     def _encode_fitted(
-        self, name: str, status: int, values: dict[str, float | None], now: float
+        self,
+        name: str,
+        status: int,
+        values: dict[str, float | None],
+        now: float,
+        plain: dict[str, int] | None = None,
     ) -> can.Message:
-        """A frame of ICD v1.3 whose values are fitted to their signals: a 1-sigma beyond its
-        range is sent as the range's top (docs/icd.md: read it as "at least"), a value
-        beyond it as not available; never a WireError from an estimate."""
-        fitted: dict[str, Any] = {"EstStatus": status}
+        """A frame whose estimates are fitted to their signals: a 1-sigma beyond its range
+        is sent as the range's top (docs/icd.md: read it as "at least"; the vehicle
+        estimator's start from the whole prior), an estimate beyond it as not available;
+        never a WireError from an estimate. ``plain`` signals go as they are."""
+        fitted: dict[str, Any] = {"EstStatus": status, **(plain or {})}
         for signal, value in values.items():
-            lo, hi = signal_range(name, signal)
+            lo, hi = _signal_range(name, signal)
             if value is None or not math.isfinite(value):
                 fitted[signal] = None
+            elif lo <= value <= hi:
+                fitted[signal] = value
             elif signal.endswith("Std"):
                 fitted[signal] = min(max(value, lo), hi)
             else:
-                fitted[signal] = value if lo <= value <= hi else None
+                fitted[signal] = None
         return self.encoder.encode(name, fitted, timestamp=now)
 
     def _inertia_frame(self, body: BodyEstimate, now: float) -> can.Message:
@@ -507,6 +508,12 @@ class EstimatorNode:
         """The last command freshness value accepted (kept across restarts)."""
         auth = self.authenticator
         return self._freshness if auth is None else max(auth.last_freshness, self._freshness)
+
+
+@functools.cache
+def _signal_range(name: str, signal: str) -> tuple[float, float]:
+    """The DBC's range of a signal, looked up once (the encoder's hot path)."""
+    return signal_range(name, signal)
 
 
 def _on_wire(value: float | None, top: float) -> float | None:

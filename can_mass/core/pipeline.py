@@ -45,7 +45,14 @@ from can_mass.core.estimates import (
 )
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import ConfigError, InputError, StateFileError, reading_state
-from can_mass.estimation import PceMlConfig, estimator_for, method_of
+from can_mass.estimation import (
+    PceMlConfig,
+    VehicleConfig,
+    VehicleEstimator,
+    describe,
+    estimator_for,
+    method_of,
+)
 from can_mass.estimation.methods import EstimatorConfigs
 from can_mass.wire.dbc import CORNERS, SAMPLE_INDEX_MODULUS, Command, EstStatus, SensorStatus
 
@@ -60,9 +67,10 @@ class PipelineConfig:
 
     Parameters
     ----------
-    estimator : PceMlConfig or PceConfig
-        The estimator of every corner: PCE maximum likelihood (the default) or the paper's
-        MIT rule. With ``rear_estimator``: that of the front corners.
+    estimator : VehicleConfig, PceMlConfig or PceConfig
+        The vehicle estimator (one rigid body for the four corners: ``--model vehicle``), or
+        the estimator of every corner (``--model corner``): PCE maximum likelihood or the
+        paper's MIT rule. With ``rear_estimator``: that of the front corners.
     rear_estimator : PceMlConfig or PceConfig, optional
         The estimator of the rear corners where it differs from the front's (a vehicle
         whose axles differ, ``--model corner``: :class:`~can_mass.core.axles.AxlePair`).
@@ -84,7 +92,7 @@ class PipelineConfig:
         the pipeline resynchronizes to it.
     """
 
-    estimator: EstimatorConfigs = field(default_factory=PceMlConfig)
+    estimator: EstimatorConfigs | VehicleConfig = field(default_factory=PceMlConfig)
     rear_estimator: EstimatorConfigs | None = None
     bridge_samples: int = 4
     resettle_s: float = 2.0
@@ -105,12 +113,12 @@ class PipelineConfig:
                 raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
         rear = self.rear_estimator
         if rear is not None and (
-            method_of(rear) != method_of(self.estimator)
+            model_name(rear) != model_name(self.estimator)
             or rear.sample_time != self.estimator.sample_time
         ):
             raise ConfigError(
-                f"the rear corners' estimator ({method_of(rear)}, Ts {rear.sample_time:g} s) "
-                f"must be the front's method at its sample time ({method_of(self.estimator)}, "
+                f"the rear corners' estimator ({model_name(rear)}, Ts {rear.sample_time:g} s) "
+                f"must be the front's method at its sample time ({model_name(self.estimator)}, "
                 f"Ts {self.estimator.sample_time:g} s)"
             )
         if self.bridge_samples >= self.silent_samples:
@@ -128,12 +136,12 @@ class PipelineConfig:
 
     def fingerprint(self) -> str:
         d = asdict(self)
-        d["estimator"] = {"method": method_of(self.estimator), **self.estimator.to_dict()}
+        d["estimator"] = {"method": model_name(self.estimator), **self.estimator.to_dict()}
         if self.rear_estimator is None:
             del d["rear_estimator"]  # the fingerprint of a state saved before issue 19
         else:
             rear = self.rear_estimator
-            d["rear_estimator"] = {"method": method_of(rear), **rear.to_dict()}
+            d["rear_estimator"] = {"method": model_name(rear), **rear.to_dict()}
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -224,9 +232,34 @@ def _body_values(est: Any) -> dict[str, float]:
     }
 
 
+def model_name(config: EstimatorConfigs | VehicleConfig) -> str:
+    """``vehicle`` for the vehicle estimator, else the per-corner method (``ml``, ``paper``)."""
+    return "vehicle" if isinstance(config, VehicleConfig) else method_of(config)
+
+
+def describe_estimators(config: PipelineConfig) -> str:
+    """One line for people: the estimator(s) ``config`` runs (the daemon's banner)."""
+    est = config.estimator
+    if isinstance(est, VehicleConfig):
+        prior = est.profile.prior
+        return (
+            f"the vehicle estimator (--model vehicle): one rigid body on the {est.profile.name}, "
+            f"total mass prior {prior.total_mass[0]:g}-{prior.total_mass[1]:g} kg, the centre "
+            "of gravity, axle and corner loads, inertias"
+        )
+    line = describe(est)
+    rear = config.rear_estimator
+    if rear is not None and rear != est:
+        line += f"; front springs {est.spring_stiffness:g}, rear {rear.spring_stiffness:g} N/m"
+    return line
+
+
 def corner_estimators(config: PipelineConfig) -> Any:
-    """The batch of four corners ``config`` asks for: one estimator of four, or one of two
-    per axle where the rear's configuration differs (:class:`~can_mass.core.axles.AxlePair`)."""
+    """The batch of four corners ``config`` asks for: the vehicle estimator (one body), one
+    per-corner estimator of four, or one of two per axle where the rear's configuration
+    differs (:class:`~can_mass.core.axles.AxlePair`)."""
+    if isinstance(config.estimator, VehicleConfig):
+        return VehicleEstimator(config.estimator, count=N_CORNERS)
     rear = config.rear_estimator
     if rear is None or rear == config.estimator:
         return estimator_for(config.estimator, N_CORNERS)
