@@ -237,6 +237,7 @@ def _progress(files: list[str]) -> _Plain | _Bar:
 def _report(results: list[Any], per_file: bool) -> str:
     """What people read: each file's corners (or the drive's), counts, problems, speed."""
     from can_mass.services.gateway import format_value as num  # noqa: PLC0415
+    from can_mass.services.replay import BODY_ROWS  # noqa: PLC0415
 
     lines = []
     shown = results if per_file else results[-1:]
@@ -247,13 +248,22 @@ def _report(results: list[Any], per_file: bool) -> str:
             f"  {'corner':<7}{'mass kg':>10}{'+/- kg':>9}{'damping':>9}  "
             f"{'status':<11}{'at s':>9}  first CONVERGED"
         )
-        for name, c in zip(("FL", "FR", "RL", "RR"), result.corners, strict=True):
+        named = [*zip(("FL", "FR", "RL", "RR"), result.corners, strict=True)]
+        named += [(key, result.body[key]) for key in BODY_ROWS if key in result.body]
+        for name, c in named:
             status = "-" if c.status is None else c.status.name
             first = "never" if c.first_converged_s is None else f"{c.first_converged_s:.1f} s"
             at = "-" if c.sample_time_s is None else f"{c.sample_time_s:.1f}"
             lines.append(
                 f"  {name:<7}{num(c.mass, '.1f'):>10}{num(c.mass_std, '.1f'):>9}"
-                f"{num(c.damping, '.0f'):>9}  {status:<11}{at:>9}  {first}"
+                f"{'' if name in BODY_ROWS else num(c.damping, '.0f'):>9}  {status:<11}"
+                f"{at:>9}  {first}"
+            )
+        total = result.body.get("total")
+        if total is not None and total.cg_from_front is not None:
+            lines.append(
+                f"  centre of gravity {num(total.cg_from_front, '.3f')} m behind the front "
+                f"axle, {num(total.cg_lateral, '+.3f')} m left of centre"
             )
     for result in results:
         counts = ", ".join(f"{k} {v}" for k, v in result.counters.items() if v)

@@ -56,7 +56,8 @@ from can_mass.wire.dbc import (
 )
 from can_mass.wire.logs import CHUNK_FRAMES, ReadReport, log_format, read_chunks, scan_log
 
-#: The columns of ``--summary`` (one row per file and corner).
+#: The columns of ``--summary`` (one row per file and corner; with the vehicle estimator also
+#: the rows ``total``, whose CG columns it fills, ``front`` and ``rear``: the axle loads).
 SUMMARY_COLUMNS = (
     "file",
     "corner",
@@ -64,6 +65,8 @@ SUMMARY_COLUMNS = (
     "mass_std_kg",
     "damping_Nspm",
     "status",
+    "cg_from_front_m",
+    "cg_lateral_m",
     "sample_time_s",
     "frames",
     "bad_frames",
@@ -79,9 +82,14 @@ _BAD = (
 )
 
 
+#: The vehicle estimator's rows after the corners': the total, then the axle loads.
+BODY_ROWS = ("total", "front", "rear")
+
+
 @dataclass
 class CornerResult:
-    """One corner's result for a file: its last CONVERGED estimate, else its last one."""
+    """One corner's result for a file: its last CONVERGED estimate, else its last one. The
+    same for the vehicle estimator's total (with its CG) and each axle's load."""
 
     status: EstStatus | None = None
     mass: float | None = None
@@ -89,6 +97,8 @@ class CornerResult:
     damping: float | None = None
     sample_time_s: float | None = None
     first_converged_s: float | None = None
+    cg_from_front: float | None = None
+    cg_lateral: float | None = None
 
 
 @dataclass
@@ -97,6 +107,8 @@ class FileResult:
 
     file: str
     corners: list[CornerResult] = field(default_factory=lambda: [CornerResult() for _ in CORNERS])
+    #: The vehicle estimator's total, front and rear axle (:data:`BODY_ROWS`); empty else.
+    body: dict[str, CornerResult] = field(default_factory=dict)
     frames: int = 0
     bad_frames: int = 0
     unknown: int = 0
@@ -111,24 +123,27 @@ class FileResult:
         return bool(self.error)
 
     def rows(self) -> list[dict[str, Any]]:
-        """The file's rows of :data:`SUMMARY_COLUMNS`, one per corner (None: no value)."""
-        out = []
-        for c, res in enumerate(self.corners):
-            out.append(
-                {
-                    "file": self.file,
-                    "corner": CORNERS[c],
-                    "mass_kg": _rounded(res.mass, 1),
-                    "mass_std_kg": _rounded(res.mass_std, 1),
-                    "damping_Nspm": _rounded(res.damping, 0),
-                    "status": "" if res.status is None else res.status.name,
-                    "sample_time_s": _rounded(res.sample_time_s, 3),
-                    "frames": self.frames,
-                    "bad_frames": self.bad_frames,
-                    "error": self.error,
-                }
-            )
-        return out
+        """The file's rows of :data:`SUMMARY_COLUMNS`, one per corner, then the vehicle
+        estimator's total, front and rear (None: no value)."""
+        named = [*zip(CORNERS, self.corners, strict=True)]
+        named += [(key, self.body[key]) for key in BODY_ROWS if key in self.body]
+        return [
+            {
+                "file": self.file,
+                "corner": name,
+                "mass_kg": _rounded(res.mass, 1),
+                "mass_std_kg": _rounded(res.mass_std, 1),
+                "damping_Nspm": _rounded(res.damping, 0),
+                "status": "" if res.status is None else res.status.name,
+                "cg_from_front_m": _rounded(res.cg_from_front, 3),
+                "cg_lateral_m": _rounded(res.cg_lateral, 3),
+                "sample_time_s": _rounded(res.sample_time_s, 3),
+                "frames": self.frames,
+                "bad_frames": self.bad_frames,
+                "error": self.error,
+            }
+            for name, res in named
+        ]
 
 
 def _rounded(value: float | None, digits: int) -> float | None:
@@ -140,25 +155,49 @@ class _Judge:
 
     def __init__(self, result: FileResult) -> None:
         self.result = result
-        self.last: list[CornerResult | None] = [None] * len(CORNERS)
+        self.last: dict[int | str, CornerResult] = {}
 
     def __call__(self, batch: EstimateBatch) -> None:
+        t = batch.time_s
         for ce in batch.corners:
-            res = self.result.corners[ce.corner]
-            seen = CornerResult(ce.status, ce.mass, ce.mass_std, ce.damping, batch.time_s)
-            self.last[ce.corner] = seen
-            if ce.status == EstStatus.CONVERGED:
-                first = res.first_converged_s
-                self.result.corners[ce.corner] = seen
-                seen.first_converged_s = batch.time_s if first is None else first
-        self.result.sample_time_s = batch.time_s
+            self._take(ce.corner, CornerResult(ce.status, ce.mass, ce.mass_std, ce.damping, t))
+        body = batch.body
+        if body is not None:
+            v = batch.vehicle
+            total = CornerResult(v.status, v.total_mass, v.total_std, None, t)
+            total.cg_from_front, total.cg_lateral = body.cg_from_front, body.cg_lateral
+            self._take("total", total)
+            for key, load, std in zip(
+                ("front", "rear"), body.axle_load, body.axle_load_std, strict=True
+            ):
+                self._take(key, CornerResult(body.status, load, std, None, t))
+        self.result.sample_time_s = t
+
+    def _take(self, key: int | str, seen: CornerResult) -> None:
+        """The row's estimate now: kept as its result if CONVERGED, as its last anyway."""
+        self.last[key] = seen
+        if seen.status != EstStatus.CONVERGED:
+            return
+        res = self._result(key)
+        first = None if res is None else res.first_converged_s
+        seen.first_converged_s = seen.sample_time_s if first is None else first
+        if isinstance(key, int):
+            self.result.corners[key] = seen
+        else:
+            self.result.body[key] = seen
+
+    def _result(self, key: int | str) -> CornerResult | None:
+        return self.result.corners[key] if isinstance(key, int) else self.result.body.get(key)
 
     def close(self) -> None:
-        """A corner that never converged reports its last estimate."""
-        for c, res in enumerate(self.result.corners):
-            last = self.last[c]
-            if res.status is None and last is not None:
-                self.result.corners[c] = last
+        """A corner (or a body's row) that never converged reports its last estimate."""
+        for key, last in self.last.items():
+            res = self._result(key)
+            if res is None or res.status is None:
+                if isinstance(key, int):
+                    self.result.corners[key] = last
+                else:
+                    self.result.body[key] = last
 
 
 # ---------------------------------------------------------------------- one drive
