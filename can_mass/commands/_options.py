@@ -350,7 +350,7 @@ def pipeline_config_from_args(args: argparse.Namespace) -> PipelineConfig:
 #: ``--model``: the vehicle estimator (one rigid body) or one estimator per corner.
 MODELS = ("vehicle", "corner")
 #: The model when neither --model nor --method is given.
-DEFAULT_MODEL = "corner"
+DEFAULT_MODEL = "vehicle"
 #: ``--vehicle`` when not given: the paper's vehicle (Table I).
 DEFAULT_VEHICLE = "hmmwv"
 

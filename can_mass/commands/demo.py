@@ -15,12 +15,18 @@ import math
 import sys
 from pathlib import Path
 
-from can_mass.commands._options import add_command_parser
+from can_mass.commands._options import (
+    DEFAULT_MODEL,
+    MODELS,
+    add_command_parser,
+    add_vehicle_option,
+)
 from can_mass.errors import CanMassError, ConfigError
 from can_mass.services.demo import (
     DEFAULT_MASSES,
     DemoRig,
     DemoSettings,
+    corner_truths,
     final_table,
     plot_convergence,
     write_traces,
@@ -68,6 +74,14 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help="true sprung mass per corner [kg]",
     )
     p.add_argument("--seed", type=int, default=7, help="terrain and noise seed (default 7)")
+    add_vehicle_option(p)
+    p.add_argument(
+        "--model",
+        choices=MODELS,
+        default=None,
+        help=f"the estimator's model (default {DEFAULT_MODEL}: the total, the centre of "
+        "gravity and the axle loads; corner: one estimator per corner)",
+    )
     p.add_argument(
         "--out",
         metavar="DIR",
@@ -110,6 +124,8 @@ def _settings(args: argparse.Namespace) -> DemoSettings:
         interface=args.interface,
         channel=args.channel,
         port=args.port,
+        vehicle=args.vehicle,
+        model=args.model,
     )
 
 
@@ -145,12 +161,13 @@ def _draw(view: GatewayView, live: bool) -> None:
 def _report(view: GatewayView, settings: DemoSettings) -> int:
     """The closing table, the CSV and the plot; exit 0 when every corner is within 10 %."""
     out_dir = settings.out_dir
-    table, ok = final_table(view, settings.masses)
+    truths = corner_truths(settings, body=bool(view.body))
+    table, ok = final_table(view, truths)
     print()
     print(table)
     write_traces(out_dir / "estimates.csv", view)
     png = out_dir / "convergence.png"
-    if plot_convergence(png, view, settings.masses):
+    if plot_convergence(png, view, truths):
         print(f"\nplot: {png}")
     else:
         print("\nplot: skipped (pip install 'can-mass[plot]' for matplotlib)")

@@ -46,7 +46,6 @@ from can_mass.core.estimates import (
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import ConfigError, InputError, StateFileError, reading_state
 from can_mass.estimation import (
-    PceMlConfig,
     VehicleConfig,
     VehicleEstimator,
     describe,
@@ -68,7 +67,8 @@ class PipelineConfig:
     Parameters
     ----------
     estimator : VehicleConfig, PceMlConfig or PceConfig
-        The vehicle estimator (one rigid body for the four corners: ``--model vehicle``), or
+        The vehicle estimator (one rigid body for the four corners: ``--model vehicle``, the
+        default since issue 19, on the hmmwv of Table I), or
         the estimator of every corner (``--model corner``): PCE maximum likelihood or the
         paper's MIT rule. With ``rear_estimator``: that of the front corners.
     rear_estimator : PceMlConfig or PceConfig, optional
@@ -92,7 +92,7 @@ class PipelineConfig:
         the pipeline resynchronizes to it.
     """
 
-    estimator: EstimatorConfigs | VehicleConfig = field(default_factory=PceMlConfig)
+    estimator: EstimatorConfigs | VehicleConfig = field(default_factory=VehicleConfig)
     rear_estimator: EstimatorConfigs | None = None
     bridge_samples: int = 4
     resettle_s: float = 2.0

@@ -27,6 +27,7 @@ from can_mass.errors import BusError, CanMassError
 from can_mass.services.bus_server import RemoteBusServer
 from can_mass.services.gateway import CSV_HEADER, GatewayView, csv_row
 from can_mass.services.receive import ReceiveLoop
+from can_mass.vehicles import VehicleProfile
 from can_mass.wire.bus import close_bus, open_bus
 from can_mass.wire.dbc import CORNERS
 from can_mass.wire.secoc import write_new_key
@@ -50,6 +51,9 @@ class DemoSettings:
     interface: str | None = None
     channel: str | None = None
     port: int = 54701
+    #: ``--vehicle`` of both processes, and the estimator's ``--model`` (None: its default).
+    vehicle: str = "hmmwv"
+    model: str | None = None
 
 
 def vcan0_available() -> bool:
@@ -162,7 +166,9 @@ class DemoRig:
             key.unlink(missing_ok=True)
             argv += ["--cmd-key-file", str(write_new_key(key))]
         # The simulator runs sped up: so may the estimate frames.
-        argv += ["--speedup", f"{self.settings.speedup:g}"]
+        argv += ["--speedup", f"{self.settings.speedup:g}", "--vehicle", self.settings.vehicle]
+        if self.settings.model is not None:
+            argv += ["--model", self.settings.model]
         self.estimator = _spawn(argv, log)
         _wait_for_line(log, ESTIMATOR_LINE, self.estimator, 30.0)
         said = log.read_text(errors="replace").split(ESTIMATOR_LINE, 1)[1]
@@ -185,6 +191,8 @@ class DemoRig:
             *(f"{m:g}" for m in s.masses),
             "--seed",
             str(s.seed),
+            "--vehicle",
+            s.vehicle,
         ]
         self.simulator = _spawn(argv, s.out_dir / "simulator.log")
 
@@ -269,12 +277,58 @@ def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
             f"{'never' if t10 is None else f'{t10:.1f} s':>17}"
             f"{'never' if conv is None else f'{conv:.1f} s':>14}"
         )
-    if tot_est:
+    if view.body:
+        rows += _body_rows(view, tot_true, truths)
+    elif tot_est:
         rows.append(
             f"{'total':<7}{tot_true:>9.1f}{tot_est:>13.1f}{'':>8}"
             f"{100 * (tot_est / tot_true - 1):>+7.1f}%"
         )
     return "\n".join(rows), all_ok
+
+
+def corner_truths(settings: DemoSettings, body: bool) -> tuple[float, ...]:
+    """What each corner truly carries in the demo's drive [kg], FL FR RL RR.
+
+    The simulator's body has the total and the centroid of ``--masses``; with the vehicle
+    estimator (``body``) a corner's truth is the static load that body puts on it
+    (``VehicleProfile.static_corner_loads``), which splits each axle left and right by the
+    CG and so differs from the masses given; per corner, the masses themselves.
+    """
+    if not body:
+        return settings.masses
+    profile = VehicleProfile.load(settings.vehicle)
+    total = sum(settings.masses)
+    positions = profile.corner_positions()
+    a = -sum(m * x for m, (x, _) in zip(settings.masses, positions, strict=True)) / total
+    e = sum(m * y for m, (_, y) in zip(settings.masses, positions, strict=True)) / total
+    return profile.static_corner_loads(total, a, e)
+
+
+def _body_rows(view: GatewayView, total: float, truths: Sequence[float]) -> list[str]:
+    """The vehicle estimator's total and axle loads against the truth, and its CG."""
+    rows = []
+    v = view.vehicle or {}
+    axles = view.body.get("AxleLoad", {})
+    for name, truth, est, std in (
+        ("total", total, v.get("TotalMass"), v.get("TotalMassStd")),
+        ("front", truths[0] + truths[1], axles.get("FrontAxleLoad"), axles.get("FrontAxleLoadStd")),
+        ("rear", truths[2] + truths[3], axles.get("RearAxleLoad"), axles.get("RearAxleLoadStd")),
+    ):
+        if est is None:
+            rows.append(f"{name:<7}{truth:>9.1f}{'n/a':>13}")
+            continue
+        rows.append(
+            f"{name:<7}{truth:>9.1f}{float(est):>13.1f}{float(std or 0.0):>8.1f}"
+            f"{100 * (float(est) / truth - 1):>+7.1f}%"
+        )
+    cg = view.body.get("VehicleCg", {})
+    if cg.get("CgFromFront") is not None:
+        rows.append(
+            f"centre of gravity: {cg['CgFromFront']:.3f} +/- {cg.get('CgFromFrontStd') or 0:.3f} "
+            f"m behind the front axle, {cg['CgLateral']:+.3f} m left of centre"
+        )
+    return rows
 
 
 def write_traces(path: Path, view: GatewayView) -> None:
