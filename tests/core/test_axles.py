@@ -28,11 +28,14 @@ def test_the_truck_gets_each_axles_spring_rate_and_the_hmmwv_one_batch_as_before
     assert truck.estimator.spring_stiffness == 110000.0
     assert truck.rear_estimator is not None and truck.rear_estimator.spring_stiffness == 210000.0
     assert isinstance(corner_estimators(truck), AxlePair)
-    hmmwv = pipeline_config_from_args(_args())
-    assert hmmwv == PipelineConfig()  # the configuration (and state fingerprint) of before
+    hmmwv = pipeline_config_from_args(_args("--model", "corner"))
+    # The configuration (and state fingerprint) of the per-corner PCE-ML before issue 19.
+    assert hmmwv == PipelineConfig(estimator=PceMlConfig())
     assert isinstance(corner_estimators(hmmwv), PceMlEstimator)
     # An option given wins over the profile, on both axles.
-    given = pipeline_config_from_args(_args("--vehicle", "truck", "--spring-stiffness", "9e4"))
+    given = pipeline_config_from_args(
+        _args("--vehicle", "truck", "--model", "corner", "--spring-stiffness", "9e4")
+    )
     assert given.estimator.spring_stiffness == 9e4 and given.rear_estimator is None
 
 
@@ -63,4 +66,4 @@ def test_a_pipeline_on_the_truck_saves_and_loads_its_per_axle_state():
     assert state["estimator"]["kind"] == "AxlePair"
     EstimatorPipeline(config).load_state_dict(state)
     with pytest.raises(StateFileError, match="configuration"):
-        EstimatorPipeline(PipelineConfig()).load_state_dict(state)
+        EstimatorPipeline(PipelineConfig(estimator=PceMlConfig())).load_state_dict(state)

@@ -13,12 +13,13 @@ import pytest
 
 from can_mass.core.bulk import BulkPipeline, StreamingNeeded
 from can_mass.core.pipeline import EstimatorPipeline, PipelineConfig
-from can_mass.estimation import PceConfig, PceMlConfig
+from can_mass.estimation import PceConfig, PceMlConfig, VehicleConfig
 from can_mass.wire.codec import FrameChecker
 from can_mass.wire.dbc import SUSP_ACCEL_IDS
 
 PAPER = PipelineConfig(estimator=PceConfig())
 ML = PipelineConfig(estimator=PceMlConfig())
+VEHICLE = PipelineConfig(estimator=VehicleConfig())  # the default since issue 19
 
 
 def faulty(frames, seed, dropout=True):
@@ -99,10 +100,24 @@ def _same(a, b):
             assert (u is None) == (v is None)
             if u is not None:
                 assert u == pytest.approx(v, rel=1e-9)
+    assert (a.vehicle.status, a.vehicle.corner_mask) == (b.vehicle.status, b.vehicle.corner_mask)
+    assert (a.body is None) == (b.body is None)
+    if a.body is not None:
+        assert a.body.status == b.body.status
+        for u, v in zip(
+            (a.vehicle.total_mass, a.body.cg_from_front, a.body.cg_lateral, *a.body.axle_load),
+            (b.vehicle.total_mass, b.body.cg_from_front, b.body.cg_lateral, *b.body.axle_load),
+            strict=True,
+        ):
+            assert (u is None) == (v is None)
+            if u is not None:
+                assert u == pytest.approx(v, rel=1e-9, abs=1e-12)
 
 
 @pytest.mark.parametrize(
-    ("config", "seconds", "chunk"), [(PAPER, 30.0, 5000), (ML, 12.0, 1777)], ids=["paper", "ml"]
+    ("config", "seconds", "chunk"),
+    [(PAPER, 30.0, 5000), (ML, 12.0, 1777), (VEHICLE, 30.0, 1777)],
+    ids=["paper", "ml", "vehicle"],
 )
 def test_bulk_batches_equal_the_streamed_ones_on_a_drive_with_faults(
     frames, config, seconds, chunk

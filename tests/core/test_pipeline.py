@@ -5,11 +5,14 @@ import pytest
 
 from can_mass.core.pipeline import EstimatorPipeline, PipelineConfig
 from can_mass.errors import ConfigError, StateFileError
-from can_mass.estimation import PceConfig, estimator_for
+from can_mass.estimation import PceConfig, PceMlConfig, estimator_for
 from can_mass.wire.dbc import Command, EstStatus, SensorStatus
 from tests.estimation.linear_source import base_excitation_data
 
 MASSES = (760.0, 820.0, 1150.0, 1300.0)
+#: Four independent quarter cars: the per-corner PCE-ML (``--model corner``), not the
+#: vehicle estimator of issue 19, whose one rigid body these data are not.
+ML = PipelineConfig(estimator=PceMlConfig())
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +41,7 @@ def feed(pipe, zu, zs, start=0, first_index=0, skip=None):
 
 def test_clean_stream_equals_the_bare_estimator(record):
     zu, zs = (a[:6000] for a in record)
-    cfg = PipelineConfig(resettle_s=0.0)
+    cfg = PipelineConfig(estimator=PceMlConfig(), resettle_s=0.0)
     batches = feed(EstimatorPipeline(cfg), zu, zs)
     # The reference: the same estimator stepped directly, holding xi on the first sample
     # (the pipeline restarts each corner's filter on its first frame and re-settles).
@@ -58,7 +61,7 @@ def test_clean_stream_equals_the_bare_estimator(record):
 
 def test_converges_and_reports_status(record):
     zu, zs = record
-    pipe = EstimatorPipeline()
+    pipe = EstimatorPipeline(ML)
     batches = feed(pipe, zu, zs)
     first, last = batches[0], batches[-1]
     assert all(ce.status == EstStatus.DEGRADED for ce in first.corners)  # re-settling
@@ -77,13 +80,13 @@ def test_short_gaps_are_bridged_without_status_change(record):
     drop[:600] = False
     # No two consecutive drops of a corner here, so every gap is 1 sample long.
     drop[1:] &= ~drop[:-1]
-    pipe = EstimatorPipeline()
+    pipe = EstimatorPipeline(ML)
     batches = feed(pipe, zu, zs, skip=lambda k, c: drop[k, c])
     assert pipe.counters.bridged == int(drop[: zu.shape[0] - 5].sum())
     assert pipe.counters.long_gaps == 0
     late = [b for b in batches if b.time_s > 5.0]
     assert all(ce.status != EstStatus.DEGRADED for b in late for ce in b.corners)
-    clean = feed(EstimatorPipeline(), zu, zs)
+    clean = feed(EstimatorPipeline(ML), zu, zs)
     for a, b in zip(batches[-1].corners, clean[-1].corners, strict=True):
         assert a.mass == pytest.approx(b.mass, rel=0.01)
 
@@ -92,7 +95,7 @@ def test_short_gaps_are_bridged_without_status_change(record):
 def test_long_gap_degrades_one_corner_and_leaves_the_others_alone(record, method):
     zu, zs = (a[:10000] for a in record)
     gap = range(4000, 4200)  # FR silent for 1 s
-    cfg = PipelineConfig() if method == "ml" else PipelineConfig(estimator=PceConfig())
+    cfg = ML if method == "ml" else PipelineConfig(estimator=PceConfig())
     pipe = EstimatorPipeline(cfg)
     batches = feed(pipe, zu, zs, skip=lambda k, c: c == 1 and k in gap)
     clean = feed(EstimatorPipeline(cfg), zu, zs)
@@ -117,7 +120,7 @@ def test_long_gap_degrades_one_corner_and_leaves_the_others_alone(record, method
 
 def test_silent_corner_becomes_fault_with_values_not_available(record):
     zu, zs = (a[:4000] for a in record)
-    pipe = EstimatorPipeline()
+    pipe = EstimatorPipeline(ML)
     batches = feed(pipe, zu, zs, skip=lambda k, c: c == 3 and k >= 1000)
     assert batches[-1].corners[3].status == EstStatus.FAULT
     assert batches[-1].corners[3].mass is None and batches[-1].corners[3].mass_std is None
@@ -131,7 +134,7 @@ def test_silent_corner_becomes_fault_with_values_not_available(record):
 
 def test_sensor_status_frames_degrade_or_fault_the_corner(record):
     zu, zs = (a[:3000] for a in record)
-    pipe = EstimatorPipeline()
+    pipe = EstimatorPipeline(ML)
     feed(pipe, zu[:1000], zs[:1000])
     pipe.sensor_status(2, SensorStatus.SATURATED)
     pipe.sensor_status(0, SensorStatus.FAULT)
@@ -144,7 +147,7 @@ def test_sensor_status_frames_degrade_or_fault_the_corner(record):
 
 def test_commands_hold_resume_reset_and_reject(record):
     zu, zs = (a[:8000] for a in record)
-    pipe = EstimatorPipeline()
+    pipe = EstimatorPipeline(ML)
     feed(pipe, zu[:4000], zs[:4000])
     assert pipe.command(Command.HOLD, 0b0001)
     held = feed(pipe, zu, zs, start=4000)[:-1]
@@ -161,7 +164,7 @@ def test_commands_hold_resume_reset_and_reject(record):
 
 def test_sample_index_wraps_and_late_and_duplicate_frames_are_dropped(record):
     zu, zs = (a[:2000] for a in record)
-    pipe = EstimatorPipeline()
+    pipe = EstimatorPipeline(ML)
     batches = feed(pipe, zu, zs, first_index=65000)
     assert pipe.counters.resyncs == 0 and pipe.counters.long_gaps == 0
     assert batches[-1].time_s == pytest.approx((len(batches) - 1) * 0.1)
@@ -173,12 +176,12 @@ def test_sample_index_wraps_and_late_and_duplicate_frames_are_dropped(record):
 
 def test_a_saved_state_keeps_what_was_learned_and_restarts_the_filters(record):
     zu, zs = (a[:9000] for a in record)
-    first = EstimatorPipeline()
+    first = EstimatorPipeline(ML)
     feed(first, zu[:3000], zs[:3000])
     state = json.loads(json.dumps(first.state_dict()))
     # Straight on, or after a restart 10 s later (kill -9, reboot): the same.
     for start in (3000, 5000):
-        later = EstimatorPipeline()
+        later = EstimatorPipeline(ML)
         later.load_state_dict(state)
         kept = later.estimator.mass.copy()
         # To 0.05 %: PCE-ML pools the dampers at its checks (every 2 s) and applies the shift in
@@ -198,19 +201,19 @@ def test_a_saved_state_keeps_what_was_learned_and_restarts_the_filters(record):
 
 
 def test_state_of_another_configuration_is_refused():
-    state = EstimatorPipeline().state_dict()
+    state = EstimatorPipeline(ML).state_dict()
     other = EstimatorPipeline(PipelineConfig(estimator=PceConfig(order=5)))
     with pytest.raises(StateFileError, match=r"saved with configuration .* this daemon has"):
         other.load_state_dict(state)
     with pytest.raises(StateFileError, match=r"not an EstimatorPipeline state"):
-        EstimatorPipeline().load_state_dict({"kind": "x"})
+        EstimatorPipeline(ML).load_state_dict({"kind": "x"})
     with pytest.raises(StateFileError, match=r"'adapted' has 3 values, expected 4"):
-        EstimatorPipeline().load_state_dict({**state, "adapted": [0, 0, 0]})
+        EstimatorPipeline(ML).load_state_dict({**state, "adapted": [0, 0, 0]})
 
 
 def test_idle_bus_degrades_then_faults(record):
     zu, zs = (a[:500] for a in record)
-    pipe = EstimatorPipeline()
+    pipe = EstimatorPipeline(ML)
     assert pipe.idle(1.0) is None
     feed(pipe, zu, zs)
     assert all(c.status == EstStatus.DEGRADED for c in pipe.idle(0.15).corners)
@@ -234,7 +237,7 @@ def test_pipeline_config_refuses_invalid_values(kwargs, message):
 
 def test_one_rebooted_sensor_does_not_take_the_other_corners_with_it(record):
     zu, zs = (a[:8000] for a in record)
-    pipe = EstimatorPipeline()
+    pipe = EstimatorPipeline(ML)
     feed(pipe, zu[:4000], zs[:4000], first_index=30000)
     # FL's module reboots: its SampleIndex restarts at 0, the other three go on.
     batches = []
@@ -254,7 +257,7 @@ def test_one_rebooted_sensor_does_not_take_the_other_corners_with_it(record):
 @pytest.mark.parametrize(("first_index", "resyncs", "jumps"), [(6000, 1, 0), (30000, 0, 4)])
 def test_a_restart_of_every_sensor_resynchronizes_once(record, first_index, resyncs, jumps):
     zu, zs = (a[:8000] for a in record)
-    pipe = EstimatorPipeline()
+    pipe = EstimatorPipeline(ML)
     feed(pipe, zu[:4000], zs[:4000], first_index=first_index)
     pipe.sensor_status(0, SensorStatus.SATURATED)
     batches = feed(pipe, zu, zs, start=4000, first_index=-4000)  # all restart at index 0
@@ -270,12 +273,12 @@ def test_a_restart_of_every_sensor_resynchronizes_once(record, first_index, resy
 
 def test_hold_and_waiting_samples_do_not_survive_a_restart(record):
     zu, zs = (a[:6000] for a in record)
-    first = EstimatorPipeline()
+    first = EstimatorPipeline(ML)
     feed(first, zu[:3000], zs[:3000])
     assert first.command(Command.HOLD, 0b1111)
     for c in range(2):  # FL and FR of sample 3000 are waiting for RL and RR
         first.push(c, 3000, float(zu[3000, c]), float(zs[3000, c]))
-    resumed = EstimatorPipeline()
+    resumed = EstimatorPipeline(ML)
     resumed.load_state_dict(json.loads(json.dumps(first.state_dict())))
     assert not any(corner.hold for corner in resumed.corners)
     assert resumed.counters.commands == 1

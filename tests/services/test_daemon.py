@@ -11,12 +11,16 @@ import pytest
 from can_mass.core.node import EstimatorNode
 from can_mass.core.pipeline import PipelineConfig
 from can_mass.core.state import StateStore
-from can_mass.estimation import PceConfig
+from can_mass.estimation import PceConfig, PceMlConfig
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.gateway import GatewayView
 from can_mass.services.pacing import burst as pacer_burst
 from can_mass.wire.dbc import MASS_EST_IDS
 from tests.support import MASSES, drive
+
+#: The per-corner PCE-ML (``--model corner``): these tests hold it to each corner's mass and
+#: read its state; tests/services/test_vehicle_daemon.py runs the vehicle estimator.
+ML = PipelineConfig(estimator=PceMlConfig())
 
 
 def test_daemon_on_a_virtual_bus_converges_and_publishes(frames, tmp_path):
@@ -26,7 +30,7 @@ def test_daemon_on_a_virtual_bus_converges_and_publishes(frames, tmp_path):
     gateway_bus = can.Bus(interface="virtual", channel=channel)
     store = StateStore(tmp_path / "state.json")
     # Unpaced: the frames come as fast as this process can send them.
-    node = EstimatorNode(keep_published=False)
+    node = EstimatorNode(ML, keep_published=False)
     daemon = EstimatorDaemon(daemon_bus, node, store, 1.0, send_speedup=None)
     stop = threading.Event()
     worker = threading.Thread(target=daemon.run, args=(stop,))
@@ -66,13 +70,13 @@ def test_daemon_on_a_virtual_bus_converges_and_publishes(frames, tmp_path):
     assert store.load()["kind"] == "EstimatorNode"
 
 
-def _daemon(path, config=None):
+def _daemon(path, config=ML):
     bus = can.Bus(interface="virtual", channel="test-state")
     return EstimatorDaemon(bus, EstimatorNode(config), StateStore(path)), bus
 
 
 def test_a_converged_state_is_resumed(tmp_path):
-    node = EstimatorNode()
+    node = EstimatorNode(ML)
     for f in drive(duration=40.0):
         node.receive(f, 0.0)
     StateStore(tmp_path / "s.json").save(node.state_dict())
@@ -112,7 +116,7 @@ def test_an_unusable_state_file_is_reported_and_set_aside(tmp_path, content, rea
 
 def test_a_state_of_another_configuration_is_set_aside(tmp_path):
     path = tmp_path / "state.json"
-    StateStore(path).save(EstimatorNode().state_dict())
+    StateStore(path).save(EstimatorNode(ML).state_dict())
     other = PipelineConfig(estimator=PceConfig(order=5))
     daemon, bus = _daemon(path, other)
     try:
@@ -138,13 +142,13 @@ def test_a_state_that_cannot_be_saved_is_reported_once_and_estimation_goes_on(tm
 
 
 def test_a_malformed_state_with_the_right_fingerprint_is_set_aside(tmp_path):
-    state = EstimatorNode().state_dict()
+    state = EstimatorNode(ML).state_dict()
     state["pipeline"]["counters"] = []
     path = tmp_path / "state.json"
     StateStore(path).save(state)
     message = _resume(path)
     assert message.startswith("warning: ") and "malformed" in message
-    state = EstimatorNode().state_dict()
+    state = EstimatorNode(ML).state_dict()
     state["pipeline"]["estimator"] = []
     StateStore(path).save(state)
     daemon, bus = _daemon(path)
@@ -182,7 +186,7 @@ def test_a_storm_of_samples_is_sent_at_the_icd_rate_and_counted_as_overruns(fram
     listener = can.Bus(interface="virtual", channel="storm-rate")
     for f in burst:
         tx.send(f)
-    daemon = EstimatorDaemon(rx, EstimatorNode(keep_published=False), None, poll_s=0.0)
+    daemon = EstimatorDaemon(rx, EstimatorNode(ML, keep_published=False), None, poll_s=0.0)
     stop = threading.Event()
     done_at: list[float] = []
 
@@ -201,7 +205,7 @@ def test_a_storm_of_samples_is_sent_at_the_icd_rate_and_counted_as_overruns(fram
     finally:
         for bus in (rx, tx, listener):
             bus.shutdown()
-    reference = EstimatorNode()
+    reference = EstimatorNode(ML)
     expected = [m for f in burst for m in reference.receive(f, 0.0)]
     for fid in MASS_EST_IDS:
         mine = [m for m in sent if m.arbitration_id == fid]
@@ -223,7 +227,7 @@ def _resume(path):
 
 
 def _mutated(mutate):
-    state = EstimatorNode().state_dict()
+    state = EstimatorNode(ML).state_dict()
     mutate(state)
     return json.dumps(state).encode()
 
@@ -275,7 +279,7 @@ def test_a_state_path_that_is_not_a_file_says_nothing_was_moved(tmp_path):
 
 def test_stale_temporary_files_are_removed_at_start_and_said(tmp_path):
     path = tmp_path / "state.json"
-    StateStore(path).save(EstimatorNode().state_dict())
+    StateStore(path).save(EstimatorNode(ML).state_dict())
     for name in (".state.json.k9a.tmp", ".state.json.k9b.tmp"):
         (tmp_path / name).write_text('{"kind": "Estim')
     message = _resume(path)
@@ -287,15 +291,15 @@ def test_a_state_saved_before_a_corner_learnt_anything_resumes(frames):
     """A daemon stopped at once (SIGHUP right after the start), or one with a dead sensor,
     saves corners that have learnt nothing: their zero curvature used to make the next start
     set the whole state aside as "not positive definite", losing the other corners too."""
-    fresh = EstimatorNode()
-    resumed = EstimatorNode()
+    fresh = EstimatorNode(ML)
+    resumed = EstimatorNode(ML)
     resumed.load_state_dict(fresh.state_dict())
     assert list(resumed.pipeline.estimator.mass_std) == list(fresh.pipeline.estimator.mass_std)
-    rr_dead = EstimatorNode()
+    rr_dead = EstimatorNode(ML)
     for f in frames[:40_000]:  # 50 s, RR silent throughout
         if f.arbitration_id != 0x113:
             rr_dead.receive(f, 0.0)
-    again = EstimatorNode()
+    again = EstimatorNode(ML)
     again.load_state_dict(rr_dead.state_dict())
     learnt = rr_dead.pipeline.estimator.mass[:3]
     assert np.all(np.abs(learnt - 1008.0) > 30)  # FL, FR, RL have moved off the prior
