@@ -26,6 +26,8 @@ load; what is left of it is sensor noise, frame twist or a sensor that is wrong.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from can_mass.vehicles import VehicleProfile
@@ -132,7 +134,7 @@ def corner_load_jacobian(
 
 
 __all__ = [
-    "BodyModel",
+    "SensitivityModel",
     "alternating_fit",
     "BODY_PARAMETERS",
     "DAMPER_PARAMETERS",
@@ -147,8 +149,40 @@ __all__ = [
 ]
 
 
-class BodyModel:
-    """The suspension deflections of a body ``theta`` driven by the measured unsprung accelerations.
+def _continuous(
+    profile: VehicleProfile, theta: FloatArray, warp_hz: float, warp_zeta: float = 0.7
+) -> tuple[FloatArray, FloatArray]:
+    """The deflection dynamics ``A_b`` (16, 8, 8) of every damper branch combination, and the
+    derivatives ``dA_b / dtheta`` (16, 10, 8, 8) (see :class:`SensitivityModel`)."""
+    jac = corner_jacobian(profile)
+    w = warp_vector(profile)
+    w0 = np.linalg.inv(mass_matrix(theta))
+    g = jac @ w0 @ jac.T
+    dm = mass_matrix_derivatives(theta)
+    dg = np.zeros((10, 4, 4))
+    dg[:6] = -np.einsum("ab,jbc,cd,ed->jae", jac @ w0, dm, w0, jac)
+    k = stiffness_matrix(profile)
+    om = 2.0 * math.pi * warp_hz
+    warp = np.outer(w, w)
+    axle = np.array(CORNER_AXLE)
+    bits = ((np.arange(16)[:, None] >> np.arange(4)[None, :]) & 1).astype(bool)  # 1: extension
+    branch = np.where(bits, 2 * axle, 2 * axle + 1)  # (16, 4): index into the dampers
+    c = theta[6:][branch]  # (16, 4)
+    a = np.zeros((16, 8, 8))
+    a[:, :4, 4:] = np.eye(4)
+    a[:, 4:, :4] = -g @ k - om * om * warp
+    a[:, 4:, 4:] = -g[None] * c[:, None, :] - 2.0 * warp_zeta * om * warp
+    da = np.zeros((16, 10, 8, 8))
+    da[:, :, 4:, :4] = -(dg @ k)[None]
+    da[:, :, 4:, 4:] = -dg[None] * c[:, None, None, :]
+    for j in range(4):
+        da[:, 6 + j, 4:, 4:] -= g[None] * (branch == j)[:, None, :]
+    return a, da
+
+
+class SensitivityModel:
+    """The suspension deflections of a body ``theta`` driven by the measured unsprung
+    accelerations, with their sensitivities to ``theta``.
 
     State ``s = (x, v)`` (8,): the four deflections ``zs - zu`` and their rates. With
     ``G = J W J^T``, ``F = -K x - C_b v`` (``C_b`` the branch of each corner's damper):
@@ -157,74 +191,100 @@ class BodyModel:
 
     ``G`` has no warp component (``w^T G = 0``): the warp deflection is the road's twist, held by
     no spring, a double integral of ``w^T zu''``; the last term is a weak leak (``warp_hz``) that
-    keeps it from drifting. Each step is exact for an input linear between samples (first-order
-    hold), in the branch of each damper at the step's start: 16 branch combinations, each one
-    matrix (8, 16) acting on ``(s, zu''_prev, zu'')``.
+    keeps it from drifting. A step is the trapezoidal rule (bilinear), in the branch of each
+    damper at the step's start: ``N s' = P s + h B (u + u')`` with ``N = I - h A_b``,
+    ``P = I + h A_b``, ``h = Ts / 2``; the body's modes (1-2 Hz) are 100 times below the sample
+    rate, where its frequency error is 1e-4. The sensitivities ``sigma = ds / dtheta`` (8, 10)
+    follow exactly: ``N sigma' = P sigma + h dA_b (s + s')``.
+
+    :meth:`advance` runs a block of samples; :meth:`outputs` turns the states into the body
+    accelerations ``G F`` and their sensitivities.
     """
 
     def __init__(
-        self,
-        profile: VehicleProfile,
-        theta: FloatArray,
-        sample_time: float,
-        warp_hz: float,
-        warp_zeta: float = 0.7,
+        self, profile: VehicleProfile, theta: FloatArray, sample_time: float, warp_hz: float
     ) -> None:
-        from scipy.linalg import expm  # noqa: PLC0415
-
-        jac = corner_jacobian(profile)
-        w = warp_vector(profile)
-        g = jac @ np.linalg.inv(mass_matrix(theta)) @ jac.T
-        k = stiffness_matrix(profile)
-        om = 2.0 * np.pi * warp_hz
-        leak_x = om * om * np.outer(w, w)
-        leak_v = 2.0 * warp_zeta * om * np.outer(w, w)
-        axle = np.array(CORNER_AXLE)
-        ext = theta[6:][2 * axle]
-        cmp_ = theta[6:][2 * axle + 1]
-        ts = sample_time
-        self.steps = np.empty((16, 8, 16))
-        for combo in range(16):
-            bits = np.array([(combo >> c) & 1 for c in range(4)], dtype=bool)  # 1: extension
-            c = np.diag(np.where(bits, ext, cmp_))
-            a = np.zeros((8, 8))
-            a[:4, 4:] = np.eye(4)
-            a[4:, :4] = -g @ k - leak_x
-            a[4:, 4:] = -g @ c - leak_v
-            bu = np.zeros((8, 4))
-            bu[4:] = -np.eye(4)
-            # First-order hold: exp([[A, B, 0], [0, 0, I/Ts], [0, 0, 0]] Ts).
-            big = np.zeros((16, 16))
-            big[:8, :8] = a * ts
-            big[:8, 8:12] = bu * ts
-            big[8:12, 12:16] = np.eye(4)
-            e = expm(big)
-            phi, g1, g2 = e[:8, :8], e[:8, 8:12], e[:8, 12:16]
-            self.steps[combo, :, :8] = phi
-            self.steps[combo, :, 8:12] = g1 - g2  # the previous sample
-            self.steps[combo, :, 12:16] = g2  # this sample
+        self.profile, self.sample_time, self.warp_hz = profile, sample_time, warp_hz
+        self.theta = np.asarray(theta, dtype=np.float64).copy()
+        a, da = _continuous(profile, self.theta, warp_hz)
+        h = 0.5 * sample_time
+        n_inv = np.linalg.inv(np.eye(8)[None] - h * a)
+        self.phi = n_inv @ (np.eye(8)[None] + h * a)  # (16, 8, 8)
+        self.gamma = -h * n_inv[:, :, 4:]  # (16, 8, 4): B = (0, -I)
+        self.dphi = h * np.einsum("bac,bjcd->bjad", n_inv, da)  # (16, 10, 8, 8)
         self._weights = 1 << np.arange(4)
+        jac = corner_jacobian(profile)
+        w0 = np.linalg.inv(mass_matrix(self.theta))
+        self.gain = jac @ w0 @ jac.T  # G = J W J^T
+        dm = mass_matrix_derivatives(self.theta)
+        self.dgain = np.zeros((10, 4, 4))
+        self.dgain[:6] = -np.einsum("ab,jbc,cd,ed->jae", jac @ w0, dm, w0, jac)
+        self.stiffness = stiffness_matrix(profile)
+        self._ext_of = 2 * np.array(CORNER_AXLE)  # each corner's extension branch in theta[6:]
+        self.state = np.zeros(8)
+        self.u_prev = np.zeros(4)
+        self.sens = np.zeros((8, 10))
+        self.fresh = True
 
-    def run(self, zu: FloatArray, state: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
-        """Deflections and rates (T, 4) each after every sample of ``zu`` (T, 4); from rest
-        (holding the first input over the step before it) unless ``state`` (12,) = (s, zu_prev)."""
+    def retarget(self, theta: FloatArray) -> SensitivityModel:
+        """The same model at another ``theta``, carrying the state and sensitivities on."""
+        out = SensitivityModel(self.profile, theta, self.sample_time, self.warp_hz)
+        out.state[:] = self.state
+        out.u_prev[:] = self.u_prev
+        out.sens[:] = self.sens
+        out.fresh = self.fresh
+        return out
+
+    def restart(self) -> None:
+        """From rest at the next sample (the first input held over the step before it)."""
+        self.state[:] = 0.0
+        self.sens[:] = 0.0
+        self.fresh = True
+
+    def advance(self, zu: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Run ``zu`` (n, 4); returns the states (n, 8) and their sensitivities (n, 8, 10)."""
         n = zu.shape[0]
-        out = np.empty((n, 8))
-        work = np.empty(16)
-        if state is None:
-            work[:8] = 0.0
-            work[8:12] = zu[0]
-        else:
-            work[:12] = state
-        steps, weights = self.steps, self._weights
+        states = np.empty((n, 8))
+        sens_out = np.empty((n, 8, 10))
+        s, sens, u_prev = self.state, self.sens, self.u_prev
+        if self.fresh:
+            u_prev[:] = zu[0]
+            self.fresh = False
+        phi, gamma, dphi, weights = self.phi, self.gamma, self.dphi, self._weights
         for k in range(n):
-            work[12:] = zu[k]
-            combo = int(weights @ (work[4:8] > 0.0))
-            s = steps[combo] @ work
-            work[:8] = s
-            work[8:12] = zu[k]
-            out[k] = s
-        return out[:, :4], out[:, 4:]
+            u = zu[k]
+            combo = int(weights @ (s[4:] > 0.0))
+            new = phi[combo] @ s + gamma[combo] @ (u_prev + u)
+            sens = phi[combo] @ sens + (dphi[combo] @ (s + new)).T
+            s = new
+            u_prev = u
+            states[k] = s
+            sens_out[k] = sens
+        self.state, self.sens = s, sens
+        self.u_prev = np.array(u_prev, dtype=np.float64)
+        return states, sens_out
+
+    def outputs(self, states: FloatArray, sens: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Body accelerations ``G F`` (n, 4) and their sensitivities (n, 4, 10)."""
+        x, v = states[:, :4], states[:, 4:]
+        sx, sv = sens[:, :4], sens[:, 4:]
+        dampers = self.theta[6:]
+        ext = v > 0.0
+        c = np.where(ext, dampers[self._ext_of], dampers[self._ext_of + 1])
+        force = -x @ self.stiffness.T - c * v  # (n, 4)
+        y = force @ self.gain.T
+        dforce = -np.einsum("ab,nbj->naj", self.stiffness, sx) - c[:, :, None] * sv
+        # A damper branch's own parameter: -v where the corner is in that branch.
+        for k in range(4):
+            axle, is_ext = divmod(k, 2)
+            corners = np.array(CORNER_AXLE) == axle
+            inside = (ext if is_ext == 0 else ~ext) & corners[None, :]
+            dforce[:, :, 6 + k] -= np.where(inside, v, 0.0)
+        dy = np.einsum("ab,nbj->naj", self.gain, dforce)
+        dy += np.einsum("jab,nb->naj", self.dgain, force)
+        return y, dy
+
+
 
 
 #: A basis of the symmetric 3 x 3 matrices (6, 3, 3).

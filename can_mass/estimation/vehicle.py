@@ -10,38 +10,42 @@ has), and the two damper branches of each axle, ten parameters ``theta``.
 
 The design (measured in docs/ml_design.md, "The vehicle estimator"):
 
-1. **A model linear in what is unknown.** With ``W = M0^-1`` the inverse mass matrix about the
-   front axle's centre and ``F`` the suspension forces, ``zs'' = J W J^T F``; ``F = -K x - sum_k
-   c_k D_k(v)`` is linear in the damper branches ``c_k``. So ``zs'' = J B phi`` with the 15
-   regressors ``phi = (J^T K x, J^T D_k v)`` and ``B = W [I, c_1 I, ..., c_4 I]`` (3, 15): a
-   least-squares problem whose **sufficient statistics** (``phi phi^T`` 15 x 15, ``phi zs''^T``
-   15 x 4) are summed per block of 20 samples; every 0.1 s the fit is solved from them, whatever
-   the drive's length. No collocation grid over ten parameters is needed: the global answer is
-   the unconstrained least-squares ``B`` (one linear solve, no start point, no gain), refined to
-   the rigid-body structure by Gauss-Newton on ``theta`` (10 parameters, closed-form gradients
-   from the same sums).
-2. **Deflections without drift.** ``x`` and ``v`` are the suspension's relative acceleration
-   ``zs'' - zu''`` integrated; integration drifts (sensor bias, noise). Every signal, the outputs
-   and the regressors, goes through one third-order high-pass ``s^3 / (s + w)^3`` (bilinear, so
-   the integrations are exact trapezoids): a linear filter applied to both sides keeps the
-   linear model exact, and only the damper's branch split sees the (sub-``w``) part of ``v``
-   that is lost.
-3. **Errors in variables.** The outputs are the noisiest signals and sit on the left; the
-   regressors are integrals, in which the accelerometers' white noise is small (its share is
-   measured in docs/ml_design.md).
+1. **Output error, not equation error.** The body's corner accelerations are ``zs'' = J W J^T F``
+   with ``W`` the inverse mass matrix about the front axle's centre and ``F = -K x - C v`` the
+   suspension forces (:mod:`.rigid_body`): linear in ``W`` and the dampers *if* the deflections
+   ``x`` and rates ``v`` were known. Taken from the measurements (``zs'' - zu''`` integrated
+   twice) they carry the integrated sensor noise, which swamps them at low speed (measured: +24
+   to +50 % in total mass at 0.54 m/s^2). So the deflections are *simulated*, as PCE-ML
+   simulates its quarter cars: the model (:class:`~.rigid_body.SensitivityModel`) driven by the
+   measured ``zu''``, whose springs hold every body mode; the body sensors' noise is then output
+   noise only, and the fit is maximum likelihood.
+2. **Gauss-Newton over generations, from sufficient statistics.** The model runs at one
+   ``theta_g`` (a generation) with the exact sensitivities of its outputs; per block of 20
+   samples the residual ``r`` and sensitivities ``S`` (4, 10) are summed as ``S^T S``, ``S^T r``,
+   ``r^T r``: the cost near ``theta_g`` is a quadratic from those sums, however long the drive.
+   Every 0.1 s the estimate is the minimum of the quadratics of the generations near it (one
+   10 x 10 solve); every 2 s, if it moved, the model is retargeted to it (a new generation) and
+   generations whose ``theta_g`` lies far from it are dropped (their quadratic no longer
+   describes the cost there). Started at the prior's centre it converges within seconds from
+   anywhere in the prior (measured); no gain to tune. A collocation grid over ten parameters
+   (6^3 x 4^7 nodes) could not be afforded, and is not needed: the model is smooth in ``theta``.
+3. **Drift.** The model's warp deflection (the road's twist, held by no spring) leaks at
+   ``warp_hz``; residuals and sensitivities pass one high-pass (``highpass_hz``), which removes
+   sensor bias and the slow part alike on both sides.
 4. **Confidence.** The sandwich ``H^-1 V H^-1`` with ``V`` the Newey-West variance of the
    per-block scores (coloured residuals), the delta method to every output, a relative model
    floor.
 5. **Load changes, standstill, prior**: as PCE-ML (:mod:`.pce_ml`). Blocks whose unsprung power
    is within ``min_excitation`` times the noise are not learnt (HOLD, no drift while parked);
-   driving on after a stop opens a second window (the long one minus a snapshot), fitted at
-   every check (2 s) and compared with the long one; a confirmed change gives the long window the
-   post-stop data, with the dampers (which a payload does not change) carried over as a prior.
-   Estimates are reported inside the prior, flagged ``out_of_prior`` beyond it.
-6. **Sensor check.** The warp combination ``w^T zs''`` of a rigid body is zero; its power is
-   compared with the sensor noise's, and each corner's fit residual with the others', to name a
-   corner whose sensor disagrees (``sensor_inconsistent``). A twisting frame puts the warp on all
-   four corners alike (as its pattern ``w`` does); a bad sensor puts it on one.
+   driving on after a stop opens a new generation marked post-stop, whose own fit is compared
+   with the whole one at every check; a confirmed change keeps only the post-stop data, with the
+   dampers (which a payload does not change) carried over as a prior. Estimates are reported
+   inside the prior, flagged ``out_of_prior`` beyond it.
+6. **Sensor check.** The warp combination ``w^T zs''`` of a rigid body is zero, and the model
+   never predicts any; the residual's warp power is compared with the sensor noise's, and each
+   corner's residual without its warp part with the other corners', to name a corner whose
+   sensor disagrees (``sensor_inconsistent``). A twisting frame puts the warp on all four
+   corners in the pattern ``w`` (nothing left once it is removed); a bad sensor on one.
 
 ``count`` is 4, one vehicle's corners FL FR RL RR: :attr:`mass` and :attr:`mass_std` are the
 static corner loads, so the vehicle estimator plugs into the same per-corner pipeline.
@@ -75,16 +79,7 @@ from .base import (
     config_fingerprint,
     state_field,
 )
-from .rigid_body import (
-    body_of_mass_matrix,
-    corner_jacobian,
-    corner_load_jacobian,
-    damper_masks,
-    mass_matrix,
-    mass_matrix_derivatives,
-    stiffness_matrix,
-    warp_vector,
-)
+from .rigid_body import SensitivityModel, corner_load_jacobian, warp_vector
 
 #: Samples per estimate refresh: 0.1 s at 200 Hz, the MassEst period.
 REFRESH_S = 0.1
@@ -92,8 +87,6 @@ REFRESH_S = 0.1
 CHECK_S = 2.0
 #: Parameters: six of the body, four damper branches.
 N_THETA = 10
-#: Regressors: the known spring/bar forces and four damper branches, three generalized each.
-N_PHI = 15
 #: A sample beyond this [m/s^2] (about 1000 g) is no suspension's: refused.
 ABSURD_ACCELERATION = 1.0e4
 #: The 4th difference of white noise has 70 times its variance (1 + 16 + 36 + 16 + 1).
@@ -112,12 +105,18 @@ class VehicleConfig(EstimatorConfig):
     sample_time : float
         ``Ts`` [s].
     highpass_hz : float
-        Corner of the third-order high-pass every signal passes [Hz] (docs/ml_design.md).
-    velocity_hz, warp_velocity_hz : float
-        Leak [Hz] of the integrators that give the suspension velocities for the damper's branch
-        split: the body modes' part (held by the springs, little below 1 Hz) and the warp part
-        (the road's twist rate, which no spring holds: integrated from the unsprung sensors
-        alone, with a lower leak).
+        Corner of the third-order high-pass over residuals and sensitivities [Hz].
+    warp_hz : float
+        Leak of the model's warp deflection [Hz] (the road's twist, held by no spring).
+    settle_s : float
+        After a retarget that moved the model by more than ``settle_rel``, its residuals are not
+        summed for this long [s] (the simulated state forgets the old parameters).
+    settle_rel : float
+    step_limit : float
+        A Gauss-Newton step changes no parameter by more than this fraction of it.
+    keep_radius : float
+        A generation is kept while its ``theta_g`` lies within this many ``keep`` scales (3 %
+        of the mass, 5 cm of CG, 15 % of the inertias and dampers) of the estimate.
     pitch_index_range, roll_index_range : (float, float)
         Prior of the dynamic indices ``Iyy / (M a b)`` and ``Ixx / (M (t/2 - e)(t/2 + e))``: the
         inertias are searched from a fifth of the low end to five times the high end.
@@ -154,8 +153,11 @@ class VehicleConfig(EstimatorConfig):
     profile: VehicleProfile = DEFAULT_VEHICLE
     sample_time: float = SAMPLE_TIME
     highpass_hz: float = 0.2
-    velocity_hz: float = 0.05
-    warp_velocity_hz: float = 0.01
+    warp_hz: float = 0.1
+    settle_s: float = 1.0
+    settle_rel: float = 0.005
+    step_limit: float = 0.5
+    keep_radius: float = 1.0
     pitch_index_range: tuple[float, float] = (0.7, 1.3)
     roll_index_range: tuple[float, float] = (0.7, 1.3)
     noise_std_prior: float = 0.54
@@ -184,7 +186,7 @@ class VehicleConfig(EstimatorConfig):
             raise ConfigError(f"highpass_hz {self.highpass_hz} must be far below Nyquist")
         check_range("pitch_index_range", self.pitch_index_range)
         check_range("roll_index_range", self.roll_index_range)
-        for name in ("velocity_hz", "warp_velocity_hz"):
+        for name in ("warp_hz", "settle_s", "settle_rel", "step_limit", "keep_radius"):
             check_positive(name, getattr(self, name))
         for name in ("noise_std_prior", "stop_s", "warmup_s", "min_samples_s", "change_min_s",
                      "change_z", "score_lags_s", "converged_rel_std", "sensor_ratio",
@@ -251,30 +253,11 @@ class VehicleConfig(EstimatorConfig):
         )
         return lower, upper, box_lo, box_hi
 
-    def leaky_integrators(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """(b, a) of ``1 / (s + w)`` at ``velocity_hz`` and at ``warp_velocity_hz`` (bilinear)."""
-        fs = 1.0 / self.sample_time
-        out: list[FloatArray] = []
-        for hz in (self.velocity_hz, self.warp_velocity_hz):
-            b, a = bilinear([1.0], [1.0, 2.0 * math.pi * hz], fs)
-            out += [np.asarray(b), np.asarray(a)]
-        return out[0], out[1], out[2], out[3]
-
-    def filters(self) -> tuple[FloatArray, ...]:
-        """(b_acc, b_vel, b_disp, a): the high-pass ``s^3/(s+w)^3`` and its first and second
-        integrals ``s^2/(s+w)^3``, ``s/(s+w)^3``, bilinear at ``sample_time``."""
-        got = self._derived.get("filters")
-        if got is None:
-            w = 2.0 * math.pi * self.highpass_hz
-            den = np.poly([-w, -w, -w])
-            fs = 1.0 / self.sample_time
-            out = []
-            for num in ([1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0]):
-                b, a = bilinear(num, den, fs)
-                out.append(np.asarray(b))
-            got = (*out, np.asarray(a))
-            self._derived["filters"] = got
-        return tuple(got)
+    def highpass(self) -> tuple[FloatArray, FloatArray]:
+        """(b, a) of the high-pass ``s^3 / (s + w)^3`` at ``highpass_hz``, bilinear."""
+        w = 2.0 * math.pi * self.highpass_hz
+        b, a = bilinear([1.0, 0.0, 0.0, 0.0], np.poly([-w, -w, -w]), 1.0 / self.sample_time)
+        return np.asarray(b), np.asarray(a)
 
 
 @dataclass(frozen=True)
@@ -329,46 +312,50 @@ class VehicleRun(EstimateRun):
     sensor_inconsistent: FloatArray = field(default_factory=lambda: np.empty((0, 4), dtype=bool))
 
 
-class _Sums:
-    """Sufficient statistics of one window: ``phi phi^T``, ``phi z^T``, ``z z^T``, the learnt
-    sample count, the score variance, and a quadratic prior on ``theta`` (after a load change)."""
+class _Quadratic:
+    """The cost of some data near ``theta`` from their sums: ``J(t) = rr - 2 str^T (t - theta) +
+    (t - theta)^T sts (t - theta)`` (Gauss-Newton), the learnt sample count, the score variance.
 
-    def __init__(self) -> None:
-        self.pp = np.zeros((N_PHI, N_PHI))
-        self.pz = np.zeros((N_PHI, 4))
-        self.zz = np.zeros((4, 4))
+    Quadratics add exactly once anchored at one point (:meth:`moved`), so generations merge."""
+
+    def __init__(self, theta: FloatArray, post_stop: bool = False) -> None:
+        self.theta = np.asarray(theta, dtype=np.float64).copy()
+        self.sts = np.zeros((N_THETA, N_THETA))
+        self.str = np.zeros(N_THETA)
+        self.rr = 0.0
         self.n = 0.0
         self.score_var = np.zeros((N_THETA, N_THETA))
-        self.prior_h = np.zeros((N_THETA, N_THETA))
-        self.prior_v = np.zeros((N_THETA, N_THETA))
-        self.prior_theta = np.zeros(N_THETA)
+        self.post_stop = post_stop
 
-    def copy(self) -> _Sums:
-        out = _Sums()
-        for name, value in vars(self).items():
-            setattr(out, name, value.copy() if isinstance(value, np.ndarray) else value)
+    def moved(self, theta: FloatArray) -> _Quadratic:
+        """The same quadratic anchored at ``theta``."""
+        out = _Quadratic(theta, self.post_stop)
+        d = out.theta - self.theta
+        out.sts = self.sts.copy()
+        out.str = self.str - self.sts @ d
+        out.rr = self.rr - 2.0 * float(self.str @ d) + float(d @ self.sts @ d)
+        out.n, out.score_var = self.n, self.score_var.copy()
         return out
 
-    def minus(self, other: _Sums) -> _Sums:
-        """The data of this window since ``other`` was a copy of it (the prior stays)."""
-        out = self.copy()
-        out.pp -= other.pp
-        out.pz -= other.pz
-        out.zz -= other.zz
-        out.n -= other.n
-        out.score_var -= other.score_var
-        return out
+    def add(self, other: _Quadratic) -> None:
+        """Add ``other`` (moved to this anchor first)."""
+        o = other.moved(self.theta)
+        self.sts += o.sts
+        self.str += o.str
+        self.rr += o.rr
+        self.n += o.n
+        self.score_var += o.score_var
 
 
 @dataclass
 class _Fit:
-    """A solution of one window: ``theta``, its cost and Gauss-Newton Hessian, the covariance."""
+    """A solution: ``theta``, the Gauss-Newton Hessian of the cost, the covariance."""
 
     theta: FloatArray
-    cost: float
     hess: FloatArray
     cov: FloatArray
     ready: bool
+    n: float
 
 
 class VehicleEstimator(BatchEstimator):
@@ -408,34 +395,21 @@ class VehicleEstimator(BatchEstimator):
     def __init__(self, config: VehicleConfig | None = None, count: int = 4) -> None:
         cfg = config if config is not None else VehicleConfig()
         if count != 4:
-            raise ConfigError(f"count {count!r}: the vehicle estimator takes one vehicle's 4 corners")
+            raise ConfigError(f"count {count!r}: the vehicle estimator takes one vehicle, 4 corners")
         super().__init__(cfg, count)
         self.config: VehicleConfig = cfg
         prof = cfg.profile
         self._block = cfg.block
-        self._jac = corner_jacobian(prof)
-        self._pmat = self._jac.T @ self._jac
-        self._jac_pinv = np.linalg.pinv(self._jac)
         self._warp = warp_vector(prof)
-        self._stiff = stiffness_matrix(prof)
-        self._axle_mask = damper_masks(prof)
-        self._b_acc, self._b_vel, self._b_disp, self._den = cfg.filters()
-        self._b_body, self._a_body, self._b_warpv, self._a_warpv = cfg.leaky_integrators()
-        self._warp_proj = np.outer(self._warp, self._warp)
-        self._body_proj = np.eye(4) - self._warp_proj
-        self._zi_unit = (
-            lfilter_zi(self._b_acc, self._den),
-            lfilter_zi(self._b_disp, self._den),
-            lfilter_zi(self._b_body, self._a_body),
-            lfilter_zi(self._b_warpv, self._a_warpv),
-        )
-        self._dens = (self._den, self._den, self._a_body, self._a_warpv)
+        self._body_proj = np.eye(4) - np.outer(self._warp, self._warp)
+        self._hp_b, self._hp_a = cfg.highpass()
         self._lower, self._upper, self._box_lo, self._box_hi = cfg.prior_box()
         self._centre = 0.5 * (self._lower + self._upper)
-        self._centre[6:] = math.sqrt(cfg.profile.prior.damping[0] * cfg.profile.prior.damping[1])
+        self._centre[6:] = math.sqrt(prof.prior.damping[0] * prof.prior.damping[1])
         self._centre[5] = 0.0
         self._prior_scale = 0.5 * (self._upper - self._lower)
         self._warmup = round(cfg.warmup_s / cfg.sample_time)
+        self._settle = round(cfg.settle_s / cfg.sample_time)
         self._check_every = round(CHECK_S / REFRESH_S)
         self._stop_blocks = round(cfg.stop_s / REFRESH_S)
         self._lags = max(1, round(cfg.score_lags_s / REFRESH_S))
@@ -454,18 +428,18 @@ class VehicleEstimator(BatchEstimator):
         self._blocks = 0
         self._k = 0
         self._k_reset = 0
-        self._zi: list[FloatArray] = [np.zeros((3, 12)), np.zeros((3, 4)), np.zeros((1, 4)),
-                                      np.zeros((1, 1))]  # fmt: skip
-        self._fresh = True
+        self._model = SensitivityModel(self.config.profile, self._centre, self.config.sample_time,
+                                       self.config.warp_hz)  # fmt: skip
+        self._hp_state = np.zeros((3, 4 + 4 * N_THETA))
+        self._hp_fresh = True
         self._warm = 0
-        self._long = _Sums()
-        self._snap: _Sums | None = None  # the long window at the resume after a stop
-        self._short_n = 0.0
+        self._gens: list[_Quadratic] = []
+        self._prior = _Quadratic(self._centre)  # the carried dampers after a load change
         self._scores = np.zeros((self._lags, N_THETA))  # the last blocks' scores, newest last
         self._nw = 1.0 - np.arange(1, self._lags + 1) / (self._lags + 1)  # Bartlett weights
         self._theta = self._centre.copy()
-        self._fit = _Fit(self._centre.copy(), 0.0, np.zeros((N_THETA,) * 2),
-                         np.zeros((N_THETA,) * 2), False)  # fmt: skip
+        self._fit = _Fit(self._centre.copy(), np.eye(N_THETA), np.zeros((N_THETA,) * 2), False,
+                         0.0)  # fmt: skip
         self._z_tail = np.zeros((4, 4))
         self._tail_n = 0
         self._d4_sum = 0.0
@@ -588,12 +562,13 @@ class VehicleEstimator(BatchEstimator):
         self._pos = 0
         self._gated = False
         self._gate_buf[:] = 1.0
-        self.restart_filter()
-        self._long = _Sums()
-        self._snap = None
-        self._scores[:] = 0.0
         self._theta = self._centre.copy()
-        self._fit = self._judge(self._long, self._centre.copy())
+        self._retarget(self._theta)
+        self.restart_filter()
+        self._gens = [_Quadratic(self._theta)]
+        self._prior = _Quadratic(self._centre)
+        self._scores[:] = 0.0
+        self._fit = self._solve(self._gens)
         self._k_reset = self._k
         self._tail_n = 0
         self._d4_sum = self._d4_n = 0.0
@@ -608,12 +583,17 @@ class VehicleEstimator(BatchEstimator):
         self._publish()
 
     def restart_filter(self, mask: ArrayLike | None = None) -> None:
-        """Restart the integrating filters at the next sample; keep what was learnt."""
+        """Restart the model and the high-pass at the next sample; keep what was learnt."""
         sel = as_mask(mask, self.count)
         if not sel.any():
             return
-        self._fresh = True
+        self._model.restart()
+        self._hp_fresh = True
         self._warm = self._warmup
+
+    def _retarget(self, theta: FloatArray) -> None:
+        """The model at ``theta`` from the next block (state carried on): a new generation."""
+        self._model = self._model.retarget(theta)
 
     # ------------------------------------------------------------------ samples
     def _step(self, zu: FloatArray, zs: FloatArray, gate: BoolArray | None) -> None:
@@ -623,17 +603,12 @@ class VehicleEstimator(BatchEstimator):
         if not float(np.vdot(self._buf[:, pos], self._buf[:, pos])) < ABSURD_ACCELERATION**2:
             self._refuse()
         if gate is not None and not gate.all():
-            # The corners are one body: a sample is learnt from only if every corner's is. A
-            # corner not measured (zs'' passed as 0 for a bridged gap) is put where the rigid
-            # body's warp constraint puts it, so that the integrators carry nothing false.
+            # The corners are one body: a sample is learnt from only if every corner's is. The
+            # model is driven by zu'' alone; a corner whose zu'' was not measured (0 for a
+            # bridged gap) is put where the rigid body's warp leaves it (w^T zs'' = 0 holds
+            # for the road's input only approximately, so such samples are not learnt from).
             self._gate_buf[pos] = 0.0
             self._gated = True
-            missing = ~gate
-            if missing.sum() == 1:
-                j = int(np.flatnonzero(missing)[0])
-                w = self._warp
-                others = np.delete(np.arange(4), j)
-                self._buf[1, pos, j] = -float(w[others] @ self._buf[1, pos, others]) / w[j]
         self._pos = pos + 1
         self._k += 1
         if self._pos == self._block:
@@ -643,30 +618,20 @@ class VehicleEstimator(BatchEstimator):
         if self._pos:
             self._end_block()
 
-    def _filter(self, which: int, b: FloatArray, x: FloatArray) -> FloatArray:
-        if self._fresh:
-            self._zi[which] = self._zi_unit[which][:, None] * x[0][None, :]
-        y, self._zi[which] = lfilter(b, self._dens[which], x, axis=0, zi=self._zi[which])
-        return np.asarray(y)
-
     def _end_block(self) -> None:
-        """Filter a block, fold it into the windows, refresh the estimate (every 0.1 s)."""
+        """Advance the model over a block, fold its residuals into the current generation,
+        refresh the estimate (every 0.1 s)."""
         n = self._pos
         zu, zs = self._buf[0, :n], self._buf[1, :n]
-        rel = zs - zu
-        # The velocities for the branch split: the body modes' part of the integrated relative
-        # acceleration, and the warp part from the unsprung sensors (w^T zs'' = 0).
-        v_body = self._filter(2, self._b_body, rel) @ self._body_proj
-        v_warp = self._filter(3, self._b_warpv, -(zu @ self._warp)[:, None])
-        v = v_body + v_warp * self._warp[None, :]
-        ext = np.maximum(v, 0.0)
-        # One high-pass over the outputs and the damper branches (after the split), its second
-        # integral over the relative acceleration: both sides of the model filtered alike.
-        high = self._filter(0, self._b_acc, np.concatenate((zs, ext, v - ext), axis=1))
-        x = self._filter(1, self._b_disp, rel)
-        self._fresh = False
-        z = high[:, :4]
-        phi = self._regressors(x, high[:, 4:8], high[:, 8:])
+        model = self._model
+        states, sens = model.advance(zu)
+        y, dy = model.outputs(states, sens)
+        both = np.concatenate((zs - y, dy.reshape(n, 4 * N_THETA)), axis=1)
+        if self._hp_fresh:
+            self._hp_state = lfilter_zi(self._hp_b, self._hp_a)[:, None] * both[0][None, :]
+            self._hp_fresh = False
+        high, self._hp_state = lfilter(self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state)
+        resid, sens_high = high[:, :4], high[:, 4:].reshape(n, 4, N_THETA)
         noise_var = self._update_noise(zs)
         self.excited = self._update_excitation(zu, noise_var)
         weight = self._gate_buf[:n].copy()
@@ -678,33 +643,22 @@ class VehicleEstimator(BatchEstimator):
         learnt = bool(weight.sum() > 0.0)
         self._after_stop()
         if learnt:
-            pw = phi * weight[:, None]
-            pp, pz = pw.T @ phi, pw.T @ z
-            zz = (z * weight[:, None]).T @ z
-            long = self._long
-            long.pp += pp
-            long.pz += pz
-            long.zz += zz
-            long.n += float(weight.sum())
-            long.score_var += self._score_variance(pp, pz)
-            if self._snap is not None:
-                self._short_n += float(weight.sum())
-            self._check_sensors(phi, z, weight, noise_var)
+            sw = sens_high * weight[:, None, None]
+            gen = self._gens[-1]
+            sts = np.einsum("nai,naj->ij", sw, sens_high)
+            str_ = np.einsum("nai,na->i", sw, resid)
+            gen.sts += sts
+            gen.str += str_
+            gen.rr += float(np.sum(weight[:, None] * resid * resid))
+            gen.n += float(weight.sum())
+            gen.score_var += self._score_variance(-2.0 * (str_ - sts @ (self._theta - gen.theta)))
+            self._check_sensors(resid, weight)
         self._pos = 0
         self._blocks += 1
         if self._gated:
             self._gate_buf[:] = 1.0
             self._gated = False
-        self._refresh(learnt, noise_var)
-
-    def _regressors(self, x: FloatArray, ext: FloatArray, cmp_: FloatArray) -> FloatArray:
-        """``phi`` (n, 15): ``J^T (-K x)`` and ``J^T D_k`` of the four damper branches."""
-        jac, masks = self._jac, self._axle_mask
-        parts = [-(x @ self._stiff.T) @ jac]
-        for axle in (0, 1):
-            parts.append(-(ext * masks[axle]) @ jac)
-            parts.append(-(cmp_ * masks[axle]) @ jac)
-        return np.concatenate(parts, axis=1)
+        self._refresh(learnt)
 
     def _update_noise(self, zs: FloatArray) -> float:
         """The body sensors' noise variance from the 4th difference of ``zs''`` (as PCE-ML)."""
@@ -730,127 +684,16 @@ class VehicleEstimator(BatchEstimator):
         return self._excitation > self.config.min_excitation * noise_var
 
     def _after_stop(self) -> None:
-        """Driving on after a stop opens the post-stop window (cargo is loaded at stops)."""
+        """Driving on after a stop opens a post-stop generation (cargo is loaded at stops)."""
         resumed = self.excited and self._still >= self._stop_blocks
         self._still = 0 if self.excited else self._still + 1
         if resumed:
-            self._snap = self._long.copy()
-            self._short_n = 0.0
+            self._gens.append(_Quadratic(self._model.theta, post_stop=True))
             self._confirm = 0
             self.verifying = self.ready
 
-    # ------------------------------------------------------------------ the model
-    def _design(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """``B(theta)`` (3, 15) and its derivatives ``dB/dtheta`` (10, 3, 15)."""
-        w0 = np.linalg.inv(mass_matrix(theta))
-        c = theta[6:]
-        coef = np.concatenate(([1.0], c))
-        b = np.kron(coef[None, :], w0)
-        d = np.zeros((N_THETA, 3, N_PHI))
-        dm = mass_matrix_derivatives(theta)
-        dw = -np.einsum("ab,jbc,cd->jad", w0, dm, w0)
-        d[:6] = np.einsum("k,jab->jakb", coef, dw).reshape(6, 3, N_PHI)
-        for k in range(4):
-            d[6 + k, :, 3 * (k + 1) : 3 * (k + 2)] = w0
-        return b, d
-
-    def _cost(self, sums: _Sums, theta: FloatArray, b: FloatArray) -> float:
-        """``sum |z - J B phi|^2`` from the sums, plus the prior's quadratic."""
-        jac = self._jac
-        data = float(
-            np.trace(sums.zz)
-            - 2.0 * np.trace(jac @ b @ sums.pz)
-            + np.sum((self._pmat @ b @ sums.pp) * b)
-        )
-        dt = theta - sums.prior_theta
-        return data + float(dt @ sums.prior_h @ dt) + self._regular(theta)
-
-    def _regular(self, theta: FloatArray) -> float:
-        """A weak Gaussian around the prior's centre, worth one noise-variance sample: it keeps
-        the solve defined before the data are (and decides nothing after a second of them)."""
-        d = (theta - self._centre) / self._prior_scale
-        return self._noise_var() * float(d @ d)
-
-    def _gauss_newton(self, sums: _Sums, theta: FloatArray, iterations: int) -> _Fit:
-        """Gauss-Newton steps from ``theta`` inside the search box (step halving on increase)."""
-        cost = None
-        for _ in range(iterations):
-            b, d = self._design(theta)
-            if cost is None:
-                cost = self._cost(sums, theta, b)
-            grad_b = 2.0 * (self._pmat @ b @ sums.pp - self._jac.T @ sums.pz.T)
-            t = self._pmat @ d @ sums.pp  # (10, 3, 15) via broadcasting
-            hess = 2.0 * np.einsum("iab,jab->ij", t, d) + 2.0 * sums.prior_h
-            grad = np.einsum("iab,ab->i", d, grad_b)
-            grad += 2.0 * sums.prior_h @ (theta - sums.prior_theta)
-            reg = self._noise_var() / self._prior_scale**2
-            hess += 2.0 * np.diag(reg)
-            grad += 2.0 * reg * (theta - self._centre)
-            scale = self._prior_scale  # solved in prior units: kg, m and N*s/m side by side
-            try:
-                step = -scale * np.linalg.solve(hess * np.outer(scale, scale), grad * scale)
-            except np.linalg.LinAlgError:
-                break
-            for _ in range(8):
-                trial = np.clip(theta + step, self._box_lo, self._box_hi)
-                trial_cost = self._cost(sums, trial, self._design(trial)[0])
-                if trial_cost <= cost:
-                    theta, cost = trial, trial_cost
-                    break
-                step *= 0.5
-            else:
-                break
-        return self._judge(sums, theta)
-
-    def _linear_start(self, sums: _Sums) -> FloatArray | None:
-        """The unconstrained least-squares ``B`` mapped to ``theta``: the global start."""
-        try:
-            bu = self._jac_pinv @ sums.pz.T @ np.linalg.inv(sums.pp + 1e-12 * np.eye(N_PHI) * np.trace(sums.pp))
-        except np.linalg.LinAlgError:
-            return None
-        w0 = 0.5 * (bu[:, :3] + bu[:, :3].T)
-        try:
-            m0 = np.linalg.inv(w0)
-        except np.linalg.LinAlgError:
-            return None
-        body = body_of_mass_matrix(m0)
-        dampers = [float(np.trace(m0 @ bu[:, 3 * (k + 1) : 3 * (k + 2)])) / 3.0 for k in range(4)]
-        theta = np.concatenate((body, dampers))
-        if not np.all(np.isfinite(theta)):
-            return None
-        return np.clip(theta, self._box_lo, self._box_hi)
-
-    def _solve(self, sums: _Sums, warm: FloatArray) -> _Fit:
-        """The global solution: from the linear start and from ``warm``, the lower cost."""
-        fits = [self._gauss_newton(sums, warm, 4)]
-        start = self._linear_start(sums)
-        if start is not None:
-            fits.append(self._gauss_newton(sums, start, 8))
-        return min(fits, key=lambda f: f.cost)
-
-    def _judge(self, sums: _Sums, theta: FloatArray) -> _Fit:
-        """The fit at ``theta``: cost, Gauss-Newton Hessian, sandwich covariance."""
-        b, d = self._design(theta)
-        cost = self._cost(sums, theta, b)
-        t = self._pmat @ d @ sums.pp
-        hess = 2.0 * np.einsum("iab,jab->ij", t, d) + 2.0 * sums.prior_h
-        hess += 2.0 * np.diag(self._noise_var() / self._prior_scale**2)
-        ready = sums.n >= self.config.min_samples_s / self.config.sample_time
-        scale = self._prior_scale
-        try:
-            h_inv = scale[:, None] * np.linalg.inv(hess * np.outer(scale, scale)) * scale[None, :]
-            cov = h_inv @ (sums.score_var + sums.prior_v) @ h_inv
-            ready = ready and bool(np.all(np.diag(cov) > 0.0))
-        except np.linalg.LinAlgError:
-            cov = np.zeros((N_THETA, N_THETA))
-            ready = False
-        return _Fit(theta, cost, hess, cov, ready)
-
-    def _score_variance(self, pp: FloatArray, pz: FloatArray) -> FloatArray:
-        """This block's score at the current estimate, and its Newey-West share of ``V``."""
-        b, d = self._design(self._theta)
-        grad_b = 2.0 * (self._pmat @ b @ pp - self._jac.T @ pz.T)
-        score = np.einsum("iab,ab->i", d, grad_b)
+    def _score_variance(self, score: FloatArray) -> FloatArray:
+        """This block's score and its Newey-West share of ``V``."""
         past = self._scores  # newest last: lag 1 is the last row
         cross = self._nw @ past[::-1]  # the Bartlett-weighted sum of the lagged scores
         out = np.outer(score, score) + np.outer(score, cross) + np.outer(cross, score)
@@ -858,31 +701,98 @@ class VehicleEstimator(BatchEstimator):
         past[-1] = score
         return np.asarray(out)
 
-    # ------------------------------------------------------------------ refresh
-    def _refresh(self, learnt: bool, noise_var: float) -> None:
-        del noise_var
+    # ------------------------------------------------------------------ the fit
+    def _keep_scale(self, theta: FloatArray) -> FloatArray:
+        """How far a generation's anchor may lie from ``theta`` (one unit of ``keep_radius``)."""
+        scale = np.abs(theta) * 0.15
+        scale[0] = 0.03 * abs(theta[0])
+        scale[1:3] = 0.05
+        scale[5] = 0.1 * math.sqrt(abs(theta[3] * theta[4]))
+        return scale * self.config.keep_radius
+
+    def _solve(self, gens: list[_Quadratic], prior: _Quadratic | None = None) -> _Fit:
+        """The minimum of the generations' quadratics (and the carried prior), with a weak pull
+        to the prior's centre worth 0.05 s of noise (defined before the data are), inside the
+        search box; the Hessian and the sandwich covariance there."""
+        prior = self._prior if prior is None else prior
+        anchor = self._theta
+        total = _Quadratic(anchor)
+        for gen in gens:
+            total.add(gen)
+        total.add(prior)
+        scale = self._prior_scale
+        weak = self._noise_var() * 0.2 / self.config.sample_time / scale**2
+        hess = total.sts + np.diag(weak)
+        rhs = total.str - weak * (anchor - self._centre)
+        hs = hess * np.outer(scale, scale)
+        try:
+            step = scale * np.linalg.solve(hs, rhs * scale)
+            h_inv = scale[:, None] * np.linalg.inv(hs) * scale[None, :]
+        except np.linalg.LinAlgError:
+            return self._fit
+        theta = np.clip(anchor + step, self._box_lo, self._box_hi)
+        score_var = _psd(0.25 * (total.score_var + prior.score_var), scale)
+        cov = h_inv @ score_var @ h_inv
+        n = total.n
+        ready = n >= self.config.min_samples_s / self.config.sample_time
+        ready = ready and bool(np.all(np.diag(cov) > 0.0))
+        return _Fit(theta, hess, cov, ready, n)
+
+    def _refresh(self, learnt: bool) -> None:
+        """The estimate every block; every 2 s the model follows it (a new generation), stale
+        generations go, the post-stop fit is compared and the sensors judged."""
         check = self._blocks % self._check_every == 0
         if learnt:
-            if check:
-                self._fit = self._solve(self._long, self._theta)
-                self._detect_change()
-            else:
-                self._fit = self._gauss_newton(self._long, self._theta, 1)
-            self._theta = self._fit.theta
+            fit = self._solve(self._gens)
+            # The quadratics describe the cost near the model's parameters: no step goes further.
+            base = self._model.theta
+            limit = self.config.step_limit * np.maximum(np.abs(base), self._min_step)
+            fit.theta = base + np.clip(fit.theta - base, -limit, limit)
+            self._fit = fit
+            self._theta = fit.theta
         if check:
+            if learnt:
+                self._detect_change()
+                self._follow()
             self._judge_sensors()
         if learnt or check:
             self._publish()
 
+    @property
+    def _min_step(self) -> FloatArray:
+        """Parameters that may be 0 step by at least this (the CG's lateral offset, ``Ixy``)."""
+        out = np.zeros(N_THETA)
+        out[1:3] = 0.2
+        out[5] = 0.05 * math.sqrt(abs(self._theta[3] * self._theta[4]))
+        return out
+
+    def _follow(self) -> None:
+        """Retarget the model to the estimate if it moved, and drop the generations whose anchor
+        is now too far for their quadratic to describe the cost."""
+        theta, model_theta = self._theta, self._model.theta
+        scale = self._keep_scale(theta)
+        moved = np.abs(theta - model_theta) / scale
+        if np.max(moved) > 0.05:
+            rel = np.abs(theta - model_theta) / np.maximum(np.abs(model_theta), 1e-9)
+            settle = self.config.settle_rel
+            big = rel[0] > settle or float(np.max(rel[6:])) > 5 * settle
+            self._retarget(theta)
+            self._gens.append(_Quadratic(theta, self._gens[-1].post_stop))
+            if big:
+                self._warm = max(self._warm, self._settle)
+        last = self._gens[-1]
+        self._gens = [g for g in self._gens[:-1] if np.max(np.abs(g.theta - theta) / scale) <= 1.0]
+        self._gens.append(last)
+
     def _detect_change(self) -> None:
-        """The post-stop window against the long one; a confirmed change keeps the post-stop data."""
+        """The post-stop generations' fit against the whole one; a confirmed change keeps only
+        the post-stop data (and the dampers, as a prior)."""
         cfg = self.config
-        if self._snap is None:
+        post = [g for g in self._gens if g.post_stop]
+        if not post or sum(g.n for g in post) < cfg.change_min_s / cfg.sample_time:
             return
-        if self._short_n < cfg.change_min_s / cfg.sample_time:
-            return
-        short = self._long.minus(self._snap)
-        fit = self._solve(short, self._theta)
+        carried = self._carry_dampers(self._fit)
+        fit = self._solve(post, carried)
         m_long, m_short = self._theta[0], fit.theta[0]
         var = max(self._fit.cov[0, 0], 0.0) + max(fit.cov[0, 0], 0.0)
         var += (cfg.model_floor * m_long) ** 2
@@ -891,46 +801,46 @@ class VehicleEstimator(BatchEstimator):
         candidate = fit.ready and diff > cfg.change_rel * m_long and z > cfg.change_z
         self._confirm = self._confirm + 1 if candidate else 0
         if self._confirm >= cfg.change_confirm:
-            short = self._carry_dampers(short, self._fit)
-            self._long = short
-            self._snap = None
-            self._fit = self._solve(short, fit.theta)
+            self._prior = carried
+            self._gens = [g for g in self._gens if g.post_stop]
+            for g in self._gens:
+                g.post_stop = False
+            self._theta = fit.theta
+            self._fit = self._solve(self._gens)
+            self._theta = self._fit.theta
             self.changes += 1
             self._confirm = 0
             self.verifying = False
         elif not candidate and fit.ready:
             self.verifying = False
+            for g in post:
+                g.post_stop = False
 
-    def _carry_dampers(self, sums: _Sums, old: _Fit) -> _Sums:
-        """The dampers a payload does not change, carried into the new window as a prior: the
-        old window's marginal curvature of the four branches (and its covariance for ``V``)."""
+    def _carry_dampers(self, old: _Fit) -> _Quadratic:
+        """The dampers a payload does not change, as a prior quadratic for the new load: the old
+        fit's marginal curvature of the four branches at its estimate."""
         h = old.hess
         body, damp = slice(0, 6), slice(6, N_THETA)
+        out = _Quadratic(old.theta)
         try:
             marg = h[damp, damp] - h[damp, body] @ np.linalg.solve(h[body, body], h[body, damp])
         except np.linalg.LinAlgError:
-            return sums
-        out = sums.copy()
-        out.prior_h = np.zeros((N_THETA, N_THETA))
-        out.prior_h[damp, damp] = 0.5 * marg
-        out.prior_v = np.zeros((N_THETA, N_THETA))
-        out.prior_v[damp, damp] = marg @ old.cov[damp, damp] @ marg
-        out.prior_theta = old.theta.copy()
+            return out
+        out.sts[damp, damp] = marg
+        # Its score variance: what makes the prior's covariance the old one's (V = 4 H C H).
+        out.score_var[damp, damp] = 4.0 * marg @ old.cov[damp, damp] @ marg
+        out.n = 0.0
         return out
 
     # ------------------------------------------------------------------ sensor check
-    def _check_sensors(
-        self, phi: FloatArray, z: FloatArray, weight: FloatArray, noise_var: float
-    ) -> None:
-        """Smoothed (10 s) per-corner fit residual power and warp power of a learnt block."""
-        b, _ = self._design(self._theta)
-        resid = z - phi @ b.T @ self._jac.T
-        w = weight / max(weight.sum(), 1.0)
+    def _check_sensors(self, resid: FloatArray, weight: FloatArray) -> None:
+        """Smoothed (10 s) warp power and per-corner residual power without the warp part."""
+        w = weight / max(float(weight.sum()), 1.0)
         alpha = min(1.0, REFRESH_S / 10.0)
-        self._resid_power += alpha * (w @ (resid * resid) - self._resid_power)
-        warp = z @ self._warp
+        warp = resid @ self._warp
         self._warp_power += alpha * (float(w @ (warp * warp)) - self._warp_power)
-        del noise_var
+        rest = resid @ self._body_proj
+        self._resid_power += alpha * (w @ (rest * rest) - self._resid_power)
 
     def _judge_sensors(self) -> None:
         """Name a corner whose residual stands out while the warp exceeds the noise (2 s)."""
@@ -940,7 +850,7 @@ class VehicleEstimator(BatchEstimator):
         if self.ready and self._warp_power > cfg.sensor_warp * noise:
             power = self._resid_power
             for c in range(4):
-                others = np.median(np.delete(power, c))
+                others = float(np.median(np.delete(power, c)))
                 flags[c] = power[c] > cfg.sensor_ratio * max(others, noise)
         self.sensor_inconsistent = flags
         self.sensor_inconsistent_count += flags
@@ -1033,24 +943,26 @@ class VehicleEstimator(BatchEstimator):
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:
-        """What was learnt: the long window's sums, its score variance and prior, the estimate,
-        the noise statistics and the counters (JSON-friendly).
+        """What was learnt: the generations merged into one quadratic at the estimate, the carried
+        prior, the noise statistics and the counters (JSON-friendly).
 
-        Not the filters, the post-stop window or the block buffer: a loaded estimator restarts
-        its filters and verifies against fresh data as after a stop.
+        Not the model's state, the post-stop split or the block buffer: a loaded estimator
+        restarts its model and verifies against fresh data as after a stop.
         """
-        long = self._long
+        merged = _Quadratic(self._theta)
+        for gen in self._gens:
+            merged.add(gen)
         return {
             **self._state_header(),
             "theta": self._theta.tolist(),
-            "pp": long.pp.tolist(),
-            "pz": long.pz.tolist(),
-            "zz": long.zz.tolist(),
-            "samples": long.n,
-            "score_var": long.score_var.tolist(),
-            "prior_h": long.prior_h.tolist(),
-            "prior_v": long.prior_v.tolist(),
-            "prior_theta": long.prior_theta.tolist(),
+            "sts": merged.sts.tolist(),
+            "str": merged.str.tolist(),
+            "rr": merged.rr,
+            "samples": merged.n,
+            "score_var": _psd(merged.score_var, self._prior_scale).tolist(),
+            "prior_theta": self._prior.theta.tolist(),
+            "prior_sts": self._prior.sts.tolist(),
+            "prior_score_var": self._prior.score_var.tolist(),
             "noise_sum": self._d4_sum,
             "noise_count": self._d4_n,
             "changes": self.changes,
@@ -1060,39 +972,56 @@ class VehicleEstimator(BatchEstimator):
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Resume from :meth:`state_dict`; StateFileError if it does not fit (nothing changes)."""
         self._check_state_header(state)
-        big = (-1e18, 1e18)
+        big = (-1e30, 1e30)
+        shape = (N_THETA, N_THETA)
         theta = state_field(state, "theta", (N_THETA,), float, big)
-        if np.any(theta < self._box_lo) or np.any(theta > self._box_hi):
-            raise StateFileError("state field 'theta' lies outside the search box")
-        sums = _Sums()
-        sums.pp = state_field(state, "pp", (N_PHI, N_PHI), float, big)
-        sums.pz = state_field(state, "pz", (N_PHI, 4), float, big)
-        sums.zz = state_field(state, "zz", (4, 4), float, big)
-        sums.n = float(state_field(state, "samples", (), float, (0.0, 1e13)))
-        sums.score_var = state_field(state, "score_var", (N_THETA, N_THETA), float, big)
-        sums.prior_h = state_field(state, "prior_h", (N_THETA, N_THETA), float, big)
-        sums.prior_v = state_field(state, "prior_v", (N_THETA, N_THETA), float, big)
-        sums.prior_theta = state_field(state, "prior_theta", (N_THETA,), float, big)
-        for name in ("pp", "zz", "score_var", "prior_h", "prior_v"):
-            matrix = getattr(sums, name)
+        prior_theta = state_field(state, "prior_theta", (N_THETA,), float, big)
+        for name, value in (("theta", theta), ("prior_theta", prior_theta)):
+            if np.any(value < self._box_lo) or np.any(value > self._box_hi):
+                raise StateFileError(f"state field {name!r} lies outside the search box")
+        merged = _Quadratic(theta)
+        merged.sts = state_field(state, "sts", shape, float, big)
+        merged.str = state_field(state, "str", (N_THETA,), float, big)
+        merged.rr = float(state_field(state, "rr", (), float, (0.0, 1e30)))
+        merged.n = float(state_field(state, "samples", (), float, (0.0, 1e13)))
+        merged.score_var = state_field(state, "score_var", shape, float, big)
+        prior = _Quadratic(prior_theta)
+        prior.sts = state_field(state, "prior_sts", shape, float, big)
+        prior.score_var = state_field(state, "prior_score_var", shape, float, big)
+        for name, matrix in (("sts", merged.sts), ("score_var", merged.score_var),
+                             ("prior_sts", prior.sts), ("prior_score_var", prior.score_var)):  # fmt: skip
             if not np.allclose(matrix, matrix.T, rtol=1e-9, atol=0.0):
                 raise StateFileError(f"state field {name!r} is not symmetric")
-            if np.linalg.eigvalsh(matrix).min() < -1e-9 * max(1.0, float(np.abs(matrix).max())):
-                raise StateFileError(f"state field {name!r} is not positive semi-definite")
+            # A Newey-West sum is positive semi-definite only over a whole record: a diagonal is.
+            if np.diag(matrix).min() < 0.0:
+                raise StateFileError(f"state field {name!r} has a negative variance")
         noise_sum = float(state_field(state, "noise_sum", (), float, (0.0, 1e18)))
         noise_count = float(state_field(state, "noise_count", (), float, (0.0, 1e15)))
         changes = int(state_field(state, "changes", (), int, (0, 10**9)))
         counts = state_field(state, "sensor_inconsistent_count", (4,), int, (0, 10**12))
         self.reset()
-        self._long = sums
-        self._d4_sum, self._d4_n = noise_sum, noise_count
         self._theta = theta
-        self._fit = self._judge(sums, theta)
+        self._retarget(theta)
+        self._gens = [merged, _Quadratic(theta)]
+        self._prior = prior
+        self._d4_sum, self._d4_n = noise_sum, noise_count
+        self._fit = self._solve(self._gens)
+        self._theta = self._fit.theta
         self.changes = changes
         self.sensor_inconsistent_count[:] = counts
         self._still = self._stop_blocks  # as after a stop: the next drive verifies
         self._publish()
         self.verifying = self.ready
+
+
+def _psd(matrix: FloatArray, scale: FloatArray) -> FloatArray:
+    """The nearest positive semi-definite matrix (eigenvalues clipped at 0, in units of
+    ``scale``): a Newey-West sum is one over a whole record, not over the generations kept."""
+    m = matrix * np.outer(scale, scale)
+    m = 0.5 * (m + m.T)
+    values, vectors = np.linalg.eigh(m)
+    m = (vectors * np.maximum(values, 0.0)) @ vectors.T
+    return np.asarray(m / np.outer(scale, scale))
 
 
 # Rows of the published array (_ROWS, 4): what run() records after each sample.

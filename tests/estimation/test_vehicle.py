@@ -81,6 +81,16 @@ def test_one_vehicle_only() -> None:
         VehicleEstimator(count=8)
 
 
+def test_clean_drive_is_recovered() -> None:
+    d = clean_drive()
+    r = VehicleEstimator(VehicleConfig(profile=HMMWV)).run(d.zu, d.zs)
+    assert r.ready[-1]
+    assert abs(r.total_mass[-1] / d.mass[-1] - 1.0) < 0.02
+    assert abs(r.cg_from_front[-1] - d.a[-1]) < 0.05
+    assert abs(r.cg_lateral[-1] - d.e[-1]) < 0.03
+    assert np.all(np.abs(r.corner_load[-1] / d.loads[-1] - 1.0) < 0.04)
+
+
 def test_standstill_learns_nothing() -> None:
     d = clean_drive()
     est = VehicleEstimator(VehicleConfig(profile=HMMWV))
@@ -108,7 +118,7 @@ def test_state_round_trip_and_bad_states() -> None:
     bad = dict(state, theta=[float("nan")] * 10)
     with pytest.raises(StateFileError):
         other.load_state_dict(bad)
-    bad = dict(state, pp=[[1.0] * 15] * 14)
+    bad = dict(state, sts=[[1.0] * 10] * 9)
     with pytest.raises(StateFileError):
         other.load_state_dict(bad)
 
