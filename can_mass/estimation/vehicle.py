@@ -117,6 +117,10 @@ class VehicleConfig(EstimatorConfig):
     keep_radius : float
         A generation is kept while its ``theta_g`` lies within this many ``keep`` scales (3 %
         of the mass, 5 cm of CG, 15 % of the inertias and dampers) of the estimate.
+    retarget : float
+        The model follows the estimate (a new generation) when it moved by more than this many
+        ``keep`` scales: far enough for the quadratic to need a new anchor, not at every
+        noise-driven step (each generation that is dropped later loses its data).
     pitch_index_range, roll_index_range : (float, float)
         Prior of the dynamic indices ``Iyy / (M a b)`` and ``Ixx / (M (t/2 - e)(t/2 + e))``: the
         inertias are searched from a fifth of the low end to five times the high end.
@@ -157,7 +161,8 @@ class VehicleConfig(EstimatorConfig):
     settle_s: float = 1.0
     settle_rel: float = 0.005
     step_limit: float = 0.5
-    keep_radius: float = 1.0
+    keep_radius: float = 2.0
+    retarget: float = 0.33
     pitch_index_range: tuple[float, float] = (0.7, 1.3)
     roll_index_range: tuple[float, float] = (0.7, 1.3)
     noise_std_prior: float = 0.54
@@ -186,7 +191,8 @@ class VehicleConfig(EstimatorConfig):
             raise ConfigError(f"highpass_hz {self.highpass_hz} must be far below Nyquist")
         check_range("pitch_index_range", self.pitch_index_range)
         check_range("roll_index_range", self.roll_index_range)
-        for name in ("warp_hz", "settle_s", "settle_rel", "step_limit", "keep_radius"):
+        for name in ("warp_hz", "settle_s", "settle_rel", "step_limit", "keep_radius",
+                     "retarget"):  # fmt: skip
             check_positive(name, getattr(self, name))
         for name in ("noise_std_prior", "stop_s", "warmup_s", "min_samples_s", "change_min_s",
                      "change_z", "score_lags_s", "converged_rel_std", "sensor_ratio",
@@ -772,7 +778,7 @@ class VehicleEstimator(BatchEstimator):
         theta, model_theta = self._theta, self._model.theta
         scale = self._keep_scale(theta)
         moved = np.abs(theta - model_theta) / scale
-        if np.max(moved) > 0.05:
+        if np.max(moved) > self.config.retarget / self.config.keep_radius:
             rel = np.abs(theta - model_theta) / np.maximum(np.abs(model_theta), 1e-9)
             settle = self.config.settle_rel
             big = rel[0] > settle or float(np.max(rel[6:])) > 5 * settle
