@@ -5,8 +5,9 @@
 
 * **one**: ``can-mass replay LOG`` of one four-corner log of ``--seconds`` (written by the
   simulator), x real time = seconds of driving / wall-clock seconds of the process, for the
-  default estimator (PCE-ML) and ``--method paper``, the fast offline path beside the
-  streaming node (today's path, ``--streaming``); and the start-up alone (``--help``).
+  default estimator (the vehicle estimator, issue 19), the per-corner PCE-ML (``--method ml``)
+  and ``--method paper``, side by side on the same log, the fast offline path beside the
+  streaming node (``--streaming``); and the start-up alone (``--help``).
 * **fleet**: ``can-mass replay DIR --per-file`` of ``--drives`` logs of ``--seconds``
   (four distinct simulated drives, hard-linked to make up the count) with ``--jobs 1`` and
   ``--jobs 2``, and the ratio; **dask**: the same with ``--dask local --jobs 2``.
@@ -70,16 +71,23 @@ def bench_one(log: Path, seconds: float) -> dict[str, float]:
         print(f"start-up: `can-mass {command}` {wall:.2f} s wall, {cpu:.2f} s CPU (best of 3)")
     print(f"one {seconds:.0f} s four-corner log, {log.stat().st_size / 1e6:.0f} MB candump:")
     figures: dict[str, float] = {}  # x real time per CPU second
-    for method in ("ml", "paper"):
+    estimators = {
+        "--model vehicle": ("--model", "vehicle"),
+        "--method ml": ("--method", "ml"),
+        "--method paper": ("--method", "paper"),
+    }
+    for name, chosen in estimators.items():
         for path in ("fast", "streaming"):
             extra = ("--streaming",) if path == "streaming" else ()
-            wall, cpu, rss = run_can_mass("replay", str(log), "--method", method, *extra)
-            figures[f"{method} {path}"] = seconds / cpu
+            wall, cpu, rss = run_can_mass("replay", str(log), *chosen, *extra)
+            figures[f"{name} {path}"] = seconds / cpu
             print(
-                f"  --method {method:<5} {path:<9} {wall:6.1f} s wall {seconds / wall:5.0f}x, "
+                f"  {name:<15} {path:<9} {wall:6.1f} s wall {seconds / wall:5.0f}x, "
                 f"{cpu:6.1f} s CPU {seconds / cpu:5.0f}x real time "
                 f"({cpu * 1e6 / (seconds * 800):.0f} us CPU/frame, peak {rss:.0f} MB)"
             )
+    ratio = figures["--model vehicle fast"] / figures["--method ml fast"]
+    print(f"  fast path, vehicle estimator / per-corner PCE-ML speed: {ratio:.2f}")
     return figures
 
 
