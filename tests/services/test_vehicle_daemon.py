@@ -100,7 +100,7 @@ def test_the_daemon_publishes_the_total_cg_and_axle_loads_of_a_full_vehicle():
     np.testing.assert_allclose(axles[-1].sum(), total[-1], atol=1.0)  # the axles sum to it
 
 
-#: How close the first cut of the vehicle estimator comes after 90 s (issue 19's acceptance
-#: is 2 % at 60 s, 5 cm at 120 s: to tighten as the estimator gets there).
-TOTAL_TOLERANCE = 0.20
-CG_TOLERANCE_M = 0.30
+#: Issue 19's acceptance: the total within 2 % from 60 s on, the CG within 5 cm at 120 s (here
+#: at 90 s; the estimator's own Monte Carlo holds it to that over the prior).
+TOTAL_TOLERANCE = 0.02
+CG_TOLERANCE_M = 0.05
