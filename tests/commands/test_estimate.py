@@ -62,6 +62,8 @@ def test_command_keys_are_refused_unless_0600_and_insecure_commands_warn(
 def test_the_daemon_says_which_estimator_it_runs(capsys):
     argv = ["estimate", "-i", "virtual", "-c", "t-est-which", "--duration", "0.2", "--no-state"]
     assert main(argv) == 0
+    assert "estimator: the vehicle estimator (--model vehicle)" in capsys.readouterr().err
+    assert main([*argv, "--model", "corner"]) == 0
     assert "can-mass estimate: estimator: PCE-ML (--method ml)" in capsys.readouterr().err
     assert main([*argv, "--method", "paper", "--order", "5"]) == 0
     err = capsys.readouterr().err

@@ -33,7 +33,11 @@ def _wait_for(proc, text, timeout=30.0):
 def test_simulate_estimate_gateway_as_three_processes(tmp_path):
     out_csv = tmp_path / "gateway.csv"
     with BusProcess() as bus:
-        est = can_mass("estimate", *_remote(bus.url), "--no-state", "--speedup", SPEEDUP)
+        # Held to each corner's mass: the per-corner PCE-ML (the vehicle estimator, the
+        # default, is tested in tests/services/test_vehicle_daemon.py and by the demo below).
+        est = can_mass(
+            "estimate", *_remote(bus.url), "--no-state", "--speedup", SPEEDUP, "--model", "corner"
+        )
         gw = can_mass("gateway", *_remote(bus.url), "--format", "csv", "--out", str(out_csv))
         sim = None
         try:
@@ -190,7 +194,9 @@ def test_demo_runs_end_to_end(tmp_path):
     assert proc.returncode == 0, out + err
     assert "within 10% from" in out and "total" in out
     # The banner names the estimator the daemon said it runs (it was hard-coded "PCE, S = 7").
-    assert "estimator: PCE-ML (--method ml): the likelihood's global maximum" in out
+    assert "estimator: the vehicle estimator (--model vehicle): one rigid body" in out
+    # The vehicle estimator's total, axle loads and centre of gravity in the closing table.
+    assert "front" in out and "rear" in out and "centre of gravity:" in out
     assert (tmp_path / "convergence.png").stat().st_size > 10_000
     rows = (tmp_path / "estimates.csv").read_text().splitlines()
     assert rows[0] == "time_s,corner,mass_kg,damping_Nspm,mass_std_kg,status"

@@ -15,7 +15,8 @@ from tests.support import MASSES
 def test_replay_cli_writes_csv_and_log_and_a_summary(drive_log, tmp_path, capsys):
     out_csv = tmp_path / "est.csv"
     out_log = tmp_path / "est.log"
-    assert main(["replay", str(drive_log), "--out", str(out_csv), "--log-out", str(out_log)]) == 0
+    argv = ["replay", str(drive_log), "--out", str(out_csv), "--log-out", str(out_log)]
+    assert main([*argv, "--model", "corner"]) == 0  # held to each corner's mass below
     text = capsys.readouterr().out
     assert "replayed 100000 frames" in text and "x real time" in text
     with open(out_csv, newline="") as f:
@@ -46,7 +47,7 @@ def test_replay_with_j1939_sends_vw_and_cvw_that_cantools_decodes_as_the_corner_
     drive_log, tmp_path, capsys
 ):
     out_log = tmp_path / "est.log"
-    args = ["replay", str(drive_log), "--log-out", str(out_log), "--j1939"]
+    args = ["replay", str(drive_log), "--log-out", str(out_log), "--j1939", "--model", "corner"]
     assert main([*args, "--j1939-source-address", "0x2A", "--j1939-trailer-mass", "5000"]) == 0
     capsys.readouterr()
     db = cantools.database.load_file(J1939_DBC_PATH, frame_id_mask=0x3FFFF00)  # by PGN
