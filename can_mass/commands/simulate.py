@@ -19,8 +19,10 @@ from collections.abc import Sequence
 from can_mass.commands._options import (
     add_bus_options,
     add_command_parser,
+    add_vehicle_option,
     bus_opener_from_args,
     open_bus_from_args,
+    vehicle_from_args,
 )
 from can_mass.commands._output import say
 from can_mass.errors import ConfigError
@@ -128,12 +130,7 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser) -> None:
     """The vehicle, the world and the load (over 50 lines only because it declares ten)."""
     sc = Scenario()
     g = parser.add_argument_group("vehicle and load (docs/vehicle.md)")
-    g.add_argument(
-        "--vehicle",
-        default="hmmwv",
-        metavar="NAME|FILE",
-        help="a shipped vehicle profile (can-mass vehicles) or a .toml file (default hmmwv)",
-    )
+    add_vehicle_option(g)  # the same --vehicle as estimate, replay and demo
     g.add_argument(
         "--model",
         choices=MODELS,
@@ -279,7 +276,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         )
         for at, mass, x, y in args.payload
     )
-    vehicle = VehicleProfile.load(args.vehicle)
+    vehicle = vehicle_from_args(args)
     masses, total, cg_x, cg_y = _load_from_args(args, vehicle)
     return Scenario(
         duration=args.duration,
