@@ -38,6 +38,8 @@ from can_mass.estimation import (  # noqa: E402
     PceMlEstimator,
     RlsConfig,
     RlsEstimator,
+    VehicleConfig,
+    VehicleEstimator,
 )
 
 # Paper, Section IV: CPU seconds per simulated second in Matlab/Simulink.
@@ -157,7 +159,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def print_daemon_step(steps: int, repeats: int) -> None:
-    """The four-corner step of the daemon, PCE-ML beside the paper's PCE, in one run."""
+    """The four-corner step of the daemon, PCE-ML beside the paper's PCE and the vehicle
+    estimator (issue 19: at most 1.5x PCE-ML's step), in one run."""
     from can_mass.sim import Scenario, simulate  # noqa: PLC0415  (only this section needs it)
 
     drive = simulate(Scenario(duration=(steps + 2000) * 0.005, seed=1))
@@ -168,6 +171,7 @@ def print_daemon_step(steps: int, repeats: int) -> None:
     for name, make in (
         ("PCE-ML (default)", partial(PceMlEstimator, PceMlConfig())),
         ("PCE (--method paper)", partial(PceEstimator, PceConfig())),
+        ("vehicle (issue 19)", partial(VehicleEstimator, VehicleConfig())),
     ):
         best = float("inf")
         for _ in range(repeats):
@@ -182,6 +186,8 @@ def print_daemon_step(steps: int, repeats: int) -> None:
         print(f"  {name:<22} {cost[name] * 1e6:>7.1f} us per sample  {share:>5.2f} % of a core")
     ratio = cost["PCE-ML (default)"] / cost["PCE (--method paper)"]
     print(f"  ratio PCE-ML / paper: {ratio:.2f} (both measured in this run)")
+    ratio = cost["vehicle (issue 19)"] / cost["PCE-ML (default)"]
+    print(f"  ratio vehicle / PCE-ML: {ratio:.2f} (both measured in this run; issue 19: <= 1.5)")
     print()
 
 

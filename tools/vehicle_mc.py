@@ -29,6 +29,7 @@ from can_mass._blas import limit_blas_threads
 limit_blas_threads()
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -266,6 +267,27 @@ def write_results(text: str, command: str) -> None:
     RESULTS.write_text(page, encoding="utf-8")
 
 
+def _cache_path(folder: Path, run: dict[str, Any]) -> Path:
+    tag = "p" if run["payload"] is not None else "r"
+    return folder / f"{tag}{run['seed']}_{run['speed']:g}_{run['duration']:g}.json"
+
+
+def _cached(folder: Path | None, run: Run) -> dict[str, Any] | None:
+    if folder is None:
+        return None
+    path = _cache_path(folder, run.__dict__)
+    if not path.exists():
+        return None
+    res: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    res["run"]["payload"] = tuple(res["run"]["payload"]) if res["run"]["payload"] else None
+    res["methods"] = {
+        m: {**v, "total": {float(k): x for k, x in v["total"].items()},
+            **({"cg": {float(k): x for k, x in v["cg"].items()}} if "cg" in v else {})}
+        for m, v in res["methods"].items()
+    }  # fmt: skip
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.vehicle_mc", description=__doc__)
     parser.add_argument("--seeds", type=int, default=20)
@@ -275,17 +297,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--payload-speeds", type=float, nargs="+", default=[4.0, 8.0])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
+    parser.add_argument("--cache", type=Path, help="keep each run's result here (JSON); runs "
+                        "already there are not run again")  # fmt: skip
     args = parser.parse_args(argv)
-    runs = [draw(s, v, args.duration) for v in args.speeds for s in range(args.seeds)]
+    # Seed by seed, every speed of a seed in turn: a run cut short still covers every speed.
+    runs = [draw(s, v, args.duration) for s in range(args.seeds) for v in args.speeds]
     runs += [draw(100 + s, v, max(args.duration, 215.0), payload=True)
-             for v in args.payload_speeds for s in range(args.payload_seeds)]  # fmt: skip
+             for s in range(args.payload_seeds) for v in args.payload_speeds]  # fmt: skip
     t0 = time.time()
     results: list[dict[str, Any]] = []
+    todo = []
+    for run in runs:
+        cached = _cached(args.cache, run)
+        if cached is None:
+            todo.append(run)
+        else:
+            results.append(cached)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        for i, res in enumerate(pool.map(measure, runs), 1):
+        for i, res in enumerate(pool.map(measure, todo), 1):
             results.append(res)
+            if args.cache is not None:
+                args.cache.mkdir(parents=True, exist_ok=True)
+                _cache_path(args.cache, res["run"]).write_text(json.dumps(res), encoding="utf-8")
             r, v = res["run"], res["methods"]["vehicle"]["total"]
-            print(f"[{i}/{len(runs)}] seed {r['seed']} {r['vehicle']} {r['speed']} m/s: vehicle "
+            print(f"[{i}/{len(todo)}] seed {r['seed']} {r['vehicle']} {r['speed']} m/s: vehicle "
                   f"total {', '.join(_pct(x) for x in v.values())} % ({res['cpu_s']:.0f} s CPU)",
                   file=sys.stderr, flush=True)  # fmt: skip
     text = tables(results)

@@ -89,6 +89,8 @@ CHECK_S = 2.0
 N_THETA = 10
 #: A sample beyond this [m/s^2] (about 1000 g) is no suspension's: refused.
 ABSURD_ACCELERATION = 1.0e4
+#: Learnt time [s] before the sensor check's means start, and their length before it judges.
+SENSOR_AFTER_S = 10.0
 #: The 4th difference of white noise has 70 times its variance (1 + 16 + 36 + 16 + 1).
 _D4_GAIN = 70.0
 
@@ -147,10 +149,11 @@ class VehicleConfig(EstimatorConfig):
         1-sigma [m] added in quadrature to the centre of gravity.
     converged_rel_std : float
         ``mass_std / mass`` of a corner at or below which it counts as converged.
-    sensor_ratio : float
-        A corner is named inconsistent when its fit residual power exceeds this many times the
-        median of the other three, while the warp residual exceeds ``sensor_warp`` times its noise
-        power.
+    sensor_gain : float
+        A corner is named inconsistent when, while the warp residual's power exceeds
+        ``sensor_warp`` times the sensor noise's, its residual regressed on the model's output
+        there gives a gain error beyond this (and three times any other corner's): see
+        :meth:`VehicleEstimator._judge_sensors` and docs/ml_design.md for what was measured.
     sensor_warp : float
     """
 
@@ -178,8 +181,8 @@ class VehicleConfig(EstimatorConfig):
     model_floor: float = 0.002
     cg_floor: float = 0.005
     converged_rel_std: float = 0.02
-    sensor_ratio: float = 6.0
-    sensor_warp: float = 4.0
+    sensor_gain: float = 0.15
+    sensor_warp: float = 1.5
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -195,7 +198,7 @@ class VehicleConfig(EstimatorConfig):
                      "retarget"):  # fmt: skip
             check_positive(name, getattr(self, name))
         for name in ("noise_std_prior", "stop_s", "warmup_s", "min_samples_s", "change_min_s",
-                     "change_z", "score_lags_s", "converged_rel_std", "sensor_ratio",
+                     "change_z", "score_lags_s", "converged_rel_std", "sensor_gain",
                      "sensor_warp"):  # fmt: skip
             check_positive(name, getattr(self, name))
         for name in ("min_excitation", "change_rel", "model_floor", "cg_floor"):
@@ -436,7 +439,7 @@ class VehicleEstimator(BatchEstimator):
         self._k_reset = 0
         self._model = SensitivityModel(self.config.profile, self._centre, self.config.sample_time,
                                        self.config.warp_hz)  # fmt: skip
-        self._hp_state = np.zeros((3, 4 + 4 * N_THETA))
+        self._hp_state = np.zeros((3, 8 + 4 * N_THETA))
         self._hp_fresh = True
         self._warm = 0
         self._gens: list[_Quadratic] = []
@@ -453,8 +456,11 @@ class VehicleEstimator(BatchEstimator):
         self._excitation = 0.0
         self._still = 0
         self._confirm = 0
-        self._resid_power = np.zeros(4)
+        self._resid_model = np.zeros(4)
+        self._model_power = np.zeros(4)
         self._warp_power = 0.0
+        self._learnt = 0.0  # samples learnt from since the reset
+        self._sensor_blocks = 0  # blocks in the sensor check's means
         self._published = 0
         self.changes = 0
         self.sensor_inconsistent = np.zeros(4, dtype=bool)
@@ -580,8 +586,11 @@ class VehicleEstimator(BatchEstimator):
         self._d4_sum = self._d4_n = 0.0
         self._excitation = 0.0
         self._still = self._confirm = 0
-        self._resid_power[:] = 0.0
+        self._resid_model[:] = 0.0
+        self._model_power[:] = 0.0
         self._warp_power = 0.0
+        self._learnt = 0.0
+        self._sensor_blocks = 0
         self.changes = 0
         self.sensor_inconsistent[:] = False
         self.sensor_inconsistent_count[:] = 0
@@ -632,12 +641,12 @@ class VehicleEstimator(BatchEstimator):
         model = self._model
         states, sens = model.advance(zu)
         y, dy = model.outputs(states, sens)
-        both = np.concatenate((zs - y, dy.reshape(n, 4 * N_THETA)), axis=1)
+        both = np.concatenate((zs - y, dy.reshape(n, 4 * N_THETA), y), axis=1)
         if self._hp_fresh:
             self._hp_state = lfilter_zi(self._hp_b, self._hp_a)[:, None] * both[0][None, :]
             self._hp_fresh = False
         high, self._hp_state = lfilter(self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state)
-        resid, sens_high = high[:, :4], high[:, 4:].reshape(n, 4, N_THETA)
+        resid, sens_high = high[:, :4], high[:, 4:-4].reshape(n, 4, N_THETA)
         noise_var = self._update_noise(zs)
         self.excited = self._update_excitation(zu, noise_var)
         weight = self._gate_buf[:n].copy()
@@ -658,7 +667,8 @@ class VehicleEstimator(BatchEstimator):
             gen.rr += float(np.sum(weight[:, None] * resid * resid))
             gen.n += float(weight.sum())
             gen.score_var += self._score_variance(-2.0 * (str_ - sts @ (self._theta - gen.theta)))
-            self._check_sensors(resid, weight)
+            self._check_sensors(resid, high[:, -4:], weight)
+            self._learnt += float(weight.sum())
         self._pos = 0
         self._blocks += 1
         if self._gated:
@@ -839,25 +849,37 @@ class VehicleEstimator(BatchEstimator):
         return out
 
     # ------------------------------------------------------------------ sensor check
-    def _check_sensors(self, resid: FloatArray, weight: FloatArray) -> None:
-        """Smoothed (10 s) warp power and per-corner residual power without the warp part."""
+    def _check_sensors(self, resid: FloatArray, model: FloatArray, weight: FloatArray) -> None:
+        """The warp power, and each corner's residual against the model's own output there:
+        running means from ``SENSOR_AFTER_S`` of learning on (the fit's first seconds say
+        nothing of a sensor), then a 10 s exponential window."""
+        cfg = self.config
+        if self._learnt < SENSOR_AFTER_S / cfg.sample_time:
+            return
+        self._sensor_blocks += 1
+        alpha = max(1.0 / self._sensor_blocks, REFRESH_S / 10.0)
         w = weight / max(float(weight.sum()), 1.0)
-        alpha = min(1.0, REFRESH_S / 10.0)
         warp = resid @ self._warp
         self._warp_power += alpha * (float(w @ (warp * warp)) - self._warp_power)
-        rest = resid @ self._body_proj
-        self._resid_power += alpha * (w @ (rest * rest) - self._resid_power)
+        self._resid_model += alpha * (w @ (resid * model) - self._resid_model)
+        self._model_power += alpha * (w @ (model * model) - self._model_power)
 
     def _judge_sensors(self) -> None:
-        """Name a corner whose residual stands out while the warp exceeds the noise (2 s)."""
+        """Name a corner whose sensor disagrees (every 2 s): the warp residual exceeds the noise,
+        and the corner's residual is its own reading scaled (the regression of the residual on
+        the model's output at that corner, ``gamma``, a gain error: -2 for a sign flipped)
+        beyond ``sensor_gain``, and three times as far as any other corner's. A twisting frame's
+        residual is the twist, not a corner's own motion scaled: it passes."""
         cfg = self.config
         noise = self._noise_var()
         flags = np.zeros(4, dtype=bool)
-        if self.ready and self._warp_power > cfg.sensor_warp * noise:
-            power = self._resid_power
+        # Not only once ready: a wrong sensor may keep the fit from ever being ready.
+        enough = self._sensor_blocks * REFRESH_S >= SENSOR_AFTER_S
+        if enough and self._warp_power > cfg.sensor_warp * noise:
+            gain = np.abs(self._resid_model / np.maximum(self._model_power, 1e-12))
             for c in range(4):
-                others = float(np.median(np.delete(power, c)))
-                flags[c] = power[c] > cfg.sensor_ratio * max(others, noise)
+                others = float(np.max(np.delete(gain, c)))
+                flags[c] = gain[c] > cfg.sensor_gain and gain[c] > 3.0 * others
         self.sensor_inconsistent = flags
         self.sensor_inconsistent_count += flags
 

@@ -131,3 +131,68 @@ def test_reset_returns_to_the_prior() -> None:
     assert not est.ready
     fresh = VehicleEstimator(VehicleConfig(profile=HMMWV))
     assert est.total_mass == fresh.total_mass
+
+
+# ---------------------------------------------------------------------- on the full-vehicle sim
+@cache
+def full_drive(vehicle: str, frame_torsion: float | None = None, payload: bool = False):  # type: ignore[no-untyped-def]
+    """A drive of can_mass.sim's full vehicle (60 s at 8 m/s; with ``payload``, 700 kg put on
+    at a 10 s stop at 30 s and 50 s of driving after it)."""
+    from can_mass.sim import Scenario, simulate
+    from can_mass.sim.scenario import Payload
+
+    prof = VehicleProfile.named(vehicle)
+    kw: dict[str, object] = {}
+    duration = 60.0
+    if payload:
+        v = 8.0
+        kw["speed_profile"] = ((0.0, v), (28.0, v), (30.0, 0.0), (40.0, 0.0), (42.0, v))
+        kw["payloads"] = (Payload(35.0, 700.0, 0.8 * prof.wheelbase, -0.3),)
+        duration = 92.0
+    return simulate(
+        Scenario(duration=duration, speed=8.0, vehicle=prof,
+                 total_mass=0.5 * sum(prof.prior.total_mass), cg_from_front=0.5 * prof.wheelbase,
+                 cg_lateral=0.05, pitch_index=1.1, roll_index=0.9, track_coherence=0.3,
+                 frame_torsion=frame_torsion, seed=3, **kw)  # type: ignore[arg-type]
+    )  # fmt: skip
+
+
+@pytest.mark.slow
+def test_full_vehicle_drive_is_recovered() -> None:
+    d = full_drive("truck")
+    r = VehicleEstimator(VehicleConfig(profile=TRUCK)).run(d.zu_dd, d.zs_dd)
+    assert r.ready[-1] and not r.out_of_prior[-1]
+    assert abs(r.total_mass[-1] / d.total_mass[-1] - 1.0) < 0.02
+    assert abs(r.cg_from_front[-1] - d.cg_from_front[-1]) < 0.05
+    assert np.all(np.abs(r.axle_load[-1] / d.axle_loads[-1] - 1.0) < 0.03)
+    # The 1-sigma is neither absurdly wide nor absurdly narrow.
+    assert 0.0005 * d.total_mass[-1] < r.total_mass_std[-1] < 0.02 * d.total_mass[-1]
+
+
+@pytest.mark.slow
+def test_a_wrong_sensor_is_named_and_a_twisting_frame_is_not() -> None:
+    clean = full_drive("hmmwv")
+    est = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    est.run(clean.zu_dd, clean.zs_dd)
+    assert not est.sensor_inconsistent_count.any()
+    flipped = clean.zs_dd * np.array([1.0, 1.0, 1.0, -1.0])  # RR mounted upside down
+    est = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    r = est.run(clean.zu_dd, flipped)
+    assert r.sensor_inconsistent[-1].tolist() == [False, False, False, True]
+    assert est.sensor_inconsistent_count[3] > 0 and not est.sensor_inconsistent_count[:3].any()
+    twisting = full_drive("truck", frame_torsion=5e5)
+    est = VehicleEstimator(VehicleConfig(profile=TRUCK))
+    est.run(twisting.zu_dd, twisting.zs_dd)
+    assert not est.sensor_inconsistent_count.any()
+
+
+@pytest.mark.slow
+def test_payload_at_a_stop_is_relearnt_and_parking_holds() -> None:
+    d = full_drive("hmmwv", payload=True)
+    r = VehicleEstimator(VehicleConfig(profile=HMMWV)).run(d.zu_dd, d.zs_dd)
+    parked = (d.speed == 0.0) & (d.time > 33.0)  # stopped at 30 s; HOLD within 3 s
+    held = r.total_mass[parked]
+    assert np.all(held == held[0])  # no drift while parked
+    end = -1  # 50 s of driving after the stop
+    assert abs(r.total_mass[end] / d.total_mass[end] - 1.0) < 0.01
+    assert abs(r.cg_from_front[end] - d.cg_from_front[end]) < 0.03
