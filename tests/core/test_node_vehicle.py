@@ -1,0 +1,42 @@
+"""The node with the vehicle estimator: a sensor at odds with the body is DEGRADED, left out
+of CornerMask and counted in EstimatorDiag page 6 (ICD v1.3)."""
+
+from __future__ import annotations
+
+from can_mass.core.node import EstimatorNode
+from can_mass.services.simulator import sample_frames
+from can_mass.sim import Scenario, simulate
+from can_mass.wire.codec import Encoder, FrameChecker
+from can_mass.wire.dbc import ESTIMATOR_DIAG_ID, VEHICLE_MASS_ID, EstStatus
+
+DRIVE = Scenario(duration=60.0, total_mass=4600.0, cg_from_front=1.9, cg_lateral=0.06, seed=5)
+
+
+def test_a_sensor_mounted_upside_down_is_degraded_and_counted():
+    res = simulate(DRIVE)
+    zs = res.zs_dd.copy()
+    zs[:, 0] *= -1.0  # FL's body accelerometer mounted upside down
+    node, encoder = EstimatorNode(), Encoder()
+    sent = []
+    for k in range(res.time.size):
+        for frame in sample_frames(encoder, k, zs[k], res.zu_dd[k], res.sensor_status[k],
+                                   res.present[k]):  # fmt: skip
+            sent += node.receive(frame, k * 0.005)
+    last = node.take_published()[-1].batch
+    assert last.corners[0].status is EstStatus.DEGRADED
+    assert all(ce.status is not EstStatus.DEGRADED for ce in last.corners[1:])
+    assert node.pipeline.counters.sensor_inconsistent >= 1
+    # On the wire: VehicleMass without FL in its CornerMask, and the count on page 6.
+    checker = FrameChecker()
+    diag: dict[str, int] = {}
+    masks = []
+    for frame in sent:
+        values = checker.check(frame).values
+        if values is None:
+            continue
+        if frame.arbitration_id == ESTIMATOR_DIAG_ID:
+            diag.update({k: v for k, v in values.items() if k != "DiagPage"})
+        elif frame.arbitration_id == VEHICLE_MASS_ID:
+            masks.append(values["CornerMask"])
+    assert diag["SensorInconsistent"] == node.pipeline.counters.sensor_inconsistent
+    assert masks[-1] == 0b1110
