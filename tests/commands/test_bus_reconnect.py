@@ -77,5 +77,7 @@ def test_a_bus_that_never_comes_is_one_error_after_the_connect_timeout():
     code = proc.returncode
     lines = err.strip().splitlines()
     assert code == 1
-    assert lines[0].startswith("can-mass simulate: waiting up to 0.5 s for the bus"), err
+    # (The simulator's first line says what it simulates; the wait is said before the error.)
+    waiting = [line for line in lines if "waiting up to" in line]
+    assert waiting[0].startswith("can-mass simulate: waiting up to 0.5 s for the bus"), err
     assert lines[-1].startswith("error: cannot open CAN bus (interface 'remote'"), err
