@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import math
 import sys
 import textwrap
@@ -34,7 +35,8 @@ if TYPE_CHECKING:
     # which `can-mass command` and `can-mass bus` do not need (tests/commands/test_startup.py).
     from can_mass.core.j1939 import J1939Publisher
     from can_mass.core.pipeline import PipelineConfig
-    from can_mass.estimation import PceConfig, PceMlConfig
+    from can_mass.estimation import PceConfig, PceMlConfig, VehicleConfig
+    from can_mass.vehicles import VehicleProfile
 
 #: The options :func:`can.cli.add_bus_arguments` adds, by ``dest``, as
 #: :func:`can.cli.create_bus_from_namespace` reads them.
@@ -192,12 +194,23 @@ def add_estimator_options(parser: argparse.ArgumentParser) -> None:
 
     ml, paper = PceMlConfig(), PceConfig()
     g = parser.add_argument_group("estimator")
+    add_vehicle_option(g, INPUTS_HELP)
+    g.add_argument(
+        "--model",
+        choices=MODELS,
+        default=None,
+        help=f"vehicle: one rigid body for the four corners (total mass, centre of gravity, "
+        f"axle and corner loads); corner: one estimator per corner, for quarter-car rigs, "
+        f"with its axle's spring rate from --vehicle (default {DEFAULT_MODEL}; corner "
+        f"when --method is given)",
+    )
     g.add_argument(
         "--method",
         choices=tuple(METHODS),
-        default=DEFAULT_METHOD,
-        help="ml: PCE maximum likelihood with the damper's two branches (default); "
-        "paper: the paper's MIT rule, exactly as published",
+        default=None,
+        help=f"the per-corner estimator of --model corner: ml, PCE maximum likelihood with "
+        f"the damper's two branches (default {DEFAULT_METHOD}); paper: the paper's MIT rule, "
+        f"exactly as published",
     )
     g.add_argument(
         "--mass-range",
@@ -279,12 +292,16 @@ _FIELDS = {
 }
 
 
-def estimator_config_from_args(args: argparse.Namespace) -> PceMlConfig | PceConfig:
-    """The estimator configuration of :func:`add_estimator_options`; ConfigError if bad,
-    naming an option the chosen method does not take."""
+def estimator_config_from_args(
+    args: argparse.Namespace, profile: VehicleProfile | None = None, axle: int = 0
+) -> PceMlConfig | PceConfig:
+    """The per-corner estimator configuration of :func:`add_estimator_options` on one axle
+    (0 front, 1 rear) of ``profile`` (its spring rate and prior, :meth:`for_vehicle`; the
+    defaults' vehicle, the hmmwv, without one); an option given wins over the profile.
+    ConfigError if bad, naming an option the chosen method does not take."""
     from can_mass.estimation import DEFAULT_METHOD, METHODS  # noqa: PLC0415  (lazy: above)
 
-    method = getattr(args, "method", DEFAULT_METHOD)
+    method = getattr(args, "method", None) or DEFAULT_METHOD
     fields = _FIELDS[method]
     given = {
         opt: getattr(args, opt) for opt in _all_fields() if getattr(args, opt, None) is not None
@@ -293,10 +310,14 @@ def estimator_config_from_args(args: argparse.Namespace) -> PceMlConfig | PceCon
     if foreign:
         flags = ", ".join("--" + opt.replace("_", "-") for opt in foreign)
         raise ConfigError(f"{flags} do(es) not apply to --method {method}")
-    values = {fields[opt]: tuple(v) if isinstance(v, list) else v for opt, v in given.items()}
+    values: dict[str, Any] = {
+        fields[opt]: tuple(v) if isinstance(v, list) else v for opt, v in given.items()
+    }
     config_class = METHODS[method][0]
-    config: PceMlConfig | PceConfig = config_class(**values)
-    return config
+    config: PceMlConfig | PceConfig = config_class()
+    if profile is not None:
+        config = config.for_vehicle(profile, axle)
+    return dataclasses.replace(config, **values)
 
 
 def _all_fields() -> list[str]:
@@ -307,16 +328,96 @@ def pipeline_config_from_args(args: argparse.Namespace) -> PipelineConfig:
     """The :class:`PipelineConfig` of :func:`add_estimator_options`; ConfigError if bad."""
     from can_mass.core.pipeline import PipelineConfig  # noqa: PLC0415  (lazy: above)
 
-    estimator = estimator_config_from_args(args)
+    profile = vehicle_from_args(args)
+    if model_from_args(args) == "vehicle":
+        return PipelineConfig(estimator=vehicle_config_from_args(args, profile))
+    front, rear = (estimator_config_from_args(args, profile, axle) for axle in (0, 1))
     # Every estimate must fit the wire: refuse a prior that could not be sent.
+    for estimator in (front, rear):
+        for signal_name, bound, what in (
+            ("SprungMass", estimator.mass_range[1], "mass range upper bound"),
+            ("Damping", estimator.damping_range[1], "damping range upper bound"),
+        ):
+            hi = signal_range("MassEst_FL", signal_name)[1]
+            if bound > hi:
+                raise ConfigError(
+                    f"{what} {bound:g} exceeds the wire's {signal_name} maximum {hi:g}"
+                )
+    return PipelineConfig(estimator=front, rear_estimator=None if rear == front else rear)
+
+
+# ---------------------------------------------------------------------- vehicle
+#: ``--model``: the vehicle estimator (one rigid body) or one estimator per corner.
+MODELS = ("vehicle", "corner")
+#: The model when neither --model nor --method is given.
+DEFAULT_MODEL = "vehicle"
+#: ``--vehicle`` when not given: the paper's vehicle (Table I).
+DEFAULT_VEHICLE = "hmmwv"
+
+
+def add_vehicle_option(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup, inputs_help: str = ""
+) -> None:
+    """``--vehicle NAME|FILE``: the vehicle profile (``estimate``, ``replay``, ``demo``,
+    ``simulate``), one of ``can-mass vehicles`` or a TOML file (docs/vehicle.md);
+    ``inputs_help`` says what its ``[inputs]`` table does for this command (issue 22)."""
+    parser.add_argument(
+        "--vehicle",
+        metavar="NAME|FILE",
+        default=DEFAULT_VEHICLE,
+        help=f"the vehicle: a shipped profile (`can-mass vehicles` lists them) or a .toml "
+        f"file (docs/vehicle.md); its springs, tyres, geometry and prior (default "
+        f"{DEFAULT_VEHICLE}, the paper's Table I)" + (f"; {inputs_help}" if inputs_help else ""),
+    )
+
+
+def vehicle_from_args(args: argparse.Namespace) -> VehicleProfile:
+    """The profile of :func:`add_vehicle_option`; ConfigError naming what is wrong."""
+    from can_mass.vehicles import VehicleProfile  # noqa: PLC0415  (lazy: above)
+
+    return VehicleProfile.load(getattr(args, "vehicle", None) or DEFAULT_VEHICLE)
+
+
+def vehicle_config_from_args(args: argparse.Namespace, profile: VehicleProfile) -> VehicleConfig:
+    """The vehicle estimator on ``profile``; ConfigError for a per-corner option, or for a
+    prior the wire cannot carry."""
+    from can_mass.estimation import VehicleConfig  # noqa: PLC0415  (lazy: above)
+
+    foreign = [opt for opt in _all_fields() if getattr(args, opt, None) is not None]
+    if foreign:
+        flags = ", ".join("--" + opt.replace("_", "-") for opt in foreign)
+        raise ConfigError(
+            f"{flags} do(es) not apply to --model vehicle (its prior and springs are the "
+            "--vehicle profile's; --model corner takes them)"
+        )
     for signal_name, bound, what in (
-        ("SprungMass", estimator.mass_range[1], "mass range upper bound"),
-        ("Damping", estimator.damping_range[1], "damping range upper bound"),
+        ("SprungMass", profile.prior.corner_mass[1], "the profile's corner-load prior"),
+        ("Damping", profile.prior.damping[1], "the profile's damping prior"),
     ):
         hi = signal_range("MassEst_FL", signal_name)[1]
         if bound > hi:
             raise ConfigError(f"{what} {bound:g} exceeds the wire's {signal_name} maximum {hi:g}")
-    return PipelineConfig(estimator=estimator)
+    total_hi = signal_range("VehicleMass", "TotalMass")[1]
+    if profile.prior.total_mass[1] > total_hi:
+        raise ConfigError(
+            f"the profile's total-mass prior {profile.prior.total_mass[1]:g} exceeds the "
+            f"wire's TotalMass maximum {total_hi:g}"
+        )
+    return VehicleConfig(profile=profile)
+
+
+def model_from_args(args: argparse.Namespace) -> str:
+    """``--model`` as given; without it ``corner`` if ``--method`` is given (a per-corner
+    method), else :data:`DEFAULT_MODEL`. ConfigError for ``--model vehicle --method``."""
+    model = getattr(args, "model", None)
+    method = getattr(args, "method", None)
+    if model == "vehicle" and method is not None:
+        raise ConfigError(
+            f"--method {method} chooses a per-corner estimator: it needs --model corner"
+        )
+    if model is not None:
+        return str(model)
+    return "corner" if method is not None else DEFAULT_MODEL
 
 
 # ---------------------------------------------------------------------- J1939
@@ -358,8 +459,9 @@ def add_j1939_options(parser: argparse.ArgumentParser, sending: bool = True) -> 
         type=float,
         default=cfg.unsprung_mass_kg,
         metavar="KG",
-        help="unsprung mass per wheel [kg] added to the sprung sums (default 0: the weights "
-        "are the estimated sprung masses only, less than a scale under the tires reads)",
+        help="unsprung mass per wheel [kg] added to the sprung loads, on every axle (default: "
+        "each axle's from --vehicle, the hmmwv's 98 kg; 0: the sprung loads alone, less "
+        "than a scale under the tires reads)",
     )
     g.add_argument(
         "--j1939-trailer-mass",
@@ -391,6 +493,7 @@ def j1939_from_args(args: argparse.Namespace) -> J1939Publisher | None:
             unsprung_mass_kg=args.j1939_unsprung_mass,
             trailer_mass_kg=args.j1939_trailer_mass,
             period_s=args.j1939_period,
+            profile=vehicle_from_args(args),
         )
     )
 
@@ -401,24 +504,3 @@ INPUTS_HELP = (
     "(its DBC, checked by its own counter and checksum) and resampled by timestamp to "
     "200 Hz instead of SuspAccel (docs/inputs.md)"
 )
-
-
-def add_vehicle_option(parser: argparse.ArgumentParser, inputs_help: str) -> None:
-    """``--vehicle NAME|FILE``: a vehicle profile (issue 18); here what its ``[inputs]``
-    table does for this command (issue 22: the vehicle's own CAN signals, docs/inputs.md).
-
-    Minimal on purpose: the lead merges it with the other uses of the profile."""
-    parser.add_argument(
-        "--vehicle",
-        metavar="NAME|FILE",
-        default=None,
-        help="vehicle profile, a shipped name or a .toml file; " + inputs_help,
-    )
-
-
-def vehicle_from_args(args: argparse.Namespace) -> Any:
-    """The :class:`~can_mass.vehicles.VehicleProfile` of ``--vehicle``, or None."""
-    from can_mass.vehicles import VehicleProfile  # noqa: PLC0415
-
-    name = getattr(args, "vehicle", None)
-    return None if name is None else VehicleProfile.load(name)

@@ -41,12 +41,10 @@ from pathlib import Path
 
 from can_mass.commands._node import add_node_options, node_from_args
 from can_mass.commands._options import (
-    INPUTS_HELP,
     add_bus_options,
     add_command_parser,
     add_estimator_options,
     add_j1939_options,
-    add_vehicle_option,
     bus_opener_from_args,
     j1939_from_args,
     open_bus_from_args,
@@ -54,9 +52,9 @@ from can_mass.commands._options import (
 )
 from can_mass.commands._output import say
 from can_mass.core.node import EstimatorNode
+from can_mass.core.pipeline import describe_estimators
 from can_mass.core.state import AcceptedFreshnessFile, StateStore
 from can_mass.errors import ConfigError, StateFileError
-from can_mass.estimation import describe
 from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.signals import graceful_stop
 from can_mass.services.systemd import SystemdNotifier
@@ -188,7 +186,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help="sign every estimate cycle with an EstimateAuth frame (ICD v1.3): a key of "
         "32 hex digits, mode 0600 (can-mass command --new-key FILE writes one)",
     )
-    add_vehicle_option(p, INPUTS_HELP)
     add_node_options(p)
     add_bus_options(p)
     p.set_defaults(func=_do_estimate)
@@ -244,7 +241,7 @@ def _do_estimate(args: argparse.Namespace) -> int:
         resumed = daemon.resume()
         say("estimate", resumed)
         # The demo's banner repeats this line: it names the estimator that really runs.
-        say("estimate", f"estimator: {describe(config.estimator)}")
+        say("estimate", f"estimator: {describe_estimators(config)}")
         _monitor(daemon, args, systemd, cleanup)
         systemd.ready(resumed)
         report = daemon.run(stop, args.duration)

@@ -31,11 +31,9 @@ from typing import IO, Any
 
 from can_mass.commands._node import add_node_options, node_options_from_args
 from can_mass.commands._options import (
-    INPUTS_HELP,
     add_command_parser,
     add_estimator_options,
     add_j1939_options,
-    add_vehicle_option,
 )
 
 EXAMPLES = """\
@@ -109,7 +107,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="take the frames one by one through the daemon's node (as --out/--log-out do)",
     )
-    add_vehicle_option(p, INPUTS_HELP)
     p.add_argument(
         "--channel",
         dest="log_channel",
@@ -283,6 +280,7 @@ def _report(results: list[Any], per_file: bool, wall_s: float) -> str:
     own times: with --jobs or --dask they overlap (a 64.9 s run once said "109.6 s").
     """
     from can_mass.services.gateway import format_value as num  # noqa: PLC0415
+    from can_mass.services.replay import BODY_ROWS  # noqa: PLC0415
 
     lines = []
     shown = results if per_file else results[-1:]
@@ -293,13 +291,22 @@ def _report(results: list[Any], per_file: bool, wall_s: float) -> str:
             f"  {'corner':<7}{'mass kg':>10}{'+/- kg':>9}{'damping':>9}  "
             f"{'status':<11}{'at s':>9}  first CONVERGED"
         )
-        for name, c in zip(("FL", "FR", "RL", "RR"), result.corners, strict=True):
+        named = [*zip(("FL", "FR", "RL", "RR"), result.corners, strict=True)]
+        named += [(key, result.body[key]) for key in BODY_ROWS if key in result.body]
+        for name, c in named:
             status = "-" if c.status is None else c.status.name
             first = "never" if c.first_converged_s is None else f"{c.first_converged_s:.1f} s"
             at = "-" if c.sample_time_s is None else f"{c.sample_time_s:.1f}"
             lines.append(
                 f"  {name:<7}{num(c.mass, '.1f'):>10}{num(c.mass_std, '.1f'):>9}"
-                f"{num(c.damping, '.0f'):>9}  {status:<11}{at:>9}  {first}"
+                f"{'' if name in BODY_ROWS else num(c.damping, '.0f'):>9}  {status:<11}"
+                f"{at:>9}  {first}"
+            )
+        total = result.body.get("total")
+        if total is not None and total.cg_from_front is not None:
+            lines.append(
+                f"  centre of gravity {num(total.cg_from_front, '.3f')} m behind the front "
+                f"axle, {num(total.cg_lateral, '+.3f')} m left of centre"
             )
     for result in results:
         counts = ", ".join(f"{k} {v}" for k, v in result.counters.items() if v)

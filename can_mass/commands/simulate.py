@@ -132,6 +132,13 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser) -> None:
     """The vehicle, the world and the load (over 50 lines only because it declares ten)."""
     sc = Scenario()
     g = parser.add_argument_group("vehicle and load (docs/vehicle.md)")
+    # The same --vehicle as estimate, replay and demo; with no load option, a vehicle known
+    # only by its file drives at the middle of its prior.
+    add_vehicle_option(
+        g,
+        "with [inputs], the frames are the vehicle's own input messages (its DBC, cycle time, "
+        "counter and checksum) instead of SuspAccel",
+    )
     g.add_argument(
         "--model",
         choices=MODELS,
@@ -331,13 +338,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         default=0,
         metavar="N",
         help="SampleIndex of the first sample (wraps at 65536)",
-    )
-    add_vehicle_option(
-        p,
-        "the vehicle simulated (default hmmwv; with no load option, one known only by its "
-        "file drives at the middle of its prior); with [inputs], the frames are the "
-        "vehicle's own input messages (its DBC, cycle time, counter and checksum) instead of "
-        "SuspAccel",
     )
     add_bus_options(p)
     p.set_defaults(func=_do_simulate)

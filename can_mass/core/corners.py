@@ -171,12 +171,16 @@ class Validity:
         The road excites the suspension; False: parked, nothing is learnt (HOLD).
     out_of_prior : bool
         The mass lies beyond the prior; the value is the prior's edge.
+    sensor_inconsistent : bool
+        The vehicle estimator found this corner's sensor at odds with the rigid body of the
+        other three, and left it out (issue 19).
     """
 
     converged: bool
     ready: bool = True
     excited: bool = True
     out_of_prior: bool = False
+    sensor_inconsistent: bool = False
 
 
 def judge(
@@ -185,8 +189,9 @@ def judge(
     """The status a corner publishes at sample ``k``.
 
     In this order: FAULT (sensor fault, silent too long; a stuck sensor is judged by
-    :func:`vehicle_validity`), DEGRADED (a gap, silent, a
-    saturated sensor, or a mass beyond the prior: never a silent wrong value), HOLD (by
+    :func:`vehicle_validity`), DEGRADED (a gap, silent, a saturated sensor, a mass beyond
+    the prior, or a sensor the vehicle estimator found inconsistent with the others: never
+    a silent wrong value), HOLD (by
     command), INIT (too little learnt), HOLD (parked: nothing is learnt), CONVERGED or
     CONVERGING.
 
@@ -209,7 +214,8 @@ def judge(
     # file is DEGRADED: there an estimate exists and is not fresh.
     first_settle = corner.mode is RESETTLE and corner.adapted == 0
     stale = (corner.mode is not RUN and not first_settle) or silence > limits.silent
-    if stale or corner.degraded_until > k or validity.out_of_prior:
+    # validity.sensor_inconsistent: the vehicle estimator's sensor check named this corner.
+    if stale or corner.degraded_until > k or validity.out_of_prior or validity.sensor_inconsistent:
         return EstStatus.DEGRADED
     if corner.hold:
         return EstStatus.HOLD

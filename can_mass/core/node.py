@@ -8,6 +8,8 @@
                 -> Encoder -> MassEst_* + VehicleMass (every 100 ms of sample time)
                               [+ EstimateAuth with a signing key, ICD v1.3]
                               DamperEst, EstimatorDiag (every 1 s of sample time)
+                              the vehicle estimator's (ICD v1.3): VehicleCg, AxleLoad
+                              (100 ms), VehicleInertia and EstimatorDiag page 6 (1 s)
                 -> with J1939 (optional): VW front/rear + CVW (every 1 s of sample
                    time, and in answer to a PGN 59904 Request; core/j1939.py)
 
@@ -20,13 +22,15 @@ numbers for the same frames.
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import can
 
-from can_mass.core.estimates import EstimateBatch
+from can_mass.core.estimates import BodyEstimate, EstimateBatch
 from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.pipeline import EstimatorPipeline, PipelineConfig
 from can_mass.core.plausibility import PlausibilityFilter, PlausibilityLimits, SenderWatch
@@ -37,6 +41,8 @@ from can_mass.vehicles.inputs import VehicleInputs
 from can_mass.wire.bus import CanFilter, exact_filters
 from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, FrameStats, diag_counters
 from can_mass.wire.dbc import (
+    AXLE_LOAD_NAME,
+    BODY_MESSAGE_IDS,
     DAMPER_EST_NAME,
     ESTIMATE_AUTH_NAME,
     ESTIMATOR_CMD_ACK_NAME,
@@ -46,9 +52,12 @@ from can_mass.wire.dbc import (
     SAMPLE_PERIOD_S,
     SUSP_ACCEL_IDS,
     SUSP_ACCEL_NAMES,
+    VEHICLE_CG_NAME,
+    VEHICLE_INERTIA_NAME,
     VEHICLE_MASS_NAME,
     SensorStatus,
     cycle_time_s,
+    signal_range,
 )
 from can_mass.wire.e2e import COUNTER_MAX, COUNTER_MODULUS
 from can_mass.wire.j1939 import request_filters
@@ -66,6 +75,7 @@ _SENT_NAMES = (
     ESTIMATOR_DIAG_NAME,
     ESTIMATOR_CMD_ACK_NAME,
     ESTIMATE_AUTH_NAME,
+    *BODY_MESSAGE_IDS,
 )
 #: Commands whose MAC is checked, per second of the node's clock, and back to back
 #: (issue 21): a genuine sender sends a few a minute; past this a flood of forged frames
@@ -459,6 +469,8 @@ class EstimatorNode:
             self._batches += 1
             if self._batches % DIAG_EVERY == 0:
                 frames.extend(self._damper_frames(batch, now))
+                if batch.body is not None:
+                    frames.append(self._inertia_frame(batch.body, now))
                 frames.extend(self.diag_frames(now))
             if self.j1939 is not None:
                 frames.extend(self.j1939.on_batch(batch, now))
@@ -469,43 +481,89 @@ class EstimatorNode:
         return out
 
     def _estimate_frames(self, batch: EstimateBatch, now: float) -> list[can.Message]:
-        enc = self.encoder
         frames = [
-            enc.encode(
+            self._encode_fitted(
                 MASS_EST_NAMES[ce.corner],
-                {
-                    "EstStatus": int(ce.status),
-                    "SprungMass": ce.mass,
-                    "Damping": ce.damping,
-                    "MassStd": ce.mass_std,
-                },
-                timestamp=now,
+                int(ce.status),
+                {"SprungMass": ce.mass, "Damping": ce.damping, "MassStd": ce.mass_std},
+                now,
             )
             for ce in batch.corners
         ]
         v = batch.vehicle
         frames.append(
-            enc.encode(
+            self._encode_fitted(
                 VEHICLE_MASS_NAME,
-                {
-                    "EstStatus": int(v.status),
-                    "TotalMass": v.total_mass,
-                    "TotalMassStd": v.total_std,
-                    "CornerMask": v.corner_mask,
-                },
-                timestamp=now,
+                int(v.status),
+                {"TotalMass": v.total_mass, "TotalMassStd": v.total_std},
+                now,
+                {"CornerMask": v.corner_mask},
             )
         )
+        if batch.body is not None:
+            frames.extend(self._body_frames(batch.body, now))
         if self.signer is not None:
+            # The cycle's frames, the vehicle estimator's VehicleCg and AxleLoad among them,
+            # in the order sent; EstimateAuth is the cycle's last frame (ICD v1.3).
             trunc, tag = self.signer.sign([(f.arbitration_id, bytes(f.data)) for f in frames])
             frames.append(
-                enc.encode(
+                self.encoder.encode(
                     ESTIMATE_AUTH_NAME,
                     {"Reserved": 0, "FreshnessTrunc": trunc, "Mac": tag},
                     timestamp=now,
                 )
             )
         return frames
+
+    def _body_frames(self, body: BodyEstimate, now: float) -> list[can.Message]:
+        """VehicleCg and AxleLoad of the vehicle estimator (ICD v1.3, every 100 ms)."""
+        (front, rear), (front_std, rear_std) = body.axle_load, body.axle_load_std
+        cg = {
+            "CgFromFront": body.cg_from_front,
+            "CgLateral": body.cg_lateral,
+            "CgFromFrontStd": body.cg_from_front_std,
+            "CgLateralStd": body.cg_lateral_std,
+        }
+        axles = {
+            "FrontAxleLoad": front,
+            "RearAxleLoad": rear,
+            "FrontAxleLoadStd": front_std,
+            "RearAxleLoadStd": rear_std,
+        }
+        return [
+            self._encode_fitted(name, int(body.status), values, now)
+            for name, values in ((VEHICLE_CG_NAME, cg), (AXLE_LOAD_NAME, axles))
+        ]
+
+    def _encode_fitted(
+        self,
+        name: str,
+        status: int,
+        values: dict[str, float | None],
+        now: float,
+        plain: dict[str, int] | None = None,
+    ) -> can.Message:
+        """A frame whose estimates are fitted to their signals: a 1-sigma beyond its range
+        is sent as the range's top (docs/icd.md: read it as "at least"; the vehicle
+        estimator's start from the whole prior), an estimate beyond it as not available;
+        never a WireError from an estimate. ``plain`` signals go as they are."""
+        fitted: dict[str, Any] = {"EstStatus": status, **(plain or {})}
+        for signal, value in values.items():
+            lo, hi = _signal_range(name, signal)
+            if value is None or not math.isfinite(value):
+                fitted[signal] = None
+            elif lo <= value <= hi:
+                fitted[signal] = value
+            elif signal.endswith("Std"):
+                fitted[signal] = min(max(value, lo), hi)
+            else:
+                fitted[signal] = None
+        return self.encoder.encode(name, fitted, timestamp=now)
+
+    def _inertia_frame(self, body: BodyEstimate, now: float) -> can.Message:
+        """VehicleInertia (ICD v1.3, every second with EstimatorDiag)."""
+        values = {"PitchInertia": body.pitch_inertia, "RollInertia": body.roll_inertia}
+        return self._encode_fitted(VEHICLE_INERTIA_NAME, int(body.status), values, now)
 
     def _damper_frames(self, batch: EstimateBatch, now: float) -> list[can.Message]:
         """DamperEst of the four corners (every second, with EstimatorDiag; ICD v1.1).
@@ -549,6 +607,7 @@ class EstimatorNode:
             implausible=self.plausibility.implausible,
             second_sender=self.second_sender_frames,
             stuck_sensor=self.pipeline.counters.stuck_sensors,
+            sensor_inconsistent=self.pipeline.counters.sensor_inconsistent,
         )
 
     def diag_frames(self, now: float) -> list[can.Message]:
@@ -627,6 +686,12 @@ class EstimatorNode:
         """The last command freshness value accepted (kept across restarts)."""
         auth = self.authenticator
         return self._freshness if auth is None else max(auth.last_freshness, self._freshness)
+
+
+@functools.cache
+def _signal_range(name: str, signal: str) -> tuple[float, float]:
+    """The DBC's range of a signal, looked up once (the encoder's hot path)."""
+    return signal_range(name, signal)
 
 
 def _on_wire(value: float | None, top: float) -> float | None:

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from can_mass.core.axles import AxlePair
 from can_mass.core.corners import (
     GAP,
     RESETTLE,
@@ -47,10 +48,22 @@ from can_mass.core.corners import (
     judge,
     vehicle_validity,
 )
-from can_mass.core.estimates import NO_VALUES, CornerEstimate, EstimateBatch, vehicle_estimate
+from can_mass.core.estimates import (
+    NO_VALUES,
+    CornerEstimate,
+    EstimateBatch,
+    body_estimates,
+    vehicle_estimate,
+)
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import ConfigError, InputError, StateFileError, reading_state
-from can_mass.estimation import PceMlConfig, estimator_for, method_of
+from can_mass.estimation import (
+    VehicleConfig,
+    VehicleEstimator,
+    describe,
+    estimator_for,
+    method_of,
+)
 from can_mass.estimation.methods import EstimatorConfigs
 from can_mass.wire.dbc import CORNERS, SAMPLE_INDEX_MODULUS, Command, EstStatus, SensorStatus
 
@@ -65,9 +78,14 @@ class PipelineConfig:
 
     Parameters
     ----------
-    estimator : PceMlConfig or PceConfig
-        The estimator of every corner: PCE maximum likelihood (the default) or the paper's
-        MIT rule.
+    estimator : VehicleConfig, PceMlConfig or PceConfig
+        The vehicle estimator (one rigid body for the four corners: ``--model vehicle``, the
+        default since issue 19, on the hmmwv of Table I), or
+        the estimator of every corner (``--model corner``): PCE maximum likelihood or the
+        paper's MIT rule. With ``rear_estimator``: that of the front corners.
+    rear_estimator : PceMlConfig or PceConfig, optional
+        The estimator of the rear corners where it differs from the front's (a vehicle
+        whose axles differ, ``--model corner``: :class:`~can_mass.core.axles.AxlePair`).
     bridge_samples : int
         Longest gap [samples] bridged by interpolation; also how long a sample waits for
         a late corner (latency). 4 samples = 20 ms.
@@ -86,7 +104,8 @@ class PipelineConfig:
         the pipeline resynchronizes to it.
     """
 
-    estimator: EstimatorConfigs = field(default_factory=PceMlConfig)
+    estimator: EstimatorConfigs | VehicleConfig = field(default_factory=VehicleConfig)
+    rear_estimator: EstimatorConfigs | None = None
     bridge_samples: int = 4
     resettle_s: float = 2.0
     silent_samples: int = 20
@@ -104,6 +123,16 @@ class PipelineConfig:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
+        rear = self.rear_estimator
+        if rear is not None and (
+            model_name(rear) != model_name(self.estimator)
+            or rear.sample_time != self.estimator.sample_time
+        ):
+            raise ConfigError(
+                f"the rear corners' estimator ({model_name(rear)}, Ts {rear.sample_time:g} s) "
+                f"must be the front's method at its sample time ({model_name(self.estimator)}, "
+                f"Ts {self.estimator.sample_time:g} s)"
+            )
         if self.bridge_samples >= self.silent_samples:
             raise ConfigError(
                 f"bridge_samples {self.bridge_samples} must be below "
@@ -119,7 +148,12 @@ class PipelineConfig:
 
     def fingerprint(self) -> str:
         d = asdict(self)
-        d["estimator"] = {"method": method_of(self.estimator), **self.estimator.to_dict()}
+        d["estimator"] = {"method": model_name(self.estimator), **self.estimator.to_dict()}
+        if self.rear_estimator is None:
+            del d["rear_estimator"]  # the fingerprint of a state saved before issue 19
+        else:
+            rear = self.rear_estimator
+            d["rear_estimator"] = {"method": model_name(rear), **rear.to_dict()}
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -139,6 +173,7 @@ class PipelineCounters:
     commands: int = 0
     rejected_commands: int = 0
     stuck_sensors: int = 0  # times a corner was found stuck (EstimatorDiag.StuckSensor)
+    sensor_inconsistent: int = 0  # a corner newly found inconsistent (vehicle estimator)
 
 
 @dataclass(slots=True)
@@ -155,13 +190,25 @@ class BufferedSample:
         return cls([False] * N_CORNERS, [0.0] * N_CORNERS, [0.0] * N_CORNERS)
 
 
+def _per_corner(values: Any) -> list[Any]:
+    """An estimator's flag or value per corner: the vehicle estimator has one for its body."""
+    out: list[Any] = np.broadcast_to(np.asarray(values), (N_CORNERS,)).tolist()
+    return out
+
+
 def _validity(est: Any) -> list[Validity]:
     """Each corner's validity as the estimator states it (the paper's: its std alone)."""
     converged = est.converged.tolist()
     if not hasattr(est, "ready"):
         return [Validity(c) for c in converged]
+    inconsistent = getattr(est, "sensor_inconsistent", None)
     flags = zip(
-        converged, est.ready.tolist(), est.excited.tolist(), est.out_of_prior.tolist(), strict=True
+        converged,
+        _per_corner(est.ready),
+        _per_corner(est.excited),
+        _per_corner(est.out_of_prior),
+        [False] * N_CORNERS if inconsistent is None else _per_corner(inconsistent),
+        strict=True,
     )
     return [Validity(*f) for f in flags]
 
@@ -175,8 +222,61 @@ def _branches(est: Any) -> list[list[float | None]]:
     return [
         est.damping_ext.tolist(),
         est.damping_cmp.tolist(),
-        [None] * N_CORNERS if noise is None else noise.tolist(),
+        [None] * N_CORNERS if noise is None else _per_corner(noise),
     ]
+
+
+def _body_values(est: Any) -> dict[str, float]:
+    """The vehicle estimator's body, for :func:`~can_mass.core.estimates.body_estimates`."""
+    axle, axle_std = est.axle_load.tolist(), est.axle_load_std.tolist()
+    return {
+        "total_mass": est.total_mass,
+        "total_mass_std": est.total_mass_std,
+        "cg_from_front": est.cg_from_front,
+        "cg_from_front_std": est.cg_from_front_std,
+        "cg_lateral": est.cg_lateral,
+        "cg_lateral_std": est.cg_lateral_std,
+        "front_load": axle[0],
+        "rear_load": axle[1],
+        "front_load_std": axle_std[0],
+        "rear_load_std": axle_std[1],
+        "pitch_inertia": est.pitch_inertia,
+        "roll_inertia": est.roll_inertia,
+    }
+
+
+def model_name(config: EstimatorConfigs | VehicleConfig) -> str:
+    """``vehicle`` for the vehicle estimator, else the per-corner method (``ml``, ``paper``)."""
+    return "vehicle" if isinstance(config, VehicleConfig) else method_of(config)
+
+
+def describe_estimators(config: PipelineConfig) -> str:
+    """One line for people: the estimator(s) ``config`` runs (the daemon's banner)."""
+    est = config.estimator
+    if isinstance(est, VehicleConfig):
+        prior = est.profile.prior
+        return (
+            f"the vehicle estimator (--model vehicle): one rigid body on the {est.profile.name}, "
+            f"total mass prior {prior.total_mass[0]:g}-{prior.total_mass[1]:g} kg, the centre "
+            "of gravity, axle and corner loads, inertias"
+        )
+    line = describe(est)
+    rear = config.rear_estimator
+    if rear is not None and rear != est:
+        line += f"; front springs {est.spring_stiffness:g}, rear {rear.spring_stiffness:g} N/m"
+    return line
+
+
+def corner_estimators(config: PipelineConfig) -> Any:
+    """The batch of four corners ``config`` asks for: the vehicle estimator (one body), one
+    per-corner estimator of four, or one of two per axle where the rear's configuration
+    differs (:class:`~can_mass.core.axles.AxlePair`)."""
+    if isinstance(config.estimator, VehicleConfig):
+        return VehicleEstimator(config.estimator, count=N_CORNERS)
+    rear = config.rear_estimator
+    if rear is None or rear == config.estimator:
+        return estimator_for(config.estimator, N_CORNERS)
+    return AxlePair(config.estimator, rear)
 
 
 class EstimatorPipeline:
@@ -192,7 +292,7 @@ class EstimatorPipeline:
     def __init__(self, config: PipelineConfig | None = None) -> None:
         self.config = config if config is not None else PipelineConfig()
         cfg = self.config
-        self.estimator = estimator_for(cfg.estimator, N_CORNERS)
+        self.estimator = corner_estimators(cfg)
         self.limits = Thresholds(
             bridge=cfg.bridge_samples,
             silent=cfg.silent_samples,
@@ -201,6 +301,9 @@ class EstimatorPipeline:
             init=cfg.samples(cfg.init_s),
         )
         self.counters = PipelineCounters()
+        #: The estimator is one rigid body (the vehicle estimator): it has a total, a CG.
+        self.is_body = hasattr(self.estimator, "cg_from_front")
+        self._left_out = [False] * N_CORNERS  # corners left out at the last batch
         self._new_stream()
 
     def _new_stream(self) -> None:
@@ -507,7 +610,17 @@ class EstimatorPipeline:
             else:
                 corners.append(CornerEstimate(c, status, *values[c]))
         time_s = (self._elapsed - 1 + extra_silence) * self.config.sample_time
-        return EstimateBatch(time_s, k, tuple(corners), vehicle_estimate(corners))
+        if not self.is_body:
+            return EstimateBatch(time_s, k, tuple(corners), vehicle_estimate(corners))
+        left_out = [v.sensor_inconsistent for v in judged]
+        # Counted when a corner is newly named: the same at the same samples in the
+        # streaming and the bulk pipelines, which publish at the same samples.
+        self.counters.sensor_inconsistent += sum(
+            now and not before for now, before in zip(left_out, self._left_out, strict=True)
+        )
+        self._left_out = left_out
+        vehicle, body = body_estimates(corners, left_out, _body_values(est))
+        return EstimateBatch(time_s, k, tuple(corners), vehicle, body)
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:
@@ -536,7 +649,7 @@ class EstimatorPipeline:
         with reading_state("state"):
             adapted = values_of(state, "adapted", int, N_CORNERS)
             counters = PipelineCounters(**{k: int(v) for k, v in state["counters"].items()})
-            estimator = estimator_for(self.config.estimator, N_CORNERS)
+            estimator = corner_estimators(self.config)
             estimator.load_state_dict(state["estimator"])
         self._new_stream()
         self.estimator = estimator

@@ -2,9 +2,12 @@
 
 Every frame is checked like any receiver checks it (E2E CRC and counter, length,
 range); only accepted frames are taken in. A value outside the DBC's physical limits
-(SprungMass 0..4000 kg since ICD v1.2: the CRC-8 lets one random frame in 256 through)
+(SprungMass 0..6500 kg since ICD v1.3, 4000 in v1.2: the CRC-8 lets one random frame in 256
+through)
 is refused, and the view says which signal and which limits (:attr:`GatewayView.refusal`).
-The J1939 weight messages (VW, CVW; from one source address) are decoded too, through
+The vehicle estimator's centre of gravity, axle loads and inertias (ICD v1.3: VehicleCg,
+AxleLoad, VehicleInertia) are decoded beside the corners' frames. The J1939 weight messages
+(VW, CVW; from one source address) are decoded too, through
 cantools from ``dbc/j1939_weight.dbc``.
 
 **Trust (ICD v1.3, issue 21).** E2E catches damage, not a forger: of 14 000 random
@@ -34,6 +37,8 @@ import can
 from can_mass.wire.bus import CanFilter, exact_filters
 from can_mass.wire.codec import FrameChecker, FrameClass, readable_values
 from can_mass.wire.dbc import (
+    AXLE_LOAD_ID,
+    BODY_MESSAGE_IDS,
     CORNERS,
     DAMPER_EST_ID,
     DIAG_PAGES,
@@ -41,11 +46,12 @@ from can_mass.wire.dbc import (
     MASS_EST_IDS,
     MASS_EST_NAMES,
     MESSAGE_IDS,
-    NOT_AVAILABLE_RAW,
+    VEHICLE_CG_ID,
     VEHICLE_MASS_ID,
     EstStatus,
     cycle_time_s,
     load_database,
+    not_available_raw,
 )
 from can_mass.wire.j1939 import (
     AXLE_NAMES,
@@ -68,10 +74,13 @@ ESTIMATE_PERIOD_S: float = _MASS_EST_CYCLE
 CONVERGED_MAX_STD = 0.02
 #: What a std and a mass may be off by on the wire [kg] (0.1 kg steps, rounded).
 _WIRE_SLACK_KG = 0.1
-#: The frames an EstimateAuth signs, and the value and std signals of each.
-_SIGNED = {
+#: The frames an EstimateAuth signs, and the mass and std signals of each that a CONVERGED
+#: status must agree with (None: the frame's values are no mass, nothing to contradict).
+_SIGNED: dict[int, tuple[str | None, str | None]] = {
     **dict.fromkeys(MASS_EST_IDS, ("SprungMass", "MassStd")),
     VEHICLE_MASS_ID: ("TotalMass", "TotalMassStd"),
+    VEHICLE_CG_ID: (None, None),
+    AXLE_LOAD_ID: (None, None),
 }
 
 
@@ -178,6 +187,10 @@ class GatewayView(can.Listener):
         #: The latest DamperEst of each corner (ICD v1.1; None before one arrives).
         self.dampers: list[dict[str, Any] | None] = [None] * len(CORNERS)
         self.vehicle: dict[str, Any] | None = None
+        #: The latest VehicleCg, AxleLoad and VehicleInertia by message name (ICD v1.3: only
+        #: the vehicle estimator sends them; empty before one arrives).
+        self.body: dict[str, dict[str, Any]] = {}
+        self._body_ids = {fid: name for name, fid in BODY_MESSAGE_IDS.items()}
         self.diag: dict[str, int] = {}
         self.traces = [CornerTrace() for _ in CORNERS]
         #: The VehicleMass history if kept (mass: TotalMass, std: TotalMassStd), at the
@@ -238,6 +251,8 @@ class GatewayView(can.Listener):
             t = self._take_estimate(corner, values, res.lost)
         elif res.frame_id == VEHICLE_MASS_ID:
             self._take_vehicle(values)
+        elif res.frame_id in self._body_ids:
+            self.body[self._body_ids[res.frame_id]] = values
         elif res.frame_id == DAMPER_EST_ID:
             self.dampers[int(values["Corner"])] = values
         else:
@@ -251,6 +266,8 @@ class GatewayView(can.Listener):
     def _contradicts(self, name: str, values: dict[str, Any]) -> bool:
         """A CONVERGED frame whose std is above the converged bound: refused, counted."""
         mass_signal, std_signal = _SIGNED[MESSAGE_IDS[name]]
+        if mass_signal is None or std_signal is None:
+            return False
         mass, std = values.get(mass_signal), values.get(std_signal)
         if values.get("EstStatus") != EstStatus.CONVERGED or mass is None or std is None:
             return False
@@ -304,6 +321,35 @@ class GatewayView(can.Listener):
         if self.keep_history:
             _append(self.vehicle_trace, self.sample_time_s, values, "TotalMass", "TotalMassStd")
 
+    def _render_body(self) -> list[str]:
+        """The lines of the vehicle estimator's CG, axle loads and inertias (ICD v1.3)."""
+        num = format_value
+        lines = []
+        axles = self.body.get("AxleLoad")
+        if axles is not None:
+            for axle in ("Front", "Rear"):
+                lines.append(
+                    f"{axle.lower():<7}{num(axles.get(f'{axle}AxleLoad'), '.0f'):>10}"
+                    f"{num(axles.get(f'{axle}AxleLoadStd'), '.0f'):>9}{'':>30}  "
+                    f"{status_name(axles.get('EstStatus'))} (axle load)"
+                )
+        cg = self.body.get("VehicleCg")
+        if cg is not None:
+            lines.append(
+                f"CG: {num(cg.get('CgFromFront'), '.3f')} +/- "
+                f"{num(cg.get('CgFromFrontStd'), '.3f')} m behind the front axle, "
+                f"{num(cg.get('CgLateral'), '+.3f')} +/- {num(cg.get('CgLateralStd'), '.3f')} m "
+                f"left of centre  {status_name(cg.get('EstStatus'))}"
+            )
+        inertia = self.body.get("VehicleInertia")
+        if inertia is not None:
+            lines.append(
+                f"inertia: pitch {num(inertia.get('PitchInertia'), '.0f')} kg*m^2, roll "
+                f"{num(inertia.get('RollInertia'), '.0f')} kg*m^2  "
+                f"{status_name(inertia.get('EstStatus'))}"
+            )
+        return lines
+
     def _take_j1939(self, rec: J1939Record) -> dict[str, Any]:
         values: dict[str, Any] = {
             k: _indicated(v) for k, v in rec.values.items() if k != "AxleLocation"
@@ -342,6 +388,7 @@ class GatewayView(can.Listener):
                 f"{num(v.get('TotalMassStd'), '.1f'):>9}{'':>30}  "
                 f"{status_name(v.get('EstStatus'))} (corners {int(v.get('CornerMask', 0)):04b})"
             )
+        lines += self._render_body()
         if self.diag:
             lines.append("diag: " + ", ".join(f"{k} {v}" for k, v in self.diag.items()))
         if self.weights:
@@ -403,8 +450,9 @@ def out_of_range_reason(name: str, data: bytes | bytearray) -> str:
         if not isinstance(value, int | float):
             continue
         choices = set(sig.choices or ())
-        if choices == {NOT_AVAILABLE_RAW}:  # a value signal: 0xFFFF is "not available"
-            if value == NOT_AVAILABLE_RAW:
+        na_raw = not_available_raw(sig.length, dict(sig.choices or {}))
+        if na_raw is not None:  # a value signal: all ones (0xFFFF) is "not available"
+            if value == na_raw:
                 continue
         elif choices and value not in choices:
             return f"{name}: {sig.name} {value} is not in its value table"

@@ -18,7 +18,7 @@ Classification, in this order (the first that applies)::
     out_of_range   Counter = 15 (never sent)
     repeated       same Counter as the previous counter-valid frame of this ID: dropped
     (counter)      the counter state advances here; a gap is measured (see below)
-    out_of_range   a signal outside its DBC [min, max] (0xFFFF "not available" allowed),
+    out_of_range   a signal outside its DBC [min, max] (all-ones "not available" allowed),
                    an enum value outside its value table, an unknown DiagPage
     status_not_ok  SuspAccel_* whose SensorStatus is not OK
     counter_jump   accepted, and ``lost`` > 0 frames are missing before it
@@ -69,9 +69,9 @@ from can_mass.wire.dbc import (
     FRAME_LENGTH,
     MESSAGE_IDS,
     NOT_AVAILABLE_NAME,
-    NOT_AVAILABLE_RAW,
     SUSP_ACCEL_IDS,
     load_database,
+    not_available_raw,
 )
 from can_mass.wire.e2e import (
     COUNTER_INVALID,
@@ -85,7 +85,7 @@ if TYPE_CHECKING:
     from cantools.database.can import Message, Signal
 
 #: A decoded physical value: float for scaled signals, int for raw integer ones,
-#: None for "not available" (raw 0xFFFF in a value signal).
+#: None for "not available" (raw all ones in a value signal: 0xFFFF for 16 bits).
 Value = float | int | None
 
 
@@ -200,10 +200,11 @@ class _Sig(NamedTuple):
     scale: float
     offset: float
     scaled: bool  # False: the raw int is the value (factor 1, offset 0)
+    integer: bool  # an integer factor and offset (2 kg*m^2): cantools decodes to int
     raw_lo: int
     raw_hi: int
     choices: frozenset[int] | None  # enum signal: the raw value must be one of these
-    not_available: bool  # raw 0xFFFF decodes to None
+    not_available: bool  # raw all ones (0xFFFF for 16 bits) decodes to None
 
 
 def _compile_signal(sig: Signal) -> _Sig:
@@ -212,7 +213,7 @@ def _compile_signal(sig: Signal) -> _Sig:
     scale = float(sig.scale)
     offset = float(sig.offset)
     choices = {int(k): str(v) for k, v in (sig.choices or {}).items()}
-    not_available = choices.get(NOT_AVAILABLE_RAW) == NOT_AVAILABLE_NAME and sig.length == 16
+    not_available = not_available_raw(sig.length, choices) is not None
     is_enum = bool(choices) and not not_available
     # Raw bounds of [minimum, maximum]; the tolerance is cantools' own (1e-6 of a step).
     mask = (1 << sig.length) - 1
@@ -227,6 +228,7 @@ def _compile_signal(sig: Signal) -> _Sig:
         scale=scale,
         offset=offset,
         scaled=not (scale == 1.0 and offset == 0.0),
+        integer=isinstance(sig.scale, int) and isinstance(sig.offset, int),
         raw_lo=lo,
         raw_hi=hi,
         choices=frozenset(choices) if is_enum else None,
@@ -310,11 +312,12 @@ def _value_lines(i: int, s: _Sig, raw: str, check: str) -> tuple[list[str], str]
     """Lines that check and scale the raw value, and the entry of the result dict."""
     scaled = raw
     if s.scaled:
-        scaled = f"{raw} * {s.scale!r}" + (f" + {s.offset!r}" if s.offset else "")
+        scale, offset = (int(s.scale), int(s.offset)) if s.integer else (s.scale, s.offset)
+        scaled = f"{raw} * {scale!r}" + (f" + {offset!r}" if offset else "")
     if not s.not_available:
         lines = [f"    if {check}:", "        return None"] if check else []
         return lines, f"{s.name!r}: {scaled}"
-    lines = [f"    if {raw} == {NOT_AVAILABLE_RAW}:", f"        v{i} = None", "    else:"]
+    lines = [f"    if {raw} == {s.mask}:", f"        v{i} = None", "    else:"]
     if check:
         lines += [f"        if {check}:", "            return None"]
     lines.append(f"        v{i} = {scaled}")
@@ -613,7 +616,7 @@ class Encoder:
         values
             Physical values of every payload signal (not CRC / Counter). Enums
             take ints, IntEnums or their names; value signals take None for
-            "not available" (raw 0xFFFF).
+            "not available" (raw all ones, 0xFFFF for 16 bits).
         timestamp
             Put on the returned message [s].
 
@@ -665,7 +668,7 @@ class Encoder:
         Parameters
         ----------
         counters
-            Every name of :data:`~can_mass.wire.dbc.DIAG_COUNTERS`, cumulative
+            Every counter of :data:`~can_mass.wire.dbc.DIAG_PAGES` (pages 0..6), cumulative
             since start (e.g. from :func:`diag_counters`); sent modulo 2^24.
 
         Raises
@@ -673,13 +676,14 @@ class Encoder:
         WireError
             On a missing, unknown or negative counter.
         """
-        missing = [n for n in DIAG_COUNTERS if n not in counters]
+        wanted = list(DIAG_COUNTERS)
+        missing = [n for n in wanted if n not in counters]
         unknown = [n for n in counters if n not in DIAG_COUNTERS]
         if missing or unknown:
             raise WireError(
                 f'message "{ESTIMATOR_DIAG_NAME}": missing counters {missing}, unknown {unknown}'
             )
-        for name in DIAG_COUNTERS:
+        for name in wanted:
             if counters[name] < 0:
                 raise WireError(f'counter "{name}" value {counters[name]} is negative')
         return [
@@ -721,7 +725,7 @@ class _SignalRule(NamedTuple):
         except KeyError:
             raise WireError(f'signal "{sig_name}" is not in message "{msg.name}"') from None
         choices = {int(k): str(v) for k, v in (sig.choices or {}).items()}
-        not_available = choices.get(NOT_AVAILABLE_RAW) == NOT_AVAILABLE_NAME and sig.length == 16
+        not_available = not_available_raw(sig.length, choices) is not None
         is_enum = bool(choices) and not not_available
         return cls(
             signal=sig_name,
@@ -785,12 +789,14 @@ def diag_counters(
     implausible: int = 0,
     second_sender: int = 0,
     stuck_sensor: int = 0,
+    sensor_inconsistent: int | None = None,
 ) -> dict[str, int]:
     """EstimatorDiag counters from a checker's total :class:`FrameStats`.
 
     ``timeouts``, ``rejected_cmds``, ``overruns``, ``implausible``, ``second_sender`` and
     ``stuck_sensor`` are the daemon's own counts (the checker has no clock, does not know
-    which frames are commands, and judges one frame at a time).
+    which frames are commands, and judges one frame at a time). ``sensor_inconsistent`` is
+    the vehicle estimator's (ICD v1.3, page 6); None, a per-corner estimator's, sends 0.
     """
     return {
         "RxFrames": stats.received,
@@ -806,6 +812,7 @@ def diag_counters(
         "Implausible": implausible,
         "SecondSender": second_sender,
         "StuckSensor": stuck_sensor,
+        "SensorInconsistent": sensor_inconsistent or 0,
     }
 
 
@@ -836,8 +843,8 @@ def decode_reference(frame_id: int, data: bytes | bytearray) -> dict[str, Value]
             raise WireError(f'signal "{key}" decoded to {value!r}, not a number')
         sig = msg.get_signal_by_name(key)
         raw = sig.conversion.numeric_scaled_to_raw(value)
-        choices: dict[Any, Any] = dict(sig.choices or {})
-        if raw == NOT_AVAILABLE_RAW and str(choices.get(NOT_AVAILABLE_RAW)) == NOT_AVAILABLE_NAME:
+        na_raw = not_available_raw(sig.length, dict(sig.choices or {}))
+        if na_raw is not None and raw == na_raw:
             out[key] = None
         else:
             out[key] = value

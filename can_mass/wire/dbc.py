@@ -31,7 +31,11 @@ VEHICLE_MASS_ID = 0x310
 ESTIMATOR_DIAG_ID = 0x320
 ESTIMATOR_CMD_ID = 0x0F0
 ESTIMATOR_CMD_ACK_ID = 0x0F1  # ICD v1.3
-ESTIMATE_AUTH_ID = 0x311  # ICD v1.3
+ESTIMATE_AUTH_ID = 0x31F  # ICD v1.3: the last frame of a signed cycle
+# ICD v1.3: the vehicle estimator's centre of gravity, axle loads and inertias.
+VEHICLE_CG_ID = 0x311
+AXLE_LOAD_ID = 0x312
+VEHICLE_INERTIA_ID = 0x313
 
 SUSP_ACCEL_NAMES: tuple[str, ...] = tuple(f"SuspAccel_{c}" for c in CORNERS)
 MASS_EST_NAMES: tuple[str, ...] = tuple(f"MassEst_{c}" for c in CORNERS)
@@ -41,6 +45,15 @@ ESTIMATOR_DIAG_NAME = "EstimatorDiag"
 ESTIMATOR_CMD_NAME = "EstimatorCmd"
 ESTIMATOR_CMD_ACK_NAME = "EstimatorCmdAck"
 ESTIMATE_AUTH_NAME = "EstimateAuth"
+VEHICLE_CG_NAME = "VehicleCg"
+AXLE_LOAD_NAME = "AxleLoad"
+VEHICLE_INERTIA_NAME = "VehicleInertia"
+#: The messages only the vehicle estimator sends (ICD v1.3), by name and ID.
+BODY_MESSAGE_IDS: dict[str, int] = {
+    VEHICLE_CG_NAME: VEHICLE_CG_ID,
+    AXLE_LOAD_NAME: AXLE_LOAD_ID,
+    VEHICLE_INERTIA_NAME: VEHICLE_INERTIA_ID,
+}
 
 #: Every message of the ICD (v1.3) by name, in frame-ID order.
 MESSAGE_IDS: dict[str, int] = {
@@ -50,6 +63,7 @@ MESSAGE_IDS: dict[str, int] = {
     **dict(zip(MASS_EST_NAMES, MASS_EST_IDS, strict=True)),
     DAMPER_EST_NAME: DAMPER_EST_ID,
     VEHICLE_MASS_NAME: VEHICLE_MASS_ID,
+    **BODY_MESSAGE_IDS,
     ESTIMATE_AUTH_NAME: ESTIMATE_AUTH_ID,
     ESTIMATOR_DIAG_NAME: ESTIMATOR_DIAG_ID,
 }
@@ -58,7 +72,8 @@ MESSAGE_IDS: dict[str, int] = {
 FRAME_LENGTH = 8
 #: Names of the two E2E signals present in every message.
 E2E_SIGNALS: tuple[str, str] = ("CRC", "Counter")
-#: Raw value of a 16-bit value signal meaning "not available".
+#: Raw value of a 16-bit value signal meaning "not available" (since ICD v1.3 a value signal
+#: of any width says it with all ones: :func:`not_available_raw`).
 NOT_AVAILABLE_RAW = 0xFFFF
 #: Choice name the DBC gives that raw value.
 NOT_AVAILABLE_NAME = "NOT_AVAILABLE"
@@ -68,8 +83,8 @@ SAMPLE_PERIOD_S = 0.005
 #: SampleIndex is a uint16 and wraps at this value.
 SAMPLE_INDEX_MODULUS = 1 << 16
 
-#: EstimatorDiag pages (its multiplexer DiagPage) and the counters each carries (two, or
-#: one on the last page: its bits 40-63 are free).
+#: EstimatorDiag pages (its multiplexer DiagPage) and the counters each carries; every
+#: estimator sends all of them.
 DIAG_PAGES: tuple[tuple[str, ...], ...] = (
     ("RxFrames", "LostFrames"),
     ("CrcErrors", "Timeouts"),
@@ -77,7 +92,7 @@ DIAG_PAGES: tuple[tuple[str, ...], ...] = (
     ("RepeatedFrames", "WrongDlc"),
     ("OutOfRange", "StatusNotOk"),
     ("Implausible", "SecondSender"),  # ICD v1.2
-    ("StuckSensor",),  # ICD v1.3
+    ("StuckSensor", "SensorInconsistent"),  # ICD v1.3 (the second: the vehicle estimator)
 )
 #: Every EstimatorDiag counter, page by page.
 DIAG_COUNTERS: tuple[str, ...] = tuple(name for page in DIAG_PAGES for name in page)
@@ -111,6 +126,19 @@ class Command(enum.IntEnum):
     RESET = 1
     HOLD = 2
     RESUME = 3
+
+
+def not_available_raw(length: int, choices: object) -> int | None:
+    """The raw value that says "not available" in a value signal, or None if it has none.
+
+    A value signal of ``length`` bits whose value table names its all-ones raw value
+    ``NOT_AVAILABLE`` (0xFFFF for the 16-bit signals of v1; 0x3FFF for a 14-bit one of
+    v1.3) decodes that raw value to "not available". ``choices`` is cantools'
+    ``Signal.choices`` (a mapping, or None).
+    """
+    raw = (1 << length) - 1
+    table = dict(choices) if isinstance(choices, dict) else {}
+    return raw if str(table.get(raw, "")) == NOT_AVAILABLE_NAME and len(table) == 1 else None
 
 
 def corner_mask(corners: str | tuple[str, ...] | list[str]) -> int:

@@ -48,7 +48,11 @@ def _stale_for(trace, frames):
 def test_simulate_estimate_gateway_as_three_processes(tmp_path):
     out_csv = tmp_path / "gateway.csv"
     with BusProcess() as bus:
-        est = can_mass("estimate", *_remote(bus.url), "--no-state", "--speedup", SPEEDUP)
+        # Held to each corner's mass: the per-corner PCE-ML (the vehicle estimator, the
+        # default, is tested in tests/services/test_vehicle_daemon.py and by the demo below).
+        est = can_mass(
+            "estimate", *_remote(bus.url), "--no-state", "--speedup", SPEEDUP, "--model", "corner"
+        )
         gw = can_mass("gateway", *_remote(bus.url), "--format", "csv", "--out", str(out_csv))
         # The test's own look at the bus: when the drive's last estimates have gone out.
         watch_bus, watch = open_bus("remote", bus.url), GatewayView()
@@ -205,7 +209,9 @@ def test_demo_runs_end_to_end(tmp_path):
     assert "within 10% from" in out and "total" in out
     assert "live web view: http://127.0.0.1:" in out
     # The banner names the estimator the daemon said it runs (it was hard-coded "PCE, S = 7").
-    assert "estimator: PCE-ML (--method ml): the likelihood's global maximum" in out
+    assert "estimator: the vehicle estimator (--model vehicle): one rigid body" in out
+    # The vehicle estimator's total, axle loads and centre of gravity in the closing table.
+    assert "front" in out and "rear" in out and "centre of gravity:" in out
     # Frames the gateway missed are explained: held back by the daemon's send pacing.
     lost = next(ln for ln in out.splitlines() if ln.startswith("gateway: ") and "lost" in ln)
     assert lost == "gateway: no estimate frame lost" or "the daemon held back" in lost, lost

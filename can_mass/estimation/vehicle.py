@@ -1,0 +1,1061 @@
+"""The vehicle estimator: one rigid body on four suspensions, fitted to all eight accelerometers.
+
+The per-corner estimators treat a vehicle as four independent quarter cars; it is one body (issue
+18: +12 to +42 % in total mass on a full vehicle). This estimator fits the body of
+:mod:`.rigid_body` to the drive: the four unsprung accelerations are the base excitation, the four
+body accelerations the outputs; the springs, tyres, anti-roll bars and geometry are known from the
+:class:`~can_mass.vehicles.VehicleProfile`. Unknown are the total sprung mass ``M``, the centre of
+gravity ``(a, e)``, the inertias ``Iyy``, ``Ixx`` (and a product ``Ixy``, which a load off the axes
+has), and the two damper branches of each axle, ten parameters ``theta``.
+
+The design (measured in docs/ml_design.md, "The vehicle estimator"):
+
+1. **Output error, not equation error.** The body's corner accelerations are ``zs'' = J W J^T F``
+   with ``W`` the inverse mass matrix about the front axle's centre and ``F = -K x - C v`` the
+   suspension forces (:mod:`.rigid_body`): linear in ``W`` and the dampers *if* the deflections
+   ``x`` and rates ``v`` were known. Taken from the measurements (``zs'' - zu''`` integrated
+   twice) they carry the integrated sensor noise, which swamps them at low speed (measured: +24
+   to +50 % in total mass at 0.54 m/s^2). So the deflections are *simulated*, as PCE-ML
+   simulates its quarter cars: the model (:class:`~.rigid_body.SensitivityModel`) driven by the
+   measured ``zu''``, whose springs hold every body mode; the body sensors' noise is then output
+   noise only, and the fit is maximum likelihood.
+2. **Gauss-Newton over generations, from sufficient statistics.** The model runs at one
+   ``theta_g`` (a generation) with the exact sensitivities of its outputs; per block of 20
+   samples the residual ``r`` and sensitivities ``S`` (4, 10) are summed as ``S^T S``, ``S^T r``,
+   ``r^T r``: the cost near ``theta_g`` is a quadratic from those sums, however long the drive.
+   Every 0.1 s the estimate is the minimum of the quadratics of the generations near it (one
+   10 x 10 solve); every 2 s, if it moved, the model is retargeted to it (a new generation) and
+   generations whose ``theta_g`` lies far from it are dropped (their quadratic no longer
+   describes the cost there). Started at the prior's centre it converges within seconds from
+   anywhere in the prior (measured); no gain to tune. A collocation grid over ten parameters
+   (6^3 x 4^7 nodes) could not be afforded, and is not needed: the model is smooth in ``theta``.
+3. **Drift.** The model's warp deflection (the road's twist, held by no spring) leaks at
+   ``warp_hz``; residuals and sensitivities pass one high-pass (``highpass_hz``), which removes
+   sensor bias and the slow part alike on both sides.
+4. **Confidence.** The sandwich ``H^-1 V H^-1`` with ``V`` the Newey-West variance of the
+   per-block scores (coloured residuals), the delta method to every output, a relative model
+   floor.
+5. **Load changes, standstill, prior**: as PCE-ML (:mod:`.pce_ml`). Blocks whose unsprung power
+   is within ``min_excitation`` times the noise are not learnt (HOLD, no drift while parked);
+   driving on after a stop opens a new generation marked post-stop, whose own fit is compared
+   with the whole one at every check; a confirmed change keeps only the post-stop data, with the
+   dampers (which a payload does not change) carried over as a prior. Estimates are reported
+   inside the prior, flagged ``out_of_prior`` beyond it.
+6. **Sensor check.** The warp combination ``w^T zs''`` of a rigid body is zero, and the model
+   never predicts any; the residual's warp power is compared with the sensor noise's, and each
+   corner's residual without its warp part with the other corners', to name a corner whose
+   sensor disagrees (``sensor_inconsistent``). A twisting frame puts the warp on all four
+   corners in the pattern ``w`` (nothing left once it is removed); a bad sensor on one.
+
+``count`` is 4, one vehicle's corners FL FR RL RR: :attr:`mass` and :attr:`mass_std` are the
+static corner loads, so the vehicle estimator plugs into the same per-corner pipeline.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.signal import bilinear, lfilter, lfilter_zi
+
+from can_mass.errors import ConfigError, StateFileError
+from can_mass.vehicles import VehicleProfile
+
+from .base import (
+    DEFAULT_VEHICLE,
+    SAMPLE_TIME,
+    BatchEstimator,
+    BoolArray,
+    EstimateRun,
+    EstimatorConfig,
+    FloatArray,
+    as_mask,
+    check_positive,
+    check_range,
+    config_fingerprint,
+    state_field,
+)
+from .rigid_body import SensitivityModel, corner_load_jacobian, warp_vector
+
+#: Samples per estimate refresh: 0.1 s at 200 Hz, the MassEst period.
+REFRESH_S = 0.1
+#: Seconds between the global solutions and the load-change checks (as PCE-ML's CHECK_S).
+CHECK_S = 2.0
+#: Parameters: six of the body, four damper branches.
+N_THETA = 10
+#: A sample beyond this [m/s^2] (about 1000 g) is no suspension's: refused.
+ABSURD_ACCELERATION = 1.0e4
+#: Learnt time [s] before the sensor check's means start, and their length before it judges.
+SENSOR_AFTER_S = 10.0
+#: The 4th difference of white noise has 70 times its variance (1 + 16 + 36 + 16 + 1).
+_D4_GAIN = 70.0
+
+
+@dataclass(frozen=True)
+class VehicleConfig(EstimatorConfig):
+    """Configuration of the vehicle estimator.
+
+    Parameters
+    ----------
+    profile : VehicleProfile
+        The vehicle: geometry, suspension (springs, tyres, bars), the prior ranges of the total
+        mass and the centre of gravity, and the damping prior (per corner branch).
+    sample_time : float
+        ``Ts`` [s].
+    highpass_hz : float
+        Corner of the third-order high-pass over residuals and sensitivities [Hz].
+    warp_hz : float
+        Leak of the model's warp deflection [Hz] (the road's twist, held by no spring).
+    settle_s : float
+        After a retarget that moved the model by more than ``settle_rel``, its residuals are not
+        summed for this long [s] (the simulated state forgets the old parameters).
+    settle_rel : float
+    step_limit : float
+        A Gauss-Newton step changes no parameter by more than this fraction of it.
+    keep_radius : float
+        A generation is kept while its ``theta_g`` lies within this many ``keep`` scales (3 %
+        of the mass, 5 cm of CG, 15 % of the inertias and dampers) of the estimate.
+    retarget : float
+        The model follows the estimate (a new generation) when it moved by more than this many
+        ``keep`` scales: far enough for the quadratic to need a new anchor, not at every
+        noise-driven step (each generation that is dropped later loses its data).
+    pitch_index_range, roll_index_range : (float, float)
+        Prior of the dynamic indices ``Iyy / (M a b)`` and ``Ixx / (M (t/2 - e)(t/2 + e))``: the
+        inertias are searched from a fifth of the low end to five times the high end.
+    noise_std_prior : float
+        Sensor noise 1-sigma assumed before the online estimate has data [m/s^2].
+    min_excitation : float
+        A block is learnt from when the unsprung power exceeds this many times the noise power.
+    stop_s : float
+        Unexcited time [s] after which driving on opens the post-stop window.
+    warmup_s : float
+        After a (re)start of the filters, samples are not learnt from for this long [s].
+    min_samples_s : float
+        Learnt time [s] before an estimate is ready.
+    change_min_s : float
+        Post-stop data [s] before the post-stop window is compared with the long one.
+    change_rel, change_z, change_confirm
+        A load change: total masses that differ by more than ``change_rel`` with a z-score above
+        ``change_z`` at ``change_confirm`` consecutive checks.
+    score_lags_s : float
+        Newey-West lag window [s].
+    model_floor : float
+        Relative 1-sigma added in quadrature to the total and the corner loads.
+    cg_floor : float
+        1-sigma [m] added in quadrature to the centre of gravity.
+    converged_rel_std : float
+        ``mass_std / mass`` of a corner at or below which it counts as converged.
+    sensor_gain : float
+        A corner is named inconsistent when, while the warp residual's power exceeds
+        ``sensor_warp`` times the sensor noise's, its residual regressed on the model's output
+        there gives a gain error beyond this (and three times any other corner's): see
+        :meth:`VehicleEstimator._judge_sensors` and docs/ml_design.md for what was measured.
+    sensor_warp : float
+    """
+
+    profile: VehicleProfile = DEFAULT_VEHICLE
+    sample_time: float = SAMPLE_TIME
+    highpass_hz: float = 0.2
+    warp_hz: float = 0.1
+    settle_s: float = 1.0
+    settle_rel: float = 0.005
+    step_limit: float = 0.5
+    keep_radius: float = 2.0
+    retarget: float = 0.33
+    pitch_index_range: tuple[float, float] = (0.7, 1.3)
+    roll_index_range: tuple[float, float] = (0.7, 1.3)
+    noise_std_prior: float = 0.54
+    min_excitation: float = 2.0
+    stop_s: float = 2.0
+    warmup_s: float = 2.0
+    min_samples_s: float = 5.0
+    change_min_s: float = 6.0
+    change_rel: float = 0.04
+    change_z: float = 5.0
+    change_confirm: int = 3
+    score_lags_s: float = 3.0
+    model_floor: float = 0.002
+    cg_floor: float = 0.005
+    converged_rel_std: float = 0.02
+    sensor_gain: float = 0.15
+    sensor_warp: float = 1.5
+    _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.profile, VehicleProfile):
+            raise ConfigError(f"profile {self.profile!r} must be a VehicleProfile")
+        check_positive("sample_time", self.sample_time)
+        check_positive("highpass_hz", self.highpass_hz)
+        if self.highpass_hz >= 0.25 / self.sample_time:
+            raise ConfigError(f"highpass_hz {self.highpass_hz} must be far below Nyquist")
+        check_range("pitch_index_range", self.pitch_index_range)
+        check_range("roll_index_range", self.roll_index_range)
+        for name in ("warp_hz", "settle_s", "settle_rel", "step_limit", "keep_radius",
+                     "retarget"):  # fmt: skip
+            check_positive(name, getattr(self, name))
+        for name in ("noise_std_prior", "stop_s", "warmup_s", "min_samples_s", "change_min_s",
+                     "change_z", "score_lags_s", "converged_rel_std", "sensor_gain",
+                     "sensor_warp"):  # fmt: skip
+            check_positive(name, getattr(self, name))
+        for name in ("min_excitation", "change_rel", "model_floor", "cg_floor"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
+        if not (isinstance(self.change_confirm, int) and self.change_confirm >= 1):
+            raise ConfigError(f"change_confirm {self.change_confirm!r} must be an integer >= 1")
+        if round(REFRESH_S / self.sample_time) < 1:
+            raise ConfigError(f"sample time {self.sample_time} s exceeds the refresh period")
+
+    @property
+    def block(self) -> int:
+        """Samples per refresh (20 at 200 Hz)."""
+        return max(1, round(REFRESH_S / self.sample_time))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON values; the profile as its TOML tables (not where it was read from)."""
+        out: dict[str, Any] = {}
+        for name in self.__dataclass_fields__:
+            if name.startswith("_"):
+                continue
+            value = getattr(self, name)
+            if name == "profile":
+                value = value.to_dict()
+            out[name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+    def fingerprint(self) -> str:
+        """A short hash of :meth:`to_dict` (for saved states)."""
+        return config_fingerprint(_Plain(self.to_dict()))
+
+    def for_vehicle(self, profile: VehicleProfile) -> VehicleConfig:
+        """This configuration on another vehicle."""
+        return replace(self, profile=profile)
+
+    # -- what the configuration implies --------------------------------------------------
+    def prior_box(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The prior (lower, upper) of ``theta`` and the wider search box (lower, upper)."""
+        p = self.profile.prior
+        length = self.profile.wheelbase
+        half_t = 0.5 * min(self.profile.axle_track(0), self.profile.axle_track(1))
+        m_lo, m_hi = p.total_mass
+        a_lo, a_hi = p.cg_from_front
+        e_lo, e_hi = p.cg_lateral
+        pitch_lo = self.pitch_index_range[0] * m_lo * min(a * (length - a) for a in p.cg_from_front)
+        pitch_hi = self.pitch_index_range[1] * m_hi * (0.5 * length) ** 2
+        roll_lo = self.roll_index_range[0] * m_lo * (half_t**2 - max(e_lo**2, e_hi**2))
+        roll_hi = self.roll_index_range[1] * m_hi * half_t**2
+        ixy = 0.3 * math.sqrt(pitch_hi * roll_hi)
+        c_lo, c_hi = p.damping
+        lower = np.array([m_lo, a_lo, e_lo, pitch_lo, roll_lo, -ixy] + [c_lo] * 4)
+        upper = np.array([m_hi, a_hi, e_hi, pitch_hi, roll_hi, ixy] + [c_hi] * 4)
+        box_lo = np.array(
+            [m_lo / 2.0, 0.02 * length, -0.9 * half_t, pitch_lo / 5.0, roll_lo / 5.0, -3 * ixy]
+            + [c_lo / 5.0] * 4
+        )
+        box_hi = np.array(
+            [m_hi * 2.0, 0.98 * length, 0.9 * half_t, pitch_hi * 5.0, roll_hi * 5.0, 3 * ixy]
+            + [c_hi * 3.0] * 4
+        )
+        return lower, upper, box_lo, box_hi
+
+    def highpass(self) -> tuple[FloatArray, FloatArray]:
+        """(b, a) of the high-pass ``s^3 / (s + w)^3`` at ``highpass_hz``, bilinear."""
+        w = 2.0 * math.pi * self.highpass_hz
+        b, a = bilinear([1.0, 0.0, 0.0, 0.0], np.poly([-w, -w, -w]), 1.0 / self.sample_time)
+        return np.asarray(b), np.asarray(a)
+
+
+@dataclass(frozen=True)
+class _Plain:
+    """A dict behind the ``asdict`` the fingerprint uses (the profile is already plain)."""
+
+    values: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class VehicleRun(EstimateRun):
+    """The vehicle estimates after each sample of an offline run (``T`` samples).
+
+    ``mass`` and ``mass_std`` (T, 4) are the static corner loads [kg] (as ``corner_load``), so
+    that a vehicle run reads like four corners; ``damping`` (T, 4) is each corner's axle's
+    equivalent linear damping [N*s/m].
+
+    Attributes
+    ----------
+    total_mass, total_mass_std : ndarray, shape (T,)
+        Total sprung mass and its 1-sigma [kg].
+    cg_from_front, cg_from_front_std, cg_lateral, cg_lateral_std : ndarray, shape (T,)
+        Centre of gravity behind the front axle and to the left, with 1-sigmas [m].
+    corner_load, corner_load_std : ndarray, shape (T, 4)
+        Static corner loads FL FR RL RR and 1-sigmas [kg] (``VehicleProfile.static_corner_loads``).
+    axle_load, axle_load_std : ndarray, shape (T, 2)
+        Front and rear axle loads and 1-sigmas [kg].
+    pitch_inertia, roll_inertia : ndarray, shape (T,)
+        ``Iyy`` and ``Ixx`` about the centre of gravity [kg*m^2].
+    ready, out_of_prior, excited, verifying : ndarray of bool, shape (T,)
+        The estimator's validity flags (see :class:`VehicleEstimator`).
+    sensor_inconsistent : ndarray of bool, shape (T, 4)
+        The corners whose sensor disagrees with the rigid body.
+    """
+
+    total_mass: FloatArray = field(default_factory=lambda: np.empty(0))
+    total_mass_std: FloatArray = field(default_factory=lambda: np.empty(0))
+    cg_from_front: FloatArray = field(default_factory=lambda: np.empty(0))
+    cg_from_front_std: FloatArray = field(default_factory=lambda: np.empty(0))
+    cg_lateral: FloatArray = field(default_factory=lambda: np.empty(0))
+    cg_lateral_std: FloatArray = field(default_factory=lambda: np.empty(0))
+    corner_load: FloatArray = field(default_factory=lambda: np.empty((0, 4)))
+    corner_load_std: FloatArray = field(default_factory=lambda: np.empty((0, 4)))
+    axle_load: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
+    axle_load_std: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
+    pitch_inertia: FloatArray = field(default_factory=lambda: np.empty(0))
+    roll_inertia: FloatArray = field(default_factory=lambda: np.empty(0))
+    ready: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    out_of_prior: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    excited: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    verifying: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    sensor_inconsistent: FloatArray = field(default_factory=lambda: np.empty((0, 4), dtype=bool))
+
+
+class _Quadratic:
+    """The cost of some data near ``theta`` from their sums: ``J(t) = rr - 2 str^T (t - theta) +
+    (t - theta)^T sts (t - theta)`` (Gauss-Newton), the learnt sample count, the score variance.
+
+    Quadratics add exactly once anchored at one point (:meth:`moved`), so generations merge."""
+
+    def __init__(self, theta: FloatArray, post_stop: bool = False) -> None:
+        self.theta = np.asarray(theta, dtype=np.float64).copy()
+        self.sts = np.zeros((N_THETA, N_THETA))
+        self.str = np.zeros(N_THETA)
+        self.rr = 0.0
+        self.n = 0.0
+        self.score_var = np.zeros((N_THETA, N_THETA))
+        self.post_stop = post_stop
+
+    def moved(self, theta: FloatArray) -> _Quadratic:
+        """The same quadratic anchored at ``theta``."""
+        out = _Quadratic(theta, self.post_stop)
+        d = out.theta - self.theta
+        out.sts = self.sts.copy()
+        out.str = self.str - self.sts @ d
+        out.rr = self.rr - 2.0 * float(self.str @ d) + float(d @ self.sts @ d)
+        out.n, out.score_var = self.n, self.score_var.copy()
+        return out
+
+    def add(self, other: _Quadratic) -> None:
+        """Add ``other`` (moved to this anchor first)."""
+        o = other.moved(self.theta)
+        self.sts += o.sts
+        self.str += o.str
+        self.rr += o.rr
+        self.n += o.n
+        self.score_var += o.score_var
+
+
+@dataclass
+class _Fit:
+    """A solution: ``theta``, the Gauss-Newton Hessian of the cost, the covariance."""
+
+    theta: FloatArray
+    hess: FloatArray
+    cov: FloatArray
+    ready: bool
+    n: float
+
+
+class VehicleEstimator(BatchEstimator):
+    """One vehicle's rigid-body estimator (see the module doc).
+
+    Parameters
+    ----------
+    config : VehicleConfig, optional
+        Default: the hmmwv profile.
+    count : int
+        Must be 4: the corners FL FR RL RR of one vehicle.
+
+    Attributes
+    ----------
+    total_mass, total_mass_std, cg_from_front, cg_from_front_std, cg_lateral, cg_lateral_std,
+    pitch_inertia, roll_inertia : float
+        The current estimates (refreshed every 0.1 s of sample time).
+    corner_load, corner_load_std : ndarray, shape (4,)
+        Static corner loads [kg] and 1-sigmas (also :attr:`mass`, :attr:`mass_std`).
+    axle_load, axle_load_std : ndarray, shape (2,)
+    damping_ext, damping_cmp : ndarray, shape (4,)
+        Each corner's axle's damper branches [N*s/m].
+    ready, excited, out_of_prior, verifying : bool
+        Enough data; the road excites the suspension (False: HOLD, nothing is learnt); the
+        estimate lies beyond the prior (reported at its edge); after a stop (or a restart) it is
+        being verified against fresh data.
+    sensor_inconsistent : ndarray of bool, shape (4,)
+        Corners whose sensor disagrees with the rigid body now; ``sensor_inconsistent_count``
+        (4,) counts the checks (every 2 s) at which each was named.
+    changes : int
+        Load changes detected since the last reset.
+    """
+
+    _KIND = "VehicleEstimator"
+    _VERSION = 1
+
+    def __init__(self, config: VehicleConfig | None = None, count: int = 4) -> None:
+        cfg = config if config is not None else VehicleConfig()
+        if count != 4:
+            raise ConfigError(f"count {count!r}: the vehicle estimator takes one vehicle, 4 corners")
+        super().__init__(cfg, count)
+        self.config: VehicleConfig = cfg
+        prof = cfg.profile
+        self._block = cfg.block
+        self._warp = warp_vector(prof)
+        self._body_proj = np.eye(4) - np.outer(self._warp, self._warp)
+        self._hp_b, self._hp_a = cfg.highpass()
+        self._lower, self._upper, self._box_lo, self._box_hi = cfg.prior_box()
+        self._centre = 0.5 * (self._lower + self._upper)
+        self._centre[6:] = math.sqrt(prof.prior.damping[0] * prof.prior.damping[1])
+        self._centre[5] = 0.0
+        self._prior_scale = 0.5 * (self._upper - self._lower)
+        self._warmup = round(cfg.warmup_s / cfg.sample_time)
+        self._settle = round(cfg.settle_s / cfg.sample_time)
+        self._check_every = round(CHECK_S / REFRESH_S)
+        self._stop_blocks = round(cfg.stop_s / REFRESH_S)
+        self._lags = max(1, round(cfg.score_lags_s / REFRESH_S))
+        m_lo, m_hi = prof.prior.total_mass
+        self._prior_std_total = (m_hi - m_lo) / math.sqrt(12.0)
+        self._allocate()
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def _allocate(self) -> None:
+        b = self._block
+        self._buf = np.zeros((2, b, 4))  # zu'', zs''
+        self._gate_buf = np.ones(b)
+        self._gated = False
+        self._pos = 0
+        self._blocks = 0
+        self._k = 0
+        self._k_reset = 0
+        self._model = SensitivityModel(self.config.profile, self._centre, self.config.sample_time,
+                                       self.config.warp_hz)  # fmt: skip
+        self._hp_state = np.zeros((3, 8 + 4 * N_THETA))
+        self._hp_fresh = True
+        self._warm = 0
+        self._gens: list[_Quadratic] = []
+        self._prior = _Quadratic(self._centre)  # the carried dampers after a load change
+        self._scores = np.zeros((self._lags, N_THETA))  # the last blocks' scores, newest last
+        self._nw = 1.0 - np.arange(1, self._lags + 1) / (self._lags + 1)  # Bartlett weights
+        self._theta = self._centre.copy()
+        self._fit = _Fit(self._centre.copy(), np.eye(N_THETA), np.zeros((N_THETA,) * 2), False,
+                         0.0)  # fmt: skip
+        self._z_tail = np.zeros((4, 4))
+        self._tail_n = 0
+        self._d4_sum = 0.0
+        self._d4_n = 0.0
+        self._excitation = 0.0
+        self._still = 0
+        self._confirm = 0
+        self._resid_model = np.zeros(4)
+        self._model_power = np.zeros(4)
+        self._warp_power = 0.0
+        self._learnt = 0.0  # samples learnt from since the reset
+        self._sensor_blocks = 0  # blocks in the sensor check's means
+        self._published = 0
+        self.changes = 0
+        self.sensor_inconsistent = np.zeros(4, dtype=bool)
+        self.sensor_inconsistent_count = np.zeros(4, dtype=np.int64)
+        self.ready = False
+        self.excited = False
+        self.out_of_prior = False
+        self.verifying = False
+        self._out = np.zeros((_ROWS, 4))
+
+    # ------------------------------------------------------------------ estimates
+    @property
+    def mass(self) -> FloatArray:
+        """Static corner loads [kg], shape (4,)."""
+        return self._out[_R_LOAD]
+
+    @property
+    def mass_std(self) -> FloatArray:
+        """1-sigma of the corner loads [kg], shape (4,)."""
+        return self._out[_R_LOAD_STD]
+
+    @property
+    def damping(self) -> FloatArray:
+        """Each corner's axle's equivalent linear damping (mean of the branches) [N*s/m]."""
+        return np.asarray(0.5 * (self._out[_R_EXT] + self._out[_R_CMP]))
+
+    @property
+    def damping_ext(self) -> FloatArray:
+        return self._out[_R_EXT]
+
+    @property
+    def damping_cmp(self) -> FloatArray:
+        return self._out[_R_CMP]
+
+    @property
+    def converged(self) -> BoolArray:
+        """Per corner: ready, inside the prior, not verifying, ``std / load`` small, sensor ok."""
+        rel = self.mass_std <= self.config.converged_rel_std * self.mass
+        ok = self.ready and not self.out_of_prior and not self.verifying
+        return np.asarray(rel & ok & ~self.sensor_inconsistent)
+
+    @property
+    def corner_load(self) -> FloatArray:
+        return self._out[_R_LOAD]
+
+    @property
+    def corner_load_std(self) -> FloatArray:
+        return self._out[_R_LOAD_STD]
+
+    @property
+    def axle_load(self) -> FloatArray:
+        return self._out[_R_AXLE, :2]
+
+    @property
+    def axle_load_std(self) -> FloatArray:
+        return self._out[_R_AXLE, 2:]
+
+    @property
+    def total_mass(self) -> float:
+        return float(self._out[_R_BODY, 0])
+
+    @property
+    def total_mass_std(self) -> float:
+        return float(self._out[_R_BODY_STD, 0])
+
+    @property
+    def cg_from_front(self) -> float:
+        return float(self._out[_R_BODY, 1])
+
+    @property
+    def cg_from_front_std(self) -> float:
+        return float(self._out[_R_BODY_STD, 1])
+
+    @property
+    def cg_lateral(self) -> float:
+        return float(self._out[_R_BODY, 2])
+
+    @property
+    def cg_lateral_std(self) -> float:
+        return float(self._out[_R_BODY_STD, 2])
+
+    @property
+    def pitch_inertia(self) -> float:
+        return float(self._out[_R_INERTIA, 0])
+
+    @property
+    def roll_inertia(self) -> float:
+        return float(self._out[_R_INERTIA, 1])
+
+    @property
+    def theta(self) -> FloatArray:
+        """The parameter vector (10,): M, a, e, Iyy, Ixx, Ixy, the four damper branches."""
+        return self._theta.copy()
+
+    @property
+    def noise_std(self) -> float:
+        """The sensor noise 1-sigma in use [m/s^2], estimated online."""
+        return math.sqrt(self._noise_var())
+
+    @property
+    def samples(self) -> int:
+        """Samples taken since the last reset."""
+        return self._k - self._k_reset
+
+    # ------------------------------------------------------------------ state
+    def reset(self, mask: ArrayLike | None = None) -> None:
+        """Back to the prior. The corners are one body: any corner in ``mask`` resets all."""
+        sel = as_mask(mask, self.count)
+        if not sel.any():
+            return
+        self._pos = 0
+        self._gated = False
+        self._gate_buf[:] = 1.0
+        self._theta = self._centre.copy()
+        self._retarget(self._theta)
+        self.restart_filter()
+        self._gens = [_Quadratic(self._theta)]
+        self._prior = _Quadratic(self._centre)
+        self._scores[:] = 0.0
+        self._fit = self._solve(self._gens)
+        self._k_reset = self._k
+        self._tail_n = 0
+        self._d4_sum = self._d4_n = 0.0
+        self._excitation = 0.0
+        self._still = self._confirm = 0
+        self._resid_model[:] = 0.0
+        self._model_power[:] = 0.0
+        self._warp_power = 0.0
+        self._learnt = 0.0
+        self._sensor_blocks = 0
+        self.changes = 0
+        self.sensor_inconsistent[:] = False
+        self.sensor_inconsistent_count[:] = 0
+        self.excited = self.verifying = False
+        self._publish()
+
+    def restart_filter(self, mask: ArrayLike | None = None) -> None:
+        """Restart the model and the high-pass at the next sample; keep what was learnt."""
+        sel = as_mask(mask, self.count)
+        if not sel.any():
+            return
+        self._model.restart()
+        self._hp_fresh = True
+        self._warm = self._warmup
+
+    def _retarget(self, theta: FloatArray) -> None:
+        """The model at ``theta`` from the next block (state carried on): a new generation."""
+        self._model = self._model.retarget(theta)
+
+    # ------------------------------------------------------------------ samples
+    def _step(self, zu: FloatArray, zs: FloatArray, gate: BoolArray | None) -> None:
+        pos = self._pos
+        self._buf[0, pos] = zu
+        self._buf[1, pos] = zs
+        if not float(np.vdot(self._buf[:, pos], self._buf[:, pos])) < ABSURD_ACCELERATION**2:
+            self._refuse()
+        if gate is not None and not gate.all():
+            # The corners are one body: a sample is learnt from only if every corner's is. The
+            # model is driven by zu'' alone; a corner whose zu'' was not measured (0 for a
+            # bridged gap) is put where the rigid body's warp leaves it (w^T zs'' = 0 holds
+            # for the road's input only approximately, so such samples are not learnt from).
+            self._gate_buf[pos] = 0.0
+            self._gated = True
+        self._pos = pos + 1
+        self._k += 1
+        if self._pos == self._block:
+            self._end_block()
+
+    def _flush(self) -> None:
+        if self._pos:
+            self._end_block()
+
+    def _end_block(self) -> None:
+        """Advance the model over a block, fold its residuals into the current generation,
+        refresh the estimate (every 0.1 s)."""
+        n = self._pos
+        zu, zs = self._buf[0, :n], self._buf[1, :n]
+        model = self._model
+        states, sens = model.advance(zu)
+        y, dy = model.outputs(states, sens)
+        both = np.concatenate((zs - y, dy.reshape(n, 4 * N_THETA), y), axis=1)
+        if self._hp_fresh:
+            self._hp_state = lfilter_zi(self._hp_b, self._hp_a)[:, None] * both[0][None, :]
+            self._hp_fresh = False
+        high, self._hp_state = lfilter(self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state)
+        resid, sens_high = high[:, :4], high[:, 4:-4].reshape(n, 4, N_THETA)
+        noise_var = self._update_noise(zs)
+        self.excited = self._update_excitation(zu, noise_var)
+        weight = self._gate_buf[:n].copy()
+        if self._warm > 0:
+            weight[: min(n, self._warm)] = 0.0
+            self._warm = max(0, self._warm - n)
+        if not self.excited:
+            weight[:] = 0.0
+        learnt = bool(weight.sum() > 0.0)
+        self._after_stop()
+        if learnt:
+            sw = sens_high * weight[:, None, None]
+            gen = self._gens[-1]
+            sts = np.einsum("nai,naj->ij", sw, sens_high)
+            str_ = np.einsum("nai,na->i", sw, resid)
+            gen.sts += sts
+            gen.str += str_
+            gen.rr += float(np.sum(weight[:, None] * resid * resid))
+            gen.n += float(weight.sum())
+            gen.score_var += self._score_variance(-2.0 * (str_ - sts @ (self._theta - gen.theta)))
+            self._check_sensors(resid, high[:, -4:], weight)
+            self._learnt += float(weight.sum())
+        self._pos = 0
+        self._blocks += 1
+        if self._gated:
+            self._gate_buf[:] = 1.0
+            self._gated = False
+        self._refresh(learnt)
+
+    def _update_noise(self, zs: FloatArray) -> float:
+        """The body sensors' noise variance from the 4th difference of ``zs''`` (as PCE-ML)."""
+        full = np.concatenate((self._z_tail, zs), axis=0)
+        d4 = np.diff(full, n=4, axis=0)
+        d4 = d4[max(0, 4 - self._tail_n) :]  # no difference reaches before the first sample
+        self._d4_sum += float(np.sum(d4 * d4))
+        self._d4_n += d4.size
+        self._z_tail = full[-4:]
+        self._tail_n = min(4, self._tail_n + zs.shape[0])
+        return self._noise_var()
+
+    def _noise_var(self) -> float:
+        cfg = self.config
+        prior_n = 4.0 / cfg.sample_time  # one second of the four corners
+        est = self._d4_sum / _D4_GAIN
+        return (prior_n * cfg.noise_std_prior**2 + est) / (prior_n + self._d4_n)
+
+    def _update_excitation(self, zu: FloatArray, noise_var: float) -> bool:
+        """Smoothed (0.5 s) unsprung power against the noise: is the road exciting?"""
+        power = float(np.mean(zu * zu))
+        self._excitation += min(1.0, REFRESH_S / 0.5) * (power - self._excitation)
+        return self._excitation > self.config.min_excitation * noise_var
+
+    def _after_stop(self) -> None:
+        """Driving on after a stop opens a post-stop generation (cargo is loaded at stops)."""
+        resumed = self.excited and self._still >= self._stop_blocks
+        self._still = 0 if self.excited else self._still + 1
+        if resumed:
+            self._gens.append(_Quadratic(self._model.theta, post_stop=True))
+            self._confirm = 0
+            self.verifying = self.ready
+
+    def _score_variance(self, score: FloatArray) -> FloatArray:
+        """This block's score and its Newey-West share of ``V``."""
+        past = self._scores  # newest last: lag 1 is the last row
+        cross = self._nw @ past[::-1]  # the Bartlett-weighted sum of the lagged scores
+        out = np.outer(score, score) + np.outer(score, cross) + np.outer(cross, score)
+        past[:-1] = past[1:]
+        past[-1] = score
+        return np.asarray(out)
+
+    # ------------------------------------------------------------------ the fit
+    def _keep_scale(self, theta: FloatArray) -> FloatArray:
+        """How far a generation's anchor may lie from ``theta`` (one unit of ``keep_radius``)."""
+        scale = np.abs(theta) * 0.15
+        scale[0] = 0.03 * abs(theta[0])
+        scale[1:3] = 0.05
+        scale[5] = 0.1 * math.sqrt(abs(theta[3] * theta[4]))
+        return scale * self.config.keep_radius
+
+    def _solve(self, gens: list[_Quadratic], prior: _Quadratic | None = None) -> _Fit:
+        """The minimum of the generations' quadratics (and the carried prior), with a weak pull
+        to the prior's centre worth 0.05 s of noise (defined before the data are), inside the
+        search box; the Hessian and the sandwich covariance there."""
+        prior = self._prior if prior is None else prior
+        anchor = self._theta
+        total = _Quadratic(anchor)
+        for gen in gens:
+            total.add(gen)
+        total.add(prior)
+        scale = self._prior_scale
+        weak = self._noise_var() * 0.2 / self.config.sample_time / scale**2
+        hess = total.sts + np.diag(weak)
+        rhs = total.str - weak * (anchor - self._centre)
+        hs = hess * np.outer(scale, scale)
+        try:
+            step = scale * np.linalg.solve(hs, rhs * scale)
+            h_inv = scale[:, None] * np.linalg.inv(hs) * scale[None, :]
+        except np.linalg.LinAlgError:
+            return self._fit
+        theta = np.clip(anchor + step, self._box_lo, self._box_hi)
+        score_var = _psd(0.25 * (total.score_var + prior.score_var), scale)
+        cov = h_inv @ score_var @ h_inv
+        n = total.n
+        ready = n >= self.config.min_samples_s / self.config.sample_time
+        ready = ready and bool(np.all(np.diag(cov) > 0.0))
+        return _Fit(theta, hess, cov, ready, n)
+
+    def _refresh(self, learnt: bool) -> None:
+        """The estimate every block; every 2 s the model follows it (a new generation), stale
+        generations go, the post-stop fit is compared and the sensors judged."""
+        check = self._blocks % self._check_every == 0
+        if learnt:
+            fit = self._solve(self._gens)
+            # The quadratics describe the cost near the model's parameters: no step goes further.
+            base = self._model.theta
+            limit = self.config.step_limit * np.maximum(np.abs(base), self._min_step)
+            fit.theta = base + np.clip(fit.theta - base, -limit, limit)
+            self._fit = fit
+            self._theta = fit.theta
+        if check:
+            if learnt:
+                self._detect_change()
+                self._follow()
+            self._judge_sensors()
+        if learnt or check:
+            self._publish()
+
+    @property
+    def _min_step(self) -> FloatArray:
+        """Parameters that may be 0 step by at least this (the CG's lateral offset, ``Ixy``)."""
+        out = np.zeros(N_THETA)
+        out[1:3] = 0.2
+        out[5] = 0.05 * math.sqrt(abs(self._theta[3] * self._theta[4]))
+        return out
+
+    def _follow(self) -> None:
+        """Retarget the model to the estimate if it moved, and drop the generations whose anchor
+        is now too far for their quadratic to describe the cost."""
+        theta, model_theta = self._theta, self._model.theta
+        scale = self._keep_scale(theta)
+        moved = np.abs(theta - model_theta) / scale
+        if np.max(moved) > self.config.retarget / self.config.keep_radius:
+            rel = np.abs(theta - model_theta) / np.maximum(np.abs(model_theta), 1e-9)
+            settle = self.config.settle_rel
+            big = rel[0] > settle or float(np.max(rel[6:])) > 5 * settle
+            self._retarget(theta)
+            self._gens.append(_Quadratic(theta, self._gens[-1].post_stop))
+            if big:
+                self._warm = max(self._warm, self._settle)
+        last = self._gens[-1]
+        self._gens = [g for g in self._gens[:-1] if np.max(np.abs(g.theta - theta) / scale) <= 1.0]
+        self._gens.append(last)
+
+    def _detect_change(self) -> None:
+        """The post-stop generations' fit against the whole one; a confirmed change keeps only
+        the post-stop data (and the dampers, as a prior)."""
+        cfg = self.config
+        post = [g for g in self._gens if g.post_stop]
+        if not post or sum(g.n for g in post) < cfg.change_min_s / cfg.sample_time:
+            return
+        carried = self._carry_dampers(self._fit)
+        fit = self._solve(post, carried)
+        m_long, m_short = self._theta[0], fit.theta[0]
+        var = max(self._fit.cov[0, 0], 0.0) + max(fit.cov[0, 0], 0.0)
+        var += (cfg.model_floor * m_long) ** 2
+        diff = abs(m_short - m_long)
+        z = diff / math.sqrt(var) if var > 0 else 0.0
+        candidate = fit.ready and diff > cfg.change_rel * m_long and z > cfg.change_z
+        self._confirm = self._confirm + 1 if candidate else 0
+        if self._confirm >= cfg.change_confirm:
+            self._prior = carried
+            self._gens = [g for g in self._gens if g.post_stop]
+            for g in self._gens:
+                g.post_stop = False
+            self._theta = fit.theta
+            self._fit = self._solve(self._gens)
+            self._theta = self._fit.theta
+            self.changes += 1
+            self._confirm = 0
+            self.verifying = False
+        elif not candidate and fit.ready:
+            self.verifying = False
+            for g in post:
+                g.post_stop = False
+
+    def _carry_dampers(self, old: _Fit) -> _Quadratic:
+        """The dampers a payload does not change, as a prior quadratic for the new load: the old
+        fit's marginal curvature of the four branches at its estimate."""
+        h = old.hess
+        body, damp = slice(0, 6), slice(6, N_THETA)
+        out = _Quadratic(old.theta)
+        try:
+            marg = h[damp, damp] - h[damp, body] @ np.linalg.solve(h[body, body], h[body, damp])
+        except np.linalg.LinAlgError:
+            return out
+        out.sts[damp, damp] = marg
+        # Its score variance: what makes the prior's covariance the old one's (V = 4 H C H).
+        out.score_var[damp, damp] = 4.0 * marg @ old.cov[damp, damp] @ marg
+        out.n = 0.0
+        return out
+
+    # ------------------------------------------------------------------ sensor check
+    def _check_sensors(self, resid: FloatArray, model: FloatArray, weight: FloatArray) -> None:
+        """The warp power, and each corner's residual against the model's own output there:
+        running means from ``SENSOR_AFTER_S`` of learning on (the fit's first seconds say
+        nothing of a sensor), then a 10 s exponential window."""
+        cfg = self.config
+        if self._learnt < SENSOR_AFTER_S / cfg.sample_time:
+            return
+        self._sensor_blocks += 1
+        alpha = max(1.0 / self._sensor_blocks, REFRESH_S / 10.0)
+        w = weight / max(float(weight.sum()), 1.0)
+        warp = resid @ self._warp
+        self._warp_power += alpha * (float(w @ (warp * warp)) - self._warp_power)
+        self._resid_model += alpha * (w @ (resid * model) - self._resid_model)
+        self._model_power += alpha * (w @ (model * model) - self._model_power)
+
+    def _judge_sensors(self) -> None:
+        """Name a corner whose sensor disagrees (every 2 s): the warp residual exceeds the noise,
+        and the corner's residual is its own reading scaled (the regression of the residual on
+        the model's output at that corner, ``gamma``, a gain error: -2 for a sign flipped)
+        beyond ``sensor_gain``, and three times as far as any other corner's. A twisting frame's
+        residual is the twist, not a corner's own motion scaled: it passes."""
+        cfg = self.config
+        noise = self._noise_var()
+        flags = np.zeros(4, dtype=bool)
+        # Not only once ready: a wrong sensor may keep the fit from ever being ready.
+        enough = self._sensor_blocks * REFRESH_S >= SENSOR_AFTER_S
+        if enough and self._warp_power > cfg.sensor_warp * noise:
+            gain = np.abs(self._resid_model / np.maximum(self._model_power, 1e-12))
+            for c in range(4):
+                others = float(np.max(np.delete(gain, c)))
+                flags[c] = gain[c] > cfg.sensor_gain and gain[c] > 3.0 * others
+        self.sensor_inconsistent = flags
+        self.sensor_inconsistent_count += flags
+
+    # ------------------------------------------------------------------ publishing
+    def _publish(self) -> None:
+        cfg, prof, fit = self.config, self.config.profile, self._fit
+        theta = fit.theta
+        lo, hi = self._lower, self._upper
+        cov = fit.cov
+        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        m, a, e = (float(v) for v in theta[:3])
+        ready = fit.ready
+        beyond = False
+        if ready:
+            for j in range(3):
+                if theta[j] < lo[j] - 2.0 * std[j] or theta[j] > hi[j] + 2.0 * std[j]:
+                    beyond = True
+        mc, ac, ec = (float(np.clip(theta[j], lo[j], hi[j])) for j in range(3))
+        loads, jac = corner_load_jacobian(prof, mc, ac, ec)
+        load_var = np.einsum("ij,jk,ik->i", jac, cov[:3, :3], jac)
+        load_std = np.sqrt(np.maximum(load_var, 0.0) + (cfg.model_floor * loads) ** 2)
+        axle = np.array(prof.static_axle_loads(mc, ac))
+        ajac = np.array(
+            [[(prof.wheelbase - ac) / prof.wheelbase, -mc / prof.wheelbase],
+             [ac / prof.wheelbase, mc / prof.wheelbase]]
+        )  # fmt: skip
+        axle_std = np.sqrt(
+            np.maximum(np.einsum("ij,jk,ik->i", ajac, cov[:2, :2], ajac), 0.0)
+            + (cfg.model_floor * axle) ** 2
+        )
+        total_std = math.sqrt(std[0] ** 2 + (cfg.model_floor * m) ** 2)
+        a_std = math.hypot(std[1], cfg.cg_floor)
+        e_std = math.hypot(std[2], cfg.cg_floor)
+        if not ready:
+            total_std = self._prior_std_total
+            a_std = (hi[1] - lo[1]) / math.sqrt(12.0)
+            e_std = (hi[2] - lo[2]) / math.sqrt(12.0)
+            load_std = np.maximum(load_std, loads * total_std / mc)
+            axle_std = np.maximum(axle_std, axle * total_std / mc)
+        out = self._out
+        out[_R_LOAD] = loads
+        out[_R_LOAD_STD] = load_std
+        out[_R_AXLE] = np.concatenate((axle, axle_std))
+        out[_R_BODY] = (mc, ac, ec, 0.0)
+        out[_R_BODY_STD] = (total_std, a_std, e_std, 0.0)
+        out[_R_INERTIA] = (theta[3], theta[4], std[3], std[4])
+        dampers = theta[6:]
+        out[_R_EXT] = dampers[[0, 0, 2, 2]]
+        out[_R_CMP] = dampers[[1, 1, 3, 3]]
+        out[_R_FLAGS] = (ready, beyond and ready, self.excited, self.verifying)
+        out[_R_SENSOR] = self.sensor_inconsistent
+        self.ready = ready
+        self.out_of_prior = beyond and ready
+        self._published += 1
+
+    def _estimates_version(self) -> int:
+        return self._published
+
+    def _snapshot(self) -> FloatArray:
+        return self._out
+
+    def _estimates(self, history: FloatArray) -> VehicleRun:
+        h = history
+        flags = h[:, _R_FLAGS] > 0.5
+        return VehicleRun(
+            mass=h[:, _R_LOAD].copy(),
+            damping=0.5 * (h[:, _R_EXT] + h[:, _R_CMP]),
+            mass_std=h[:, _R_LOAD_STD].copy(),
+            damping_ext=h[:, _R_EXT].copy(),
+            damping_cmp=h[:, _R_CMP].copy(),
+            total_mass=h[:, _R_BODY, 0].copy(),
+            total_mass_std=h[:, _R_BODY_STD, 0].copy(),
+            cg_from_front=h[:, _R_BODY, 1].copy(),
+            cg_from_front_std=h[:, _R_BODY_STD, 1].copy(),
+            cg_lateral=h[:, _R_BODY, 2].copy(),
+            cg_lateral_std=h[:, _R_BODY_STD, 2].copy(),
+            corner_load=h[:, _R_LOAD].copy(),
+            corner_load_std=h[:, _R_LOAD_STD].copy(),
+            axle_load=h[:, _R_AXLE, :2].copy(),
+            axle_load_std=h[:, _R_AXLE, 2:].copy(),
+            pitch_inertia=h[:, _R_INERTIA, 0].copy(),
+            roll_inertia=h[:, _R_INERTIA, 1].copy(),
+            ready=flags[:, 0].copy(),
+            out_of_prior=flags[:, 1].copy(),
+            excited=flags[:, 2].copy(),
+            verifying=flags[:, 3].copy(),
+            sensor_inconsistent=h[:, _R_SENSOR] > 0.5,
+        )
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict[str, Any]:
+        """What was learnt: the generations merged into one quadratic at the estimate, the carried
+        prior, the noise statistics and the counters (JSON-friendly).
+
+        Not the model's state, the post-stop split or the block buffer: a loaded estimator
+        restarts its model and verifies against fresh data as after a stop.
+        """
+        merged = _Quadratic(self._theta)
+        for gen in self._gens:
+            merged.add(gen)
+        return {
+            **self._state_header(),
+            "theta": self._theta.tolist(),
+            "sts": merged.sts.tolist(),
+            "str": merged.str.tolist(),
+            "rr": merged.rr,
+            "samples": merged.n,
+            "score_var": _psd(merged.score_var, self._prior_scale).tolist(),
+            "prior_theta": self._prior.theta.tolist(),
+            "prior_sts": self._prior.sts.tolist(),
+            "prior_score_var": self._prior.score_var.tolist(),
+            "noise_sum": self._d4_sum,
+            "noise_count": self._d4_n,
+            "changes": self.changes,
+            "sensor_inconsistent_count": self.sensor_inconsistent_count.tolist(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Resume from :meth:`state_dict`; StateFileError if it does not fit (nothing changes)."""
+        self._check_state_header(state)
+        big = (-1e30, 1e30)
+        shape = (N_THETA, N_THETA)
+        theta = state_field(state, "theta", (N_THETA,), float, big)
+        prior_theta = state_field(state, "prior_theta", (N_THETA,), float, big)
+        for name, value in (("theta", theta), ("prior_theta", prior_theta)):
+            if np.any(value < self._box_lo) or np.any(value > self._box_hi):
+                raise StateFileError(f"state field {name!r} lies outside the search box")
+        merged = _Quadratic(theta)
+        merged.sts = state_field(state, "sts", shape, float, big)
+        merged.str = state_field(state, "str", (N_THETA,), float, big)
+        merged.rr = float(state_field(state, "rr", (), float, (0.0, 1e30)))
+        merged.n = float(state_field(state, "samples", (), float, (0.0, 1e13)))
+        merged.score_var = state_field(state, "score_var", shape, float, big)
+        prior = _Quadratic(prior_theta)
+        prior.sts = state_field(state, "prior_sts", shape, float, big)
+        prior.score_var = state_field(state, "prior_score_var", shape, float, big)
+        for name, matrix in (("sts", merged.sts), ("score_var", merged.score_var),
+                             ("prior_sts", prior.sts), ("prior_score_var", prior.score_var)):  # fmt: skip
+            if not np.allclose(matrix, matrix.T, rtol=1e-9, atol=0.0):
+                raise StateFileError(f"state field {name!r} is not symmetric")
+            # A Newey-West sum is positive semi-definite only over a whole record: a diagonal is.
+            if np.diag(matrix).min() < 0.0:
+                raise StateFileError(f"state field {name!r} has a negative variance")
+        noise_sum = float(state_field(state, "noise_sum", (), float, (0.0, 1e18)))
+        noise_count = float(state_field(state, "noise_count", (), float, (0.0, 1e15)))
+        changes = int(state_field(state, "changes", (), int, (0, 10**9)))
+        counts = state_field(state, "sensor_inconsistent_count", (4,), int, (0, 10**12))
+        self.reset()
+        self._theta = theta
+        self._retarget(theta)
+        self._gens = [merged, _Quadratic(theta)]
+        self._prior = prior
+        self._d4_sum, self._d4_n = noise_sum, noise_count
+        self._fit = self._solve(self._gens)
+        self._theta = self._fit.theta
+        self.changes = changes
+        self.sensor_inconsistent_count[:] = counts
+        self._still = self._stop_blocks  # as after a stop: the next drive verifies
+        self._publish()
+        self.verifying = self.ready
+
+
+def _psd(matrix: FloatArray, scale: FloatArray) -> FloatArray:
+    """The nearest positive semi-definite matrix (eigenvalues clipped at 0, in units of
+    ``scale``): a Newey-West sum is one over a whole record, not over the generations kept."""
+    m = matrix * np.outer(scale, scale)
+    m = 0.5 * (m + m.T)
+    values, vectors = np.linalg.eigh(m)
+    m = (vectors * np.maximum(values, 0.0)) @ vectors.T
+    return np.asarray(m / np.outer(scale, scale))
+
+
+# Rows of the published array (_ROWS, 4): what run() records after each sample.
+(_R_LOAD, _R_LOAD_STD, _R_AXLE, _R_BODY, _R_BODY_STD, _R_INERTIA, _R_EXT, _R_CMP, _R_FLAGS,
+ _R_SENSOR) = range(10)  # fmt: skip
+_ROWS = 10
+
+
+__all__ = ["VehicleConfig", "VehicleEstimator", "VehicleRun"]
