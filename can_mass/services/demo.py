@@ -193,11 +193,11 @@ class DemoRig:
             f"{s.duration_s:g}",
             "--speedup",
             f"{s.speedup:g}",
-            # Four quarter cars until a full-vehicle estimator exists: on the full vehicle
-            # (the simulator's default world) the per-corner estimators read 20-26 % heavy,
-            # the baseline of issue 18.
+            # The world the estimator's model is made for: one body on four suspensions for
+            # the vehicle estimator (the default), four quarter cars for the per-corner
+            # ones, which read a full vehicle 20-26 % heavy (the baseline of issue 18).
             "--model",
-            "quarter-car",
+            "quarter-car" if s.model == "corner" else "full",
             "--masses",
             *(f"{m:g}" for m in s.masses),
             "--seed",
