@@ -14,6 +14,8 @@ def _examples():
     for name, (module, _) in SUBCOMMANDS.items():
         text = getattr(importlib.import_module(module), "EXAMPLES", "")
         for line in text.splitlines():
+            if not line.startswith("  "):  # prose around the examples (an exit status, ...)
+                continue
             words = shlex.split(line, comments=True)
             for redirect in ("<", ">", "|"):  # the shell's, not the command's
                 words = words[: words.index(redirect)] if redirect in words else words
