@@ -29,6 +29,7 @@ from can_mass._blas import limit_blas_threads
 limit_blas_threads()
 
 import argparse  # noqa: E402
+import itertools  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
@@ -96,7 +97,7 @@ class Run:
 
 def draw(seed: int, speed: float, duration: float, payload: bool = False) -> Run:
     """A run's load over the prior (the same seed and speed, the same run)."""
-    rng = np.random.default_rng([seed, int(round(speed * 10)), 19])
+    rng = np.random.default_rng([seed, round(speed * 10), 19])
     vehicle = "truck" if seed % 2 else "hmmwv"
     prior = VehicleProfile.named(vehicle).prior
     twist = None
@@ -186,13 +187,18 @@ def _worst(values: list[float]) -> float:
     return max(abs(v) for v in values) if values else float("nan")
 
 
+def _header(*names: str) -> list[str]:
+    """A markdown table's header and rule."""
+    return ["| " + " | ".join(names) + " |", "|" + "---|" * len(names)]
+
+
 def tables(results: list[dict[str, Any]]) -> str:
     """The markdown: per method the worst and mean, then per speed, index and coherence."""
     lines: list[str] = []
     plain = [r for r in results if r["run"]["payload"] is None]
-    lines += ["| method | runs | worst total 30 s [%] | 60 s | 120 s | 300 s | mean total 300 s [%] "
-              "| worst corner 300 s [%] | worst split 300 s [pp] | total in 1 / 2 sigma "
-              "| corners in 1 / 2 sigma |", "|" + "---|" * 11]  # fmt: skip
+    lines += _header("method", "runs", "worst total 30 s [%]", "60 s", "120 s", "300 s",
+                     "mean total 300 s [%]", "worst corner 300 s [%]", "worst split 300 s [pp]",
+                     "total in 1 / 2 sigma", "corners in 1 / 2 sigma")  # fmt: skip
     for name in METHODS:
         rows = [r["methods"][name] for r in plain]
         worst = [_worst([x["total"].get(c, float("nan")) for x in rows]) for c in CHECKS]
@@ -207,10 +213,14 @@ def tables(results: list[dict[str, Any]]) -> str:
             f"{100 * np.mean([x['corner_in2'] for x in rows]):.0f} % |"
         )  # fmt: skip
     veh = [r["methods"]["vehicle"] for r in plain]
-    lines += ["", f"Vehicle estimator, centre of gravity: worst |a error| at 120 s "
-              f"{100 * _worst([v['cg'].get(120.0, float('nan')) for v in veh]):.1f} cm, at 300 s "
-              f"{100 * _worst([v['cg'].get(300.0, float('nan')) for v in veh]):.1f} cm; worst |e "
-              f"error| at 300 s {100 * _worst([v['cg_lateral_300'] for v in veh]):.1f} cm."]  # fmt: skip
+    cg120 = 100 * _worst([v["cg"].get(120.0, float("nan")) for v in veh])
+    cg300 = 100 * _worst([v["cg"].get(300.0, float("nan")) for v in veh])
+    lat300 = 100 * _worst([v["cg_lateral_300"] for v in veh])
+    cg_line = (
+        f"Vehicle estimator, centre of gravity: worst |a error| at 120 s {cg120:.1f} cm, at "
+        f"300 s {cg300:.1f} cm; worst |e error| at 300 s {lat300:.1f} cm."
+    )
+    lines += ["", cg_line]
     for label, key, bins in (
         ("speed [m/s]", "speed", None),
         ("pitch index", "pitch_index", (0.7, 0.9, 1.1, 1.3)),
@@ -218,15 +228,16 @@ def tables(results: list[dict[str, Any]]) -> str:
         ("coherence", "coherence", (0.0, 0.34, 0.67, 1.0)),
         ("vehicle", "vehicle", None),
     ):
-        lines += ["", f"| {label} | method | runs | worst total 300 s [%] | mean signed total "
-                  "300 s [%] | worst corner 300 s [%] | worst split [pp] |", "|" + "---|" * 7]  # fmt: skip
+        lines += ["", *_header(label, "method", "runs", "worst total 300 s [%]",
+                                "mean signed total 300 s [%]", "worst corner 300 s [%]",
+                                "worst split [pp]")]  # fmt: skip
         if bins is None:
             groups = sorted({r["run"][key] for r in plain})
             members = [(str(g), [r for r in plain if r["run"][key] == g]) for g in groups]
         else:
             members = [(f"{lo:.2f}-{hi:.2f}", [r for r in plain if lo <= r["run"][key] < hi
                                                  or (hi == bins[-1] and r["run"][key] == hi)])
-                       for lo, hi in zip(bins[:-1], bins[1:], strict=True)]  # fmt: skip
+                       for lo, hi in itertools.pairwise(bins)]  # fmt: skip
         for group, rs in members:
             if not rs:
                 continue
@@ -241,9 +252,10 @@ def tables(results: list[dict[str, Any]]) -> str:
                 )
     loaded = [r for r in results if r["run"]["payload"] is not None]
     if loaded:
-        lines += ["", "After 700 kg put on at a 20 s stop (vehicle estimator), 45 s of driving "
-                  "after it:", "", "| seed | vehicle | speed | total error [%] | a error [cm] | "
-                  "drift while parked [kg] |", "|---|---|---|---|---|---|"]  # fmt: skip
+        title = "After 700 kg put on at a 20 s stop (vehicle estimator), 45 s of driving after it:"
+        lines += ["", title, ""]
+        lines += _header("seed", "vehicle", "speed", "total error [%]", "a error [cm]",
+                         "drift while parked [kg]")  # fmt: skip
         for r in loaded:
             v = r["methods"]["vehicle"]
             lines.append(
@@ -256,9 +268,12 @@ def tables(results: list[dict[str, Any]]) -> str:
 
 def write_results(text: str, command: str) -> None:
     """Put the section into docs/results.md (replacing an earlier one)."""
-    section = (f"{BEGIN}\n## Full vehicle\n\nThe full-vehicle Monte Carlo (`tools/vehicle_mc.py`): "
-               f"issue 18's baseline of the per-corner estimators on a full vehicle and issue 19's "
-               f"vehicle estimator, on the same runs. Made by\n\n    {command}\n\n{text}\n{END}")  # fmt: skip
+    intro = (
+        "The full-vehicle Monte Carlo (`tools/vehicle_mc.py`): issue 18's baseline of the "
+        "per-corner estimators on a full vehicle and issue 19's vehicle estimator, on the same "
+        "runs. Made by"
+    )
+    section = f"{BEGIN}\n## Full vehicle\n\n{intro}\n\n    {command}\n\n{text}\n{END}"
     page = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
     if BEGIN in page and END in page:
         page = page[: page.index(BEGIN)] + section + page[page.index(END) + len(END) :]
@@ -299,6 +314,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
     parser.add_argument("--cache", type=Path, help="keep each run's result here (JSON); runs "
                         "already there are not run again")  # fmt: skip
+    parser.add_argument("--cached-only", action="store_true", help="only the runs in --cache "
+                        "(the tables of a Monte Carlo cut short)")  # fmt: skip
     args = parser.parse_args(argv)
     # Seed by seed, every speed of a seed in turn: a run cut short still covers every speed.
     runs = [draw(s, v, args.duration) for s in range(args.seeds) for v in args.speeds]
@@ -310,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
     for run in runs:
         cached = _cached(args.cache, run)
         if cached is None:
-            todo.append(run)
+            if not args.cached_only:
+                todo.append(run)
         else:
             results.append(cached)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:

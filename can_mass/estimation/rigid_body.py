@@ -7,9 +7,10 @@ corner ``i`` moves by
 
     z_i = h + X_i theta + Y_i phi,   X_i = distance behind the front axle, Y_i = to the left,
 
-i.e. ``z = J q`` with the fixed ``J`` (4, 3) of :func:`corner_jacobian`. A body of mass ``M`` with its
-centre of gravity ``a`` behind the front axle and ``e`` to the left, pitch and roll inertias
-``Iyy`` and ``Ixx`` about it (and a product ``Ixy``) has, about that point, the mass matrix
+i.e. ``z = J q`` with the fixed ``J`` (4, 3) of :func:`corner_jacobian`. A body of mass
+``M`` with its centre of gravity ``a`` behind the front axle and ``e`` to the left, pitch and
+roll inertias ``Iyy`` and ``Ixx`` about it (and a product ``Ixy``) has, about that point, the
+mass matrix
 
     M0 = M u u^T + [[0, 0, 0], [0, Iyy, Ixy], [0, Ixy, Ixx]],   u = (1, a, e),
 
@@ -86,7 +87,7 @@ def mass_matrix(theta: FloatArray) -> FloatArray:
     m0[2, 2] += ixx
     m0[1, 2] += ixy
     m0[2, 1] += ixy
-    return m0
+    return np.asarray(m0)
 
 
 def mass_matrix_derivatives(theta: FloatArray) -> FloatArray:
@@ -105,12 +106,10 @@ def mass_matrix_derivatives(theta: FloatArray) -> FloatArray:
 
 
 def body_of_mass_matrix(m0: FloatArray) -> FloatArray:
-    """The six body parameters back from a (symmetric) ``M0``: the inverse of :func:`mass_matrix`."""
+    """The six body parameters of a (symmetric) ``M0``: the inverse of :func:`mass_matrix`."""
     m = m0[0, 0]
     a, e = m0[0, 1] / m, m0[0, 2] / m
-    return np.array(
-        [m, a, e, m0[1, 1] - m * a * a, m0[2, 2] - m * e * e, m0[1, 2] - m * a * e]
-    )
+    return np.array([m, a, e, m0[1, 1] - m * a * a, m0[2, 2] - m * e * e, m0[1, 2] - m * a * e])
 
 
 def corner_load_jacobian(
@@ -134,10 +133,9 @@ def corner_load_jacobian(
 
 
 __all__ = [
-    "SensitivityModel",
-    "alternating_fit",
     "BODY_PARAMETERS",
     "DAMPER_PARAMETERS",
+    "SensitivityModel",
     "body_of_mass_matrix",
     "corner_jacobian",
     "corner_load_jacobian",
@@ -283,54 +281,3 @@ class SensitivityModel:
         dy = np.einsum("ab,nbj->naj", self.gain, dforce)
         dy += np.einsum("jab,nb->naj", self.dgain, force)
         return y, dy
-
-
-
-
-#: A basis of the symmetric 3 x 3 matrices (6, 3, 3).
-_SYM_BASIS = np.array(
-    [np.outer(np.eye(3)[i], np.eye(3)[j]) + (np.outer(np.eye(3)[j], np.eye(3)[i]) if i != j else 0)
-     for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))]
-)  # fmt: skip
-
-
-def alternating_fit(
-    pp: FloatArray, pz: FloatArray, jac: FloatArray, dampers: FloatArray, iterations: int
-) -> tuple[FloatArray, FloatArray]:
-    """Least squares of ``z = J W (Q_0 + sum_k c_k Q_k)`` from the sums, alternately in ``W``
-    (symmetric, six unknowns, for fixed dampers) and in ``c`` (four, for fixed ``W``).
-
-    ``pp`` (15, 15) and ``pz`` (15, 4) are the sums of ``phi phi^T`` and ``phi z^T`` with
-    ``phi = (Q_0, Q_1, .., Q_4)``. Each half-step is an exact linear solve, so the cost never
-    rises; started at the damper prior's centre it needs no start of the body at all.
-    Returns ``(W, c)``.
-    """
-    p = jac.T @ jac
-    c = np.asarray(dampers, dtype=np.float64).copy()
-    w0 = np.eye(3)
-    for _ in range(iterations):
-        e = np.concatenate(([1.0], c))
-        ek = np.kron(e[None, :], np.eye(3))  # (3, 15)
-        srr = ek @ pp @ ek.T
-        srz = ek @ pz  # (3, 4)
-        # A_mn = tr(E_m P E_n Srr), b_m = tr(J E_m Srz)
-        pe = np.einsum("ab,nbc->nac", p, _SYM_BASIS)
-        a = np.einsum("mab,nbc,ca->mn", _SYM_BASIS, pe, srr)
-        a = 0.5 * (a + a.T)
-        b = np.einsum("ab,mbc,ca->m", jac, _SYM_BASIS, srz)
-        try:
-            s = np.linalg.solve(a, b)
-        except np.linalg.LinAlgError:
-            break
-        w0 = np.einsum("m,mab->ab", s, _SYM_BASIS)
-        wpw = w0 @ p @ w0
-        blocks = [slice(3 * k, 3 * k + 3) for k in range(5)]
-        ak = np.array([[np.trace(wpw @ pp[blocks[k + 1], blocks[j + 1]]) for j in range(4)]
-                       for k in range(4)])  # fmt: skip
-        bk = np.array([np.trace(jac @ w0 @ pz[blocks[k + 1]]) - np.trace(wpw @ pp[blocks[k + 1], blocks[0]])
-                       for k in range(4)])  # fmt: skip
-        try:
-            c = np.linalg.solve(0.5 * (ak + ak.T), bk)
-        except np.linalg.LinAlgError:
-            break
-    return w0, c

@@ -314,11 +314,11 @@ class VehicleRun(EstimateRun):
     axle_load_std: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
     pitch_inertia: FloatArray = field(default_factory=lambda: np.empty(0))
     roll_inertia: FloatArray = field(default_factory=lambda: np.empty(0))
-    ready: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
-    out_of_prior: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
-    excited: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
-    verifying: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
-    sensor_inconsistent: FloatArray = field(default_factory=lambda: np.empty((0, 4), dtype=bool))
+    ready: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    out_of_prior: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    excited: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    verifying: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    sensor_inconsistent: BoolArray = field(default_factory=lambda: np.empty((0, 4), dtype=bool))
 
 
 class _Quadratic:
@@ -404,7 +404,9 @@ class VehicleEstimator(BatchEstimator):
     def __init__(self, config: VehicleConfig | None = None, count: int = 4) -> None:
         cfg = config if config is not None else VehicleConfig()
         if count != 4:
-            raise ConfigError(f"count {count!r}: the vehicle estimator takes one vehicle, 4 corners")
+            raise ConfigError(
+                f"count {count!r}: the vehicle estimator takes one vehicle, 4 corners"
+            )
         super().__init__(cfg, count)
         self.config: VehicleConfig = cfg
         prof = cfg.profile
@@ -475,12 +477,12 @@ class VehicleEstimator(BatchEstimator):
     @property
     def mass(self) -> FloatArray:
         """Static corner loads [kg], shape (4,)."""
-        return self._out[_R_LOAD]
+        return np.asarray(self._out[_R_LOAD])
 
     @property
     def mass_std(self) -> FloatArray:
         """1-sigma of the corner loads [kg], shape (4,)."""
-        return self._out[_R_LOAD_STD]
+        return np.asarray(self._out[_R_LOAD_STD])
 
     @property
     def damping(self) -> FloatArray:
@@ -489,11 +491,11 @@ class VehicleEstimator(BatchEstimator):
 
     @property
     def damping_ext(self) -> FloatArray:
-        return self._out[_R_EXT]
+        return np.asarray(self._out[_R_EXT])
 
     @property
     def damping_cmp(self) -> FloatArray:
-        return self._out[_R_CMP]
+        return np.asarray(self._out[_R_CMP])
 
     @property
     def converged(self) -> BoolArray:
@@ -504,19 +506,19 @@ class VehicleEstimator(BatchEstimator):
 
     @property
     def corner_load(self) -> FloatArray:
-        return self._out[_R_LOAD]
+        return np.asarray(self._out[_R_LOAD])
 
     @property
     def corner_load_std(self) -> FloatArray:
-        return self._out[_R_LOAD_STD]
+        return np.asarray(self._out[_R_LOAD_STD])
 
     @property
     def axle_load(self) -> FloatArray:
-        return self._out[_R_AXLE, :2]
+        return np.asarray(self._out[_R_AXLE, :2])
 
     @property
     def axle_load_std(self) -> FloatArray:
-        return self._out[_R_AXLE, 2:]
+        return np.asarray(self._out[_R_AXLE, 2:])
 
     @property
     def total_mass(self) -> float:
@@ -609,6 +611,12 @@ class VehicleEstimator(BatchEstimator):
     def _retarget(self, theta: FloatArray) -> None:
         """The model at ``theta`` from the next block (state carried on): a new generation."""
         self._model = self._model.retarget(theta)
+
+    def run(self, zu_dd: ArrayLike, zs_dd: ArrayLike) -> VehicleRun:
+        """A whole record (T, 4) [m/s^2]; the vehicle estimates after each sample."""
+        out = super().run(zu_dd, zs_dd)
+        assert isinstance(out, VehicleRun)
+        return out
 
     # ------------------------------------------------------------------ samples
     def _step(self, zu: FloatArray, zs: FloatArray, gate: BoolArray | None) -> None:
@@ -890,7 +898,7 @@ class VehicleEstimator(BatchEstimator):
         lo, hi = self._lower, self._upper
         cov = fit.cov
         std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        m, a, e = (float(v) for v in theta[:3])
+        m = float(theta[0])
         ready = fit.ready
         beyond = False
         if ready:
@@ -1016,8 +1024,9 @@ class VehicleEstimator(BatchEstimator):
         prior = _Quadratic(prior_theta)
         prior.sts = state_field(state, "prior_sts", shape, float, big)
         prior.score_var = state_field(state, "prior_score_var", shape, float, big)
-        for name, matrix in (("sts", merged.sts), ("score_var", merged.score_var),
-                             ("prior_sts", prior.sts), ("prior_score_var", prior.score_var)):  # fmt: skip
+        matrices = {"sts": merged.sts, "score_var": merged.score_var, "prior_sts": prior.sts,
+                    "prior_score_var": prior.score_var}  # fmt: skip
+        for name, matrix in matrices.items():
             if not np.allclose(matrix, matrix.T, rtol=1e-9, atol=0.0):
                 raise StateFileError(f"state field {name!r} is not symmetric")
             # A Newey-West sum is positive semi-definite only over a whole record: a diagonal is.

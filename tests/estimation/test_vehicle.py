@@ -11,7 +11,15 @@ import pytest
 from can_mass import VehicleProfile
 from can_mass.errors import ConfigError, InputError, StateFileError
 from can_mass.estimation import Estimator, VehicleConfig, VehicleEstimator
-from can_mass.estimation.rigid_body import corner_jacobian, mass_matrix, warp_vector
+from can_mass.estimation.rigid_body import (
+    body_of_mass_matrix,
+    corner_jacobian,
+    mass_matrix,
+    warp_vector,
+)
+from can_mass.sim import Scenario, SimResult
+from can_mass.sim import simulate as simulate_full
+from can_mass.sim.scenario import Payload
 
 from .vehicle_drive import Drive, simulate
 
@@ -32,8 +40,6 @@ def test_warp_vector_is_the_left_null_space_of_the_body() -> None:
 
 
 def test_mass_matrix_round_trip() -> None:
-    from can_mass.estimation.rigid_body import body_of_mass_matrix
-
     theta = np.array([5000.0, 1.7, 0.05, 12000.0, 3000.0, 40.0])
     assert np.allclose(body_of_mass_matrix(mass_matrix(theta)), theta)
 
@@ -45,8 +51,9 @@ def test_api_shapes_and_protocol() -> None:
     zu = rng.normal(0, 3.0, (300, 4))
     zs = 0.3 * zu + rng.normal(0, 0.5, (300, 4))
     r = est.run(zu, zs)
-    for name in ("total_mass", "total_mass_std", "cg_from_front", "cg_lateral",
-                 "cg_from_front_std", "cg_lateral_std", "pitch_inertia", "roll_inertia"):  # fmt: skip
+    scalars = ("total_mass", "total_mass_std", "cg_from_front", "cg_lateral",
+               "cg_from_front_std", "cg_lateral_std", "pitch_inertia", "roll_inertia")  # fmt: skip
+    for name in scalars:
         assert getattr(r, name).shape == (300,), name
     for name, width in (("corner_load", 4), ("corner_load_std", 4), ("axle_load", 2),
                         ("axle_load_std", 2), ("mass", 4), ("sensor_inconsistent", 4)):  # fmt: skip
@@ -135,12 +142,11 @@ def test_reset_returns_to_the_prior() -> None:
 
 # ---------------------------------------------------------------------- on the full-vehicle sim
 @cache
-def full_drive(vehicle: str, frame_torsion: float | None = None, payload: bool = False):  # type: ignore[no-untyped-def]
+def full_drive(
+    vehicle: str, frame_torsion: float | None = None, payload: bool = False
+) -> SimResult:
     """A drive of can_mass.sim's full vehicle (60 s at 8 m/s; with ``payload``, 700 kg put on
     at a 10 s stop at 30 s and 50 s of driving after it)."""
-    from can_mass.sim import Scenario, simulate
-    from can_mass.sim.scenario import Payload
-
     prof = VehicleProfile.named(vehicle)
     kw: dict[str, object] = {}
     duration = 60.0
@@ -149,7 +155,7 @@ def full_drive(vehicle: str, frame_torsion: float | None = None, payload: bool =
         kw["speed_profile"] = ((0.0, v), (28.0, v), (30.0, 0.0), (40.0, 0.0), (42.0, v))
         kw["payloads"] = (Payload(35.0, 700.0, 0.8 * prof.wheelbase, -0.3),)
         duration = 92.0
-    return simulate(
+    return simulate_full(
         Scenario(duration=duration, speed=8.0, vehicle=prof,
                  total_mass=0.5 * sum(prof.prior.total_mass), cg_from_front=0.5 * prof.wheelbase,
                  cg_lateral=0.05, pitch_index=1.1, roll_index=0.9, track_coherence=0.3,

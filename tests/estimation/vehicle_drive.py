@@ -32,7 +32,9 @@ class Drive:
     v: np.ndarray | None = None
 
 
-def road(n: int, speed: float, wheelbase: float, coherence: float, rms: float, seed: int):
+def road(
+    n: int, speed: float, wheelbase: float, coherence: float, rms: float, seed: int
+) -> np.ndarray:
     """Road heights (n, 4) under FL FR RL RR [m]."""
     rng = np.random.default_rng(seed)
     ds = speed * TS
@@ -52,7 +54,7 @@ def road(n: int, speed: float, wheelbase: float, coherence: float, rms: float, s
     return np.stack([front[:, 0], front[:, 1], rear[:, 0], rear[:, 1]], axis=1)
 
 
-def simulate(
+def simulate(  # noqa: PLR0915  (one integration loop, kept whole to read as the equations)
     profile: VehicleProfile,
     mass: float,
     a: float,
@@ -69,7 +71,7 @@ def simulate(
     stop: tuple[float, float] | None = None,  # (start, length) [s]: road frozen
     frame_twist: float = 0.0,  # gain of a twist added to the body accelerations (w pattern)
 ) -> Drive:
-    n = int(round(duration / TS))
+    n = round(duration / TS)
     zr = road(n, speed, profile.wheelbase, coherence, rms, seed)
     if stop is not None:
         k0, k1 = int(stop[0] / TS), int((stop[0] + stop[1]) / TS)
@@ -126,9 +128,9 @@ def simulate(
             x = zs_c - zu
             v = zsd_c - zud
             f = -ks * x - np.where(v > 0, cext, ccmp) * v
-            for ax, (l, rr) in enumerate(((0, 1), (2, 3))):
-                bar = bars[ax] * (x[l] - x[rr])
-                f[l] -= bar
+            for ax, (left, rr) in enumerate(((0, 1), (2, 3))):
+                bar = bars[ax] * (x[left] - x[rr])
+                f[left] -= bar
                 f[rr] += bar
             # about the CG: force and moments
             F = f.sum()
@@ -167,5 +169,7 @@ def simulate(
         out_zs = out_zs + tw[:, None] * np.array([1.0, -1.0, -1.0, 1.0])[None, :]
     zs = out_zs + noise * rng.standard_normal((n, 4))
     zu_m = out_zu + noise * rng.standard_normal((n, 4))
-    loads = np.array([profile.static_corner_loads(mm, a1, e1) for mm, a1, e1 in zip(masses, aa, ee)])
+    loads = np.array(
+        [profile.static_corner_loads(mm, a1, e1) for mm, a1, e1 in zip(masses, aa, ee, strict=True)]
+    )
     return Drive(zu_m, zs, zs_true, masses, aa, ee, loads, out_x, out_v)
