@@ -128,6 +128,11 @@ class VehicleConfig(EstimatorConfig):
         inertias are searched from a fifth of the low end to five times the high end.
     noise_std_prior : float
         Sensor noise 1-sigma assumed before the online estimate has data [m/s^2].
+    saturation : float
+        A reading at or beyond this [m/s^2] is taken as clipped (the wire's range is +-163.84):
+        it and the 0.1 s after it are not learnt from. Measured: a truck at 12 m/s on
+        the default terrain clips ``zu''`` on about 8 % of samples, and fitted through the
+        clipping the total mass wandered by -28 to +55 %.
     min_excitation : float
         A block is learnt from when the unsprung power exceeds this many times the noise power.
     stop_s : float
@@ -138,6 +143,9 @@ class VehicleConfig(EstimatorConfig):
         Learnt time [s] before an estimate is ready.
     change_min_s : float
         Post-stop data [s] before the post-stop window is compared with the long one.
+    verify_s : float
+        Post-stop data [s] after which, with no change found, the estimate is verified (the
+        load is the one before the stop) and the comparison ends.
     change_rel, change_z, change_confirm
         A load change: total masses that differ by more than ``change_rel`` with a z-score above
         ``change_z`` at ``change_confirm`` consecutive checks.
@@ -169,12 +177,14 @@ class VehicleConfig(EstimatorConfig):
     pitch_index_range: tuple[float, float] = (0.7, 1.3)
     roll_index_range: tuple[float, float] = (0.7, 1.3)
     noise_std_prior: float = 0.54
+    saturation: float = 163.0
     min_excitation: float = 2.0
     stop_s: float = 2.0
     warmup_s: float = 2.0
     min_samples_s: float = 5.0
     change_min_s: float = 6.0
-    change_rel: float = 0.04
+    verify_s: float = 20.0
+    change_rel: float = 0.02
     change_z: float = 5.0
     change_confirm: int = 3
     score_lags_s: float = 3.0
@@ -198,9 +208,11 @@ class VehicleConfig(EstimatorConfig):
                      "retarget"):  # fmt: skip
             check_positive(name, getattr(self, name))
         for name in ("noise_std_prior", "stop_s", "warmup_s", "min_samples_s", "change_min_s",
+                     "verify_s",
                      "change_z", "score_lags_s", "converged_rel_std", "sensor_gain",
                      "sensor_warp"):  # fmt: skip
             check_positive(name, getattr(self, name))
+        check_positive("saturation", self.saturation)
         for name in ("min_excitation", "change_rel", "model_floor", "cg_floor"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
@@ -444,6 +456,7 @@ class VehicleEstimator(BatchEstimator):
         self._hp_state = np.zeros((3, 8 + 4 * N_THETA))
         self._hp_fresh = True
         self._warm = 0
+        self._clip_hold = 0  # samples still not learnt after a clipped one
         self._gens: list[_Quadratic] = []
         self._prior = _Quadratic(self._centre)  # the carried dampers after a load change
         self._scores = np.zeros((self._lags, N_THETA))  # the last blocks' scores, newest last
@@ -663,6 +676,18 @@ class VehicleEstimator(BatchEstimator):
             self._warm = max(0, self._warm - n)
         if not self.excited:
             weight[:] = 0.0
+        clipped = np.max(np.abs(self._buf[:, :n]), axis=(0, 2)) >= self.config.saturation
+        if clipped.any() or self._clip_hold:
+            # A clipped reading is no suspension's motion, and the model driven by a clipped
+            # zu'' is off for a moment after it: that sample and the next 0.1 s are not learnt.
+            hold = round(0.1 / self.config.sample_time)
+            last = np.where(clipped, np.arange(n), -(10**9))
+            last = np.maximum.accumulate(last)
+            since = np.arange(n) - last
+            carried = np.arange(n) < self._clip_hold
+            weight[(since <= hold) | carried] = 0.0
+            tail = n - 1 - int(last[-1]) if last[-1] >= 0 else 10**9
+            self._clip_hold = max(0, hold - tail) if tail < 10**9 else max(0, self._clip_hold - n)
         learnt = bool(weight.sum() > 0.0)
         self._after_stop()
         if learnt:
@@ -813,12 +838,22 @@ class VehicleEstimator(BatchEstimator):
         the post-stop data (and the dampers, as a prior)."""
         cfg = self.config
         post = [g for g in self._gens if g.post_stop]
-        if not post or sum(g.n for g in post) < cfg.change_min_s / cfg.sample_time:
+        post_n = sum(g.n for g in post)
+        if not post or post_n < cfg.change_min_s / cfg.sample_time:
             return
         carried = self._carry_dampers(self._fit)
         fit = self._solve(post, carried)
         m_long, m_short = self._theta[0], fit.theta[0]
-        var = max(self._fit.cov[0, 0], 0.0) + max(fit.cov[0, 0], 0.0)
+        # Both fits' spread as for white residuals at the sensor noise: their sandwiches hold
+        # the scores at the old load's model, inflated by the very change that is looked for
+        # (measured: 341 and 92 kg against a change of 464 kg, 8 s after a stop).
+        scale = self._prior_scale
+        try:
+            h_inv = [np.linalg.inv(f.hess * np.outer(scale, scale))[0, 0] * scale[0] ** 2
+                     for f in (fit, self._fit)]  # fmt: skip
+        except np.linalg.LinAlgError:
+            return
+        var = self._noise_var() * max(float(sum(h_inv)), 0.0)
         var += (cfg.model_floor * m_long) ** 2
         diff = abs(m_short - m_long)
         z = diff / math.sqrt(var) if var > 0 else 0.0
@@ -835,7 +870,8 @@ class VehicleEstimator(BatchEstimator):
             self.changes += 1
             self._confirm = 0
             self.verifying = False
-        elif not candidate and fit.ready:
+        elif not candidate and fit.ready and post_n >= cfg.verify_s / cfg.sample_time:
+            # Long enough after the stop without a change: the load is the one before it.
             self.verifying = False
             for g in post:
                 g.post_stop = False
