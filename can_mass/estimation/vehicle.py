@@ -91,6 +91,8 @@ N_THETA = 10
 ABSURD_ACCELERATION = 1.0e4
 #: Learnt time [s] before the sensor check's means start, and their length before it judges.
 SENSOR_AFTER_S = 10.0
+#: Consecutive checks (2 s each) a corner must stand out for before it is named.
+SENSOR_CONFIRM = 3
 #: The 4th difference of white noise has 70 times its variance (1 + 16 + 36 + 16 + 1).
 _D4_GAIN = 70.0
 
@@ -476,6 +478,7 @@ class VehicleEstimator(BatchEstimator):
         self._warp_power = 0.0
         self._learnt = 0.0  # samples learnt from since the reset
         self._sensor_blocks = 0  # blocks in the sensor check's means
+        self._sensor_run = np.zeros(4, dtype=np.int64)  # consecutive checks a corner stood out
         self._published = 0
         self.changes = 0
         self.sensor_inconsistent = np.zeros(4, dtype=bool)
@@ -606,6 +609,7 @@ class VehicleEstimator(BatchEstimator):
         self._warp_power = 0.0
         self._learnt = 0.0
         self._sensor_blocks = 0
+        self._sensor_run[:] = 0
         self.changes = 0
         self.sensor_inconsistent[:] = False
         self.sensor_inconsistent_count[:] = 0
@@ -924,6 +928,10 @@ class VehicleEstimator(BatchEstimator):
             for c in range(4):
                 others = float(np.max(np.delete(gain, c)))
                 flags[c] = gain[c] > cfg.sensor_gain and gain[c] > 3.0 * others
+        # Named only when it persists for three checks (6 s): a bad sensor stays bad, a frame's
+        # twist moves from corner to corner with the road.
+        self._sensor_run = np.where(flags, self._sensor_run + 1, 0)
+        flags = self._sensor_run >= SENSOR_CONFIRM
         self.sensor_inconsistent = flags
         self.sensor_inconsistent_count += flags
 
