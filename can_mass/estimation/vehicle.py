@@ -91,6 +91,8 @@ N_THETA = 10
 ABSURD_ACCELERATION = 1.0e4
 #: Learnt time [s] before the sensor check's means start, and their length before it judges.
 SENSOR_AFTER_S = 10.0
+#: Consecutive checks (2 s each) a corner must stand out for before it is named.
+SENSOR_CONFIRM = 3
 #: The 4th difference of white noise has 70 times its variance (1 + 16 + 36 + 16 + 1).
 _D4_GAIN = 70.0
 
@@ -128,6 +130,11 @@ class VehicleConfig(EstimatorConfig):
         inertias are searched from a fifth of the low end to five times the high end.
     noise_std_prior : float
         Sensor noise 1-sigma assumed before the online estimate has data [m/s^2].
+    saturation : float
+        A reading at or beyond this [m/s^2] is taken as clipped (the wire's range is +-163.84):
+        it and the 0.1 s after it are not learnt from. Measured: a truck at 12 m/s on
+        the default terrain clips ``zu''`` on about 8 % of samples, and fitted through the
+        clipping the total mass wandered by -28 to +55 %.
     min_excitation : float
         A block is learnt from when the unsprung power exceeds this many times the noise power.
     stop_s : float
@@ -138,6 +145,9 @@ class VehicleConfig(EstimatorConfig):
         Learnt time [s] before an estimate is ready.
     change_min_s : float
         Post-stop data [s] before the post-stop window is compared with the long one.
+    verify_s : float
+        Post-stop data [s] after which, with no change found, the estimate is verified (the
+        load is the one before the stop) and the comparison ends.
     change_rel, change_z, change_confirm
         A load change: total masses that differ by more than ``change_rel`` with a z-score above
         ``change_z`` at ``change_confirm`` consecutive checks.
@@ -169,12 +179,14 @@ class VehicleConfig(EstimatorConfig):
     pitch_index_range: tuple[float, float] = (0.7, 1.3)
     roll_index_range: tuple[float, float] = (0.7, 1.3)
     noise_std_prior: float = 0.54
+    saturation: float = 163.0
     min_excitation: float = 2.0
     stop_s: float = 2.0
     warmup_s: float = 2.0
     min_samples_s: float = 5.0
     change_min_s: float = 6.0
-    change_rel: float = 0.04
+    verify_s: float = 20.0
+    change_rel: float = 0.02
     change_z: float = 5.0
     change_confirm: int = 3
     score_lags_s: float = 3.0
@@ -198,9 +210,11 @@ class VehicleConfig(EstimatorConfig):
                      "retarget"):  # fmt: skip
             check_positive(name, getattr(self, name))
         for name in ("noise_std_prior", "stop_s", "warmup_s", "min_samples_s", "change_min_s",
+                     "verify_s",
                      "change_z", "score_lags_s", "converged_rel_std", "sensor_gain",
                      "sensor_warp"):  # fmt: skip
             check_positive(name, getattr(self, name))
+        check_positive("saturation", self.saturation)
         for name in ("min_excitation", "change_rel", "model_floor", "cg_floor"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
@@ -314,11 +328,11 @@ class VehicleRun(EstimateRun):
     axle_load_std: FloatArray = field(default_factory=lambda: np.empty((0, 2)))
     pitch_inertia: FloatArray = field(default_factory=lambda: np.empty(0))
     roll_inertia: FloatArray = field(default_factory=lambda: np.empty(0))
-    ready: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
-    out_of_prior: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
-    excited: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
-    verifying: FloatArray = field(default_factory=lambda: np.empty(0, dtype=bool))
-    sensor_inconsistent: FloatArray = field(default_factory=lambda: np.empty((0, 4), dtype=bool))
+    ready: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    out_of_prior: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    excited: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    verifying: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    sensor_inconsistent: BoolArray = field(default_factory=lambda: np.empty((0, 4), dtype=bool))
 
 
 class _Quadratic:
@@ -404,7 +418,9 @@ class VehicleEstimator(BatchEstimator):
     def __init__(self, config: VehicleConfig | None = None, count: int = 4) -> None:
         cfg = config if config is not None else VehicleConfig()
         if count != 4:
-            raise ConfigError(f"count {count!r}: the vehicle estimator takes one vehicle, 4 corners")
+            raise ConfigError(
+                f"count {count!r}: the vehicle estimator takes one vehicle, 4 corners"
+            )
         super().__init__(cfg, count)
         self.config: VehicleConfig = cfg
         prof = cfg.profile
@@ -442,6 +458,7 @@ class VehicleEstimator(BatchEstimator):
         self._hp_state = np.zeros((3, 8 + 4 * N_THETA))
         self._hp_fresh = True
         self._warm = 0
+        self._clip_hold = 0  # samples still not learnt after a clipped one
         self._gens: list[_Quadratic] = []
         self._prior = _Quadratic(self._centre)  # the carried dampers after a load change
         self._scores = np.zeros((self._lags, N_THETA))  # the last blocks' scores, newest last
@@ -461,6 +478,7 @@ class VehicleEstimator(BatchEstimator):
         self._warp_power = 0.0
         self._learnt = 0.0  # samples learnt from since the reset
         self._sensor_blocks = 0  # blocks in the sensor check's means
+        self._sensor_run = np.zeros(4, dtype=np.int64)  # consecutive checks a corner stood out
         self._published = 0
         self.changes = 0
         self.sensor_inconsistent = np.zeros(4, dtype=bool)
@@ -475,12 +493,12 @@ class VehicleEstimator(BatchEstimator):
     @property
     def mass(self) -> FloatArray:
         """Static corner loads [kg], shape (4,)."""
-        return self._out[_R_LOAD]
+        return np.asarray(self._out[_R_LOAD])
 
     @property
     def mass_std(self) -> FloatArray:
         """1-sigma of the corner loads [kg], shape (4,)."""
-        return self._out[_R_LOAD_STD]
+        return np.asarray(self._out[_R_LOAD_STD])
 
     @property
     def damping(self) -> FloatArray:
@@ -489,11 +507,11 @@ class VehicleEstimator(BatchEstimator):
 
     @property
     def damping_ext(self) -> FloatArray:
-        return self._out[_R_EXT]
+        return np.asarray(self._out[_R_EXT])
 
     @property
     def damping_cmp(self) -> FloatArray:
-        return self._out[_R_CMP]
+        return np.asarray(self._out[_R_CMP])
 
     @property
     def converged(self) -> BoolArray:
@@ -504,19 +522,19 @@ class VehicleEstimator(BatchEstimator):
 
     @property
     def corner_load(self) -> FloatArray:
-        return self._out[_R_LOAD]
+        return np.asarray(self._out[_R_LOAD])
 
     @property
     def corner_load_std(self) -> FloatArray:
-        return self._out[_R_LOAD_STD]
+        return np.asarray(self._out[_R_LOAD_STD])
 
     @property
     def axle_load(self) -> FloatArray:
-        return self._out[_R_AXLE, :2]
+        return np.asarray(self._out[_R_AXLE, :2])
 
     @property
     def axle_load_std(self) -> FloatArray:
-        return self._out[_R_AXLE, 2:]
+        return np.asarray(self._out[_R_AXLE, 2:])
 
     @property
     def total_mass(self) -> float:
@@ -591,6 +609,7 @@ class VehicleEstimator(BatchEstimator):
         self._warp_power = 0.0
         self._learnt = 0.0
         self._sensor_blocks = 0
+        self._sensor_run[:] = 0
         self.changes = 0
         self.sensor_inconsistent[:] = False
         self.sensor_inconsistent_count[:] = 0
@@ -609,6 +628,12 @@ class VehicleEstimator(BatchEstimator):
     def _retarget(self, theta: FloatArray) -> None:
         """The model at ``theta`` from the next block (state carried on): a new generation."""
         self._model = self._model.retarget(theta)
+
+    def run(self, zu_dd: ArrayLike, zs_dd: ArrayLike) -> VehicleRun:
+        """A whole record (T, 4) [m/s^2]; the vehicle estimates after each sample."""
+        out = super().run(zu_dd, zs_dd)
+        assert isinstance(out, VehicleRun)
+        return out
 
     # ------------------------------------------------------------------ samples
     def _step(self, zu: FloatArray, zs: FloatArray, gate: BoolArray | None) -> None:
@@ -655,6 +680,18 @@ class VehicleEstimator(BatchEstimator):
             self._warm = max(0, self._warm - n)
         if not self.excited:
             weight[:] = 0.0
+        clipped = np.max(np.abs(self._buf[:, :n]), axis=(0, 2)) >= self.config.saturation
+        if clipped.any() or self._clip_hold:
+            # A clipped reading is no suspension's motion, and the model driven by a clipped
+            # zu'' is off for a moment after it: that sample and the next 0.1 s are not learnt.
+            hold = round(0.1 / self.config.sample_time)
+            last = np.where(clipped, np.arange(n), -(10**9))
+            last = np.maximum.accumulate(last)
+            since = np.arange(n) - last
+            carried = np.arange(n) < self._clip_hold
+            weight[(since <= hold) | carried] = 0.0
+            tail = n - 1 - int(last[-1]) if last[-1] >= 0 else 10**9
+            self._clip_hold = max(0, hold - tail) if tail < 10**9 else max(0, self._clip_hold - n)
         learnt = bool(weight.sum() > 0.0)
         self._after_stop()
         if learnt:
@@ -805,12 +842,22 @@ class VehicleEstimator(BatchEstimator):
         the post-stop data (and the dampers, as a prior)."""
         cfg = self.config
         post = [g for g in self._gens if g.post_stop]
-        if not post or sum(g.n for g in post) < cfg.change_min_s / cfg.sample_time:
+        post_n = sum(g.n for g in post)
+        if not post or post_n < cfg.change_min_s / cfg.sample_time:
             return
         carried = self._carry_dampers(self._fit)
         fit = self._solve(post, carried)
         m_long, m_short = self._theta[0], fit.theta[0]
-        var = max(self._fit.cov[0, 0], 0.0) + max(fit.cov[0, 0], 0.0)
+        # Both fits' spread as for white residuals at the sensor noise: their sandwiches hold
+        # the scores at the old load's model, inflated by the very change that is looked for
+        # (measured: 341 and 92 kg against a change of 464 kg, 8 s after a stop).
+        scale = self._prior_scale
+        try:
+            h_inv = [np.linalg.inv(f.hess * np.outer(scale, scale))[0, 0] * scale[0] ** 2
+                     for f in (fit, self._fit)]  # fmt: skip
+        except np.linalg.LinAlgError:
+            return
+        var = self._noise_var() * max(float(sum(h_inv)), 0.0)
         var += (cfg.model_floor * m_long) ** 2
         diff = abs(m_short - m_long)
         z = diff / math.sqrt(var) if var > 0 else 0.0
@@ -827,7 +874,8 @@ class VehicleEstimator(BatchEstimator):
             self.changes += 1
             self._confirm = 0
             self.verifying = False
-        elif not candidate and fit.ready:
+        elif not candidate and fit.ready and post_n >= cfg.verify_s / cfg.sample_time:
+            # Long enough after the stop without a change: the load is the one before it.
             self.verifying = False
             for g in post:
                 g.post_stop = False
@@ -880,6 +928,10 @@ class VehicleEstimator(BatchEstimator):
             for c in range(4):
                 others = float(np.max(np.delete(gain, c)))
                 flags[c] = gain[c] > cfg.sensor_gain and gain[c] > 3.0 * others
+        # Named only when it persists for three checks (6 s): a bad sensor stays bad, a frame's
+        # twist moves from corner to corner with the road.
+        self._sensor_run = np.where(flags, self._sensor_run + 1, 0)
+        flags = self._sensor_run >= SENSOR_CONFIRM
         self.sensor_inconsistent = flags
         self.sensor_inconsistent_count += flags
 
@@ -890,7 +942,7 @@ class VehicleEstimator(BatchEstimator):
         lo, hi = self._lower, self._upper
         cov = fit.cov
         std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        m, a, e = (float(v) for v in theta[:3])
+        m = float(theta[0])
         ready = fit.ready
         beyond = False
         if ready:
@@ -1016,8 +1068,9 @@ class VehicleEstimator(BatchEstimator):
         prior = _Quadratic(prior_theta)
         prior.sts = state_field(state, "prior_sts", shape, float, big)
         prior.score_var = state_field(state, "prior_score_var", shape, float, big)
-        for name, matrix in (("sts", merged.sts), ("score_var", merged.score_var),
-                             ("prior_sts", prior.sts), ("prior_score_var", prior.score_var)):  # fmt: skip
+        matrices = {"sts": merged.sts, "score_var": merged.score_var, "prior_sts": prior.sts,
+                    "prior_score_var": prior.score_var}  # fmt: skip
+        for name, matrix in matrices.items():
             if not np.allclose(matrix, matrix.T, rtol=1e-9, atol=0.0):
                 raise StateFileError(f"state field {name!r} is not symmetric")
             # A Newey-West sum is positive semi-definite only over a whole record: a diagonal is.
