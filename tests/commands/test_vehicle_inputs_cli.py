@@ -1,6 +1,7 @@
 """Issue 22's acceptance: ``can-mass replay truck-own-format.log --vehicle examples/truck.toml``
 gives the estimates of the same drive in ICD format within 0.2 % of mass; ``--channel`` picks
-one channel of a multi-channel log, in every format; ``simulate --vehicle`` writes the log."""
+one channel of a multi-channel log, in every format; ``simulate --vehicle`` writes the truck's
+own messages."""
 
 import csv
 from pathlib import Path
@@ -9,10 +10,15 @@ import can
 import pytest
 
 from can_mass.cli import main
+from can_mass.services.vehicle_frames import vehicle_log_frames, write_vehicle_log
+from can_mass.sim import Scenario
+from can_mass.vehicles import VehicleProfile
 
 EXAMPLE = Path(__file__).parents[2] / "examples" / "truck.toml"
 #: The acceptance drive: the simulator's default off-road drive, long enough for every corner
-#: to converge (Scenario defaults, seed 0).
+#: to converge (Scenario defaults, seed 0), in the quarter-car world: the per-corner estimator
+#: (with the hmmwv's suspension) must converge on it for the comparison to mean something, and
+#: ``simulate --vehicle`` would drive the truck itself (issue 18).
 SECONDS = "300"
 
 
@@ -26,11 +32,24 @@ def two_formats(tmp_path_factory):
     """The same simulated drive as SuspAccel frames (ICD) and in the truck's own format."""
     folder = tmp_path_factory.mktemp("truck")
     icd, own = folder / "icd-format.log", folder / "truck-own-format.log"
-    assert main(["simulate", "--log", str(icd), "--duration", SECONDS]) == 0
     assert (
-        main(["simulate", "--log", str(own), "--duration", SECONDS, "--vehicle", str(EXAMPLE)]) == 0
+        main(["simulate", "--log", str(icd), "--duration", SECONDS, "--model", "quarter-car"]) == 0
     )
+    inputs = VehicleProfile.from_toml(EXAMPLE).inputs
+    drive = Scenario(model="quarter-car", duration=float(SECONDS))
+    assert write_vehicle_log(own, drive, inputs) > 0
     return icd, own
+
+
+def test_simulate_vehicle_writes_the_trucks_own_messages_of_a_truck_drive(tmp_path):
+    log = tmp_path / "truck.log"
+    assert main(["simulate", "--log", str(log), "--duration", "2", "--vehicle", str(EXAMPLE)]) == 0
+    frames = list(can.LogReader(log))
+    assert {f.arbitration_id for f in frames} == {0x18FF5A10, 0x18FF5A11, 0x18FF5A12, 0x18FF5A13}
+    truck = VehicleProfile.from_toml(EXAMPLE)
+    drive = Scenario(vehicle=truck, duration=2.0, total_mass=8000.0, cg_from_front=2.6)
+    expected = list(vehicle_log_frames(drive, truck.inputs))
+    assert [bytes(f.data) for f in frames] == [bytes(f.data) for f in expected]
 
 
 @pytest.mark.slow
