@@ -372,9 +372,9 @@ def _do_simulate(args: argparse.Namespace) -> int:
     if args.start_index < 0:
         raise ConfigError(f"start index {args.start_index} must be >= 0")
     scenario = scenario_from_args(args)
-    say("simulate", describe(scenario))
     inputs = scenario.vehicle.inputs
     if args.log:
+        say("simulate", describe(scenario))
         t0 = time.perf_counter()
         if inputs is not None:
             from can_mass.services.vehicle_frames import write_vehicle_log  # noqa: PLC0415
@@ -389,7 +389,7 @@ def _do_simulate(args: argparse.Namespace) -> int:
         )
         return 0
     bus = open_bus_from_args(args, consumes=NO_FRAMES)  # it only sends
-    say("simulate", f"{scenario.duration:g} s at {args.speedup:g}x real time")
+    say("simulate", f"{scenario.duration:g} s at {args.speedup:g}x real time: {describe(scenario)}")
     with graceful_stop() as stop:
         try:
             reopen = bus_opener_from_args(args, consumes=NO_FRAMES)
