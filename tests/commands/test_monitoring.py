@@ -28,16 +28,33 @@ from tests.support import (
 )
 
 
+def _drain(notify: socket.socket) -> None:
+    """Read the notify messages queued, as systemd would: a unix datagram socket queues
+    few, and a full one drops the daemon's next message (STOPPING=1 at the end)."""
+    notify.setblocking(False)
+    try:
+        while True:
+            notify.recv(4096)
+    except BlockingIOError:
+        pass
+    finally:
+        notify.setblocking(True)
+
+
 def _wait_get(
     url: str,
     working: subprocess.Popen[str],
     until: Callable[[int, str], bool] = lambda status, body: True,
+    notify: socket.socket | None = None,
 ) -> tuple[int, str]:
     """GET ``url`` until ``until(status, body)``: for as long as ``working`` uses CPU, and
-    at most while it uses 30 s of CPU (the process's own time, not the wall clock's)."""
+    at most while it uses 30 s of CPU (the process's own time, not the wall clock's).
+    Reads ``notify`` meanwhile."""
     stalled = ProgressDeadline(30.0)
     budget = cpu_ticks(working) + 30 * os.sysconf("SC_CLK_TCK")
     while True:
+        if notify is not None:
+            _drain(notify)
         try:
             status, body = http_get(url)
             if until(status, body):
@@ -73,11 +90,11 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
             pings += datagrams(notify, "WATCHDOG=1", 30.0, working=(est,))
             assert pings.count("WATCHDOG=1") >= 2, pings
             base = f"http://127.0.0.1:{port}"
-            status, body = _wait_get(base + "/health", est)
+            status, body = _wait_get(base + "/health", est, notify=notify)
             assert status == 503 and json.loads(body)["status"] == "no frame received yet"
             # Long enough to be still driving when the metrics are read; stopped after.
             sim = can_mass("simulate", *remote, "--duration", "120", "--speedup", "2")
-            _wait_get(base + "/health", est, until=lambda status, body: status == 200)
+            _wait_get(base + "/health", est, lambda status, _: status == 200, notify)
 
             def samples_of(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
                 return {
@@ -96,19 +113,21 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
                     and math.isfinite(rl)
                 )
 
-            status, text = _wait_get(base + "/metrics", est, until=counted)
+            status, text = _wait_get(base + "/metrics", est, counted, notify)
             samples = samples_of(text)
             rx = samples[("can_mass_frames_per_second", (("direction", "received"),))]
-            assert (
-                200 < rx <= 1700
-            )  # at most the simulator's 4 x 200 Hz at 2x (a busy machine lags)
-            assert samples[("can_mass_diag_rx_frames_total", ())] > 1000
+            # The simulator's 4 x 200 Hz at 2x is 1600 frames/s; over one second's update a
+            # loaded machine shows less, or more when a stalled daemon catches up (1882
+            # seen at load 14), never the total (past INIT: over 6400 frames by now).
+            total = samples[("can_mass_diag_rx_frames_total", ())]
+            assert 200 < rx < 3 * 1600 < total, (rx, total)
             assert samples[("can_mass_diag_crc_errors_total", ())] == 0
             assert 100 < samples[("can_mass_corner_mass_kg", (("corner", "RL"),))] < 3000
             assert samples[("can_mass_latency_seconds_count", ())] > 10
             stop(sim)  # the frames stop
-            status, body = _wait_get(base + "/health", est, until=lambda status, _: status == 503)
+            status, body = _wait_get(base + "/health", est, lambda status, _: status == 503, notify)
             assert json.loads(body)["status"] == "frames stale"
+            _drain(notify)
         finally:
             code, _, err = stop(est)
             if sim is not None:
