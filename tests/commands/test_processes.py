@@ -201,7 +201,8 @@ def test_demo_runs_end_to_end(tmp_path):
     # The banner names the estimator the daemon said it runs (it was hard-coded "PCE, S = 7").
     assert "estimator: PCE-ML (--method ml): the likelihood's global maximum" in out
     # Frames the gateway missed are explained: held back by the daemon's send pacing.
-    lost = next(ln for ln in out.splitlines() if ln.startswith("gateway: ") and "lost" in ln)
+    # (The view's own "gateway: N estimate frames accepted, ..." lines are the live table's.)
+    [lost] = [ln for ln in out.splitlines() if ln.startswith("gateway: ") and "accepted" not in ln]
     assert lost == "gateway: no estimate frame lost" or "the daemon held back" in lost, lost
     assert "lost on the bus" not in lost, lost
     assert (tmp_path / "convergence.png").stat().st_size > 10_000
