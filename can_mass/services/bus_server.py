@@ -130,18 +130,29 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
         """
 
         def __init__(self, server: Any, websocket: Any, address: str) -> None:
-            super().__init__(server.config, websocket)
             self.address = address
             self._server = server
-            self._matches = _filter_matcher(self.config.get("can_filters"))
+            self._matches: Callable[[can.Message], bool] = lambda msg: False
             self.outbox: deque[Any] = deque(maxlen=server.client_queue)
             self._outbox_lock = threading.Lock()
             self._ready = threading.Event()
             self.dropped_frames = 0
             self._next_report_s = 0.0
+            try:
+                super().__init__(server.config, websocket)  # calls send_bus_response
+            except BaseException:
+                server.remove_client(self)
+                raise
             self._writer = threading.Thread(
                 target=self._write_to_client, name=f"{threading.current_thread().name}-writer"
             )
+
+        def send_bus_response(self, channel_info: str) -> None:
+            """Registered for the fan-out before the client hears that it is connected, so
+            it misses no frame sent after that (its filters came in the bus request)."""
+            self._matches = _filter_matcher(self.config.get("can_filters"))
+            self._server.add_client(self)
+            super().send_bus_response(channel_info)
 
         def run(self) -> None:
             self._writer.start()
@@ -251,8 +262,7 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
             websocket = BufferedWebSocket(None, protocol_name, sock=self.request)
             host, port = self.client_address[:2]
             address = f"{host}:{port}"
-            protocol = BoundedProtocol(self.server, websocket, address)
-            self.server.add_client(protocol)
+            protocol = BoundedProtocol(self.server, websocket, address)  # adds itself
             try:
                 protocol.run()
             finally:
@@ -286,6 +296,8 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
 
         def remove_client(self, protocol: BoundedProtocol) -> None:
             with self._requests_lock:
+                if protocol not in self.clients:
+                    return  # its handshake failed before it was added
                 self.clients.remove(protocol)
                 self._receivers = tuple(self.clients)
                 self._dropped_by_gone += protocol.dropped_frames
