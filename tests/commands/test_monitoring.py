@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import socket
 import subprocess
@@ -87,9 +88,11 @@ def _run_watched_daemon(notify: socket.socket, path: str) -> None:
 
             def counted(status: int, text: str) -> bool:  # past a few metric updates
                 got = samples_of(text) if status == 200 else {}
+                rl = got.get(("can_mass_corner_mass_kg", (("corner", "RL"),)), float("nan"))
                 return (
                     got.get(("can_mass_latency_seconds_count", ()), 0) > 10
                     and got.get(("can_mass_diag_rx_frames_total", ()), 0) > 2000
+                    and not math.isnan(rl)  # past INIT, whose values are not available
                 )
 
             status, text = _wait_get(base + "/metrics", est, until=counted)
