@@ -175,7 +175,11 @@ def test_sigterm_stops_every_service_with_exit_0(command, tmp_path):
 
 def test_an_unreachable_bus_is_a_one_line_error():
     port = free_port()
-    proc = can_mass("estimate", "--no-state", *_remote(f"ws://127.0.0.1:{port}/"))
+    # --connect-timeout 0: one try (the wait of the default 10 s says so on a line of its
+    # own first: tests/commands/test_bus_reconnect.py).
+    proc = can_mass(
+        "estimate", "--no-state", "--connect-timeout", "0", *_remote(f"ws://127.0.0.1:{port}/")
+    )
     try:
         wait_while_working(proc)
         _, err = proc.communicate()
