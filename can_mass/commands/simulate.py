@@ -35,7 +35,7 @@ examples:
   can-mass simulate --log drive.log --duration 300 --seed 3
   can-mass simulate --log stop.log --stop 100 30 --load-change 110 all 1200
   can-mass simulate --log faults.log --fault dropout FR 50 52 --fault saturation RL 80 81
-  can-mass simulate --log truck.log --vehicle examples/truck.toml   # the truck's own frames
+  can-mass simulate --log truck.log --vehicle examples/truck.toml   # in the truck format
 """
 
 #: Time [s] the speed profile takes to slow down into, and to pull away from, a stop.
