@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 from typing import IO, Any
 
@@ -43,6 +44,8 @@ examples:
   can-mass replay day1.blf day2.blf --out est.csv --log-out est.log
   can-mass replay fleet/ --per-file --jobs 2 --summary masses.csv
   can-mass replay fleet/ --per-file --dask local --summary masses.jsonl
+  can-mass replay drive.log --report report.html     # figures inline SVG, one file
+  can-mass replay fleet/ --per-file --report reports/  # one per file + reports/index.html
   can-mass replay drive.asc --method paper --order 5 --gains 0.05 0.05
   can-mass replay drive.log --j1939 --log-out est.log   # + VW and CVW, every 1 s
   can-mass replay truck.blf --vehicle examples/truck.toml --channel 1   # its own signals
@@ -70,6 +73,14 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "--per-file", action="store_true", help="each file is its own drive, with its own state"
     )
     p.add_argument("--summary", metavar="PATH", default=None, help=SUMMARY_HELP)
+    p.add_argument(
+        "--report",
+        metavar="PATH",
+        default=None,
+        help="write a self-contained HTML report of the drive (convergence with 2-sigma "
+        "bands, statuses over time, fault counters, summary; figures inline SVG); with "
+        "--per-file PATH is a directory: one report per file and an index.html",
+    )
     p.add_argument(
         "--jobs", type=int, default=1, metavar="N", help="with --per-file: N worker processes"
     )
@@ -136,18 +147,36 @@ def _do_replay(args: argparse.Namespace) -> int:
     if skipped:
         say("replay", f"skipped {len(skipped)} files that are not logs (first: {skipped[0]})")
     progress = _progress(files)
+    started = time.perf_counter()
     try:
         results = _run(args, config, options, files, progress)
     finally:
         progress.close()
+    wall_s = time.perf_counter() - started
     if len(results) == 1 and results[0].frames == 0 and results[0].error:
-        raise ConfigError(results[0].error)  # nothing was read: one error line
+        # Nothing was read: one error line, naming the file (issue 21).
+        raise ConfigError(f"{results[0].file}: {results[0].error}")
     if args.summary:
         with open_output(args.summary) as out:
             rows = write_summary(out, results, jsonl=args.summary.lower().endswith(".jsonl"))
         say("replay", f"wrote {rows} summary rows to {args.summary}")
-    print(_report(results, args.per_file))
+    if args.report:
+        _write_reports(results, args.report, args.per_file)
+    print(_report(results, args.per_file, wall_s))
     return 1 if any(r.failed for r in results) else 0
+
+
+def _write_reports(results: list[Any], path: str, per_file: bool) -> None:
+    from can_mass.commands._output import say  # noqa: PLC0415
+    from can_mass.errors import ConfigError  # noqa: PLC0415
+    from can_mass.services.replay import write_reports  # noqa: PLC0415
+
+    try:
+        written = write_reports(results, path, per_file)
+    except OSError as err:
+        raise ConfigError(f"cannot write the report {path}: {err.strerror}") from err
+    where = written[0] if len(written) == 1 else f"{len(written) - 1} reports and {written[-1]}"
+    say("replay", f"wrote {where}")
 
 
 def _run(
@@ -247,8 +276,12 @@ def _progress(files: list[str]) -> _Plain | _Bar:
     return _Bar(files, tqdm)
 
 
-def _report(results: list[Any], per_file: bool) -> str:
-    """What people read: each file's corners (or the drive's), counts, problems, speed."""
+def _report(results: list[Any], per_file: bool, wall_s: float) -> str:
+    """What people read: each file's corners (or the drive's), counts, problems, speed.
+
+    ``wall_s`` [s]: how long the replay took, start to end. Not the sum of the files'
+    own times: with --jobs or --dask they overlap (a 64.9 s run once said "109.6 s").
+    """
     from can_mass.services.gateway import format_value as num  # noqa: PLC0415
 
     lines = []
@@ -274,11 +307,13 @@ def _report(results: list[Any], per_file: bool) -> str:
         if result.error:
             lines.append(f"{result.file}: error: {result.error}")
     sample_s = sum(r.sample_time_s for r in results) if per_file else results[-1].sample_time_s
-    wall = sum(r.wall_s for r in results)
-    speed = f" ({sample_s / wall:.0f}x real time)" if wall > 0 else ""
+    work = sum(r.wall_s for r in results)
+    speed = f" ({sample_s / wall_s:.0f}x real time)" if wall_s > 0 else ""
+    # Worth saying only where the files ran side by side.
+    overlap = f", {work:.1f} s of work over the files" if work > 1.05 * wall_s else ""
     failed = sum(r.failed for r in results)
     lines.append(
         f"replayed {sum(r.frames for r in results)} frames of {len(results)} files, "
-        f"{sample_s:.1f} s of sample time in {wall:.1f} s{speed}; {failed} failed"
+        f"{sample_s:.1f} s of sample time in {wall_s:.1f} s{speed}{overlap}; {failed} failed"
     )
     return "\n".join(lines)

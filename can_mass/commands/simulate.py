@@ -18,6 +18,7 @@ from can_mass.commands._options import (
     add_bus_options,
     add_command_parser,
     add_vehicle_option,
+    bus_opener_from_args,
     open_bus_from_args,
     vehicle_from_args,
 )
@@ -250,8 +251,9 @@ def _do_simulate(args: argparse.Namespace) -> int:
     say("simulate", f"{scenario.duration:g} s at {args.speedup:g}x real time, masses {masses} kg")
     with graceful_stop() as stop:
         try:
+            reopen = bus_opener_from_args(args, consumes=NO_FRAMES)
             report = send_paced(
-                bus, scenario, args.speedup, args.start_index, stop, _framer(inputs)
+                bus, scenario, args.speedup, args.start_index, stop, reopen, _framer(inputs)
             )
         finally:
             close_bus(bus)
@@ -259,7 +261,8 @@ def _do_simulate(args: argparse.Namespace) -> int:
     say(
         "simulate",
         f"sent {report.frames} frames, {report.samples} samples in "
-        f"{report.wall_s:.1f} s ({rate:.2f}x real time), {report.overruns} overruns",
+        f"{report.wall_s:.1f} s ({rate:.2f}x real time), {report.overruns} overruns"
+        + (f", {report.reconnects} reconnects" if report.reconnects else ""),
     )
     return 0
 

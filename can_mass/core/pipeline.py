@@ -23,6 +23,8 @@ Rules (all in samples of ``Ts``; defaults for 200 Hz):
 * A corner silent for more than ``silent_samples`` (100 ms) while others go on is
   DEGRADED; for more than ``fault_s`` it is FAULT, and its values are published as not
   available. A stale value is never published with a fresh status.
+* A corner that has learnt nothing since the start or a RESET is INIT, its filter's first
+  settling included, and its values are not available: the prior's centre is no estimate.
 """
 
 from __future__ import annotations
@@ -35,8 +37,17 @@ from typing import Any
 
 import numpy as np
 
-from can_mass.core.corners import GAP, RESETTLE, RUN, CornerState, Thresholds, Validity, judge
-from can_mass.core.estimates import CornerEstimate, EstimateBatch, vehicle_estimate
+from can_mass.core.corners import (
+    GAP,
+    RESETTLE,
+    RUN,
+    CornerState,
+    Thresholds,
+    Validity,
+    judge,
+    vehicle_validity,
+)
+from can_mass.core.estimates import NO_VALUES, CornerEstimate, EstimateBatch, vehicle_estimate
 from can_mass.core.state import expect_kind, values_of
 from can_mass.errors import ConfigError, InputError, StateFileError, reading_state
 from can_mass.estimation import PceMlConfig, estimator_for, method_of
@@ -127,6 +138,7 @@ class PipelineCounters:
     timeouts: int = 0
     commands: int = 0
     rejected_commands: int = 0
+    stuck_sensors: int = 0  # times a corner was found stuck (EstimatorDiag.StuckSensor)
 
 
 @dataclass(slots=True)
@@ -404,6 +416,7 @@ class EstimatorPipeline:
         resettle = self.limits.resettle
         for c, state in enumerate(self.corners):
             if present[c]:
+                state.watch(zu[c], sample.zs[c])
                 restart[c] = state.heard(k, zu[c], resettle)
                 adapt[c] = state.mode is RUN and not state.hold  # HOLD: no update
             else:
@@ -480,9 +493,16 @@ class EstimatorPipeline:
             )
         )
         corners = []
-        for c, (state, validity) in enumerate(zip(self.corners, _validity(est), strict=True)):
-            status = judge(state, k, self.limits, validity, extra_silence)
-            if status == EstStatus.FAULT:
+        stuck, judged = vehicle_validity(self.corners, _validity(est))
+        for c, (state, validity) in enumerate(zip(self.corners, judged, strict=True)):
+            if stuck[c]:
+                status = EstStatus.FAULT
+                if not state.stuck_counted:
+                    state.stuck_counted = True
+                    self.counters.stuck_sensors += 1
+            else:
+                status = judge(state, k, self.limits, validity, extra_silence)
+            if status in NO_VALUES:
                 corners.append(CornerEstimate(c, status, None, None, None))
             else:
                 corners.append(CornerEstimate(c, status, *values[c]))

@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
 from can_mass.wire.logs import write_log
-from tests.support import drive
+from tests.support import drive, run_while_working
 
 REPO = Path(__file__).resolve().parents[2]
 SIMULATOR = ("can_mass.sim", "can_mass.services.simulator", "can_mass.services.demo")
@@ -31,9 +30,7 @@ def _imported(*args: str) -> tuple[int, set[str]]:
     """The exit status of ``can-mass ARGS`` and every module it imported."""
     env = dict(os.environ, PYTHONPATH=str(REPO))
     command = [sys.executable, "-c", _PROBE, *args]
-    done = subprocess.run(
-        command, check=False, capture_output=True, text=True, env=env, timeout=120
-    )
+    done = run_while_working(command, env=env)
     status, modules = json.loads(done.stderr.strip().splitlines()[-1])
     return status, set(modules)
 
@@ -64,3 +61,29 @@ def test_replay_imports_no_simulator(short_log):
 def test_replay_imports_no_scipy_signal(short_log):
     status, modules = _imported("replay", str(short_log), "--method", "paper")
     assert status == 0 and not _under(modules, ("scipy.signal",))
+
+
+NUMERICS = (
+    "numpy", "scipy", "pandas", "can_mass.estimation", "can_mass.core.pipeline", "can_mass.sim"
+)
+
+
+def test_command_writes_a_key_without_numpy_scipy_or_the_estimator(tmp_path):
+    status, modules = _imported("command", "--new-key", str(tmp_path / "cmd.key"))
+    assert status == 0 and (tmp_path / "cmd.key").exists()
+    assert not _under(modules, NUMERICS)
+
+
+def test_command_sends_a_frame_without_numpy_scipy_or_the_estimator(tmp_path):
+    status, modules = _imported(
+        "command", "hold", "--insecure", "--interface", "virtual", "--channel", "startup"
+    )
+    assert status == 0 and "can_mass.services.command_sender" in modules
+    assert not _under(modules, NUMERICS)
+
+
+def test_a_command_process_still_reads_mf4_when_it_handles_logs(short_log):
+    # Only the subcommands without log files leave python-can's MF4 backend out.
+    pytest.importorskip("asammdf")
+    status, modules = _imported("replay", str(short_log), "--method", "paper")
+    assert status == 0 and "asammdf" in modules
