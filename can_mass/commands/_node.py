@@ -67,7 +67,9 @@ def node_options_from_args(args: argparse.Namespace, command: str) -> NodeOption
     inputs = None if vehicle is None else vehicle.inputs
     channel = getattr(args, "log_channel", None)
     speedup = getattr(args, "speedup", 1.0)  # estimate's: the sensors' timestamps run slow
-    return NodeOptions(key, args.insecure_commands, limits, inputs, channel, speedup)
+    return NodeOptions(
+        key, args.insecure_commands, limits, inputs=inputs, channel=channel, input_speedup=speedup
+    )
 
 
 def node_from_args(

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -19,14 +20,17 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Self
+from typing import Any, Self
 
 import can
 
+from can_mass.core.state import AcceptedFreshnessFile
 from can_mass.errors import BusError, CanMassError
 from can_mass.services.bus_server import RemoteBusServer
-from can_mass.services.gateway import CSV_HEADER, GatewayView, csv_row
+from can_mass.services.gateway import CSV_HEADER, CornerTrace, GatewayView, csv_row
 from can_mass.services.receive import ReceiveLoop
+from can_mass.services.report import DRAWN_STATUSES, TOTAL, DriveReport, Trace
+from can_mass.services.web import PUSH_S, LiveFeed
 from can_mass.wire.bus import close_bus, open_bus
 from can_mass.wire.dbc import CORNERS
 from can_mass.wire.secoc import write_new_key
@@ -34,6 +38,8 @@ from can_mass.wire.secoc import write_new_key
 DEFAULT_MASSES = (803.0, 880.0, 1100.0, 1250.0)
 #: Seconds the gateway view goes on after the simulator has finished.
 GRACE_S = 1.5
+#: What ``can-mass estimate`` says first, once its bus is open: which estimator runs.
+ESTIMATOR_LINE = "can-mass estimate: estimator: "
 
 
 @dataclass(frozen=True)
@@ -123,6 +129,7 @@ class DemoRig:
         self.bus: can.BusABC | None = None
         self.interface: str | None = settings.interface
         self.channel: str | None = settings.channel
+        self.estimator_description = ""
 
     def start_bus(self) -> str:
         """vcan0, the given interface, or a loopback remote bus; says which."""
@@ -158,10 +165,15 @@ class DemoRig:
             key = out / "cmd.key"
             key.unlink(missing_ok=True)
             argv += ["--cmd-key-file", str(write_new_key(key))]
+            # A key no sender has used yet: its accepted freshness starts at 0 (ICD v1.3).
+            AcceptedFreshnessFile(out / "estimator-state.cmd-freshness.json").save(0)
         # The simulator runs sped up: so may the estimate frames.
         argv += ["--speedup", f"{self.settings.speedup:g}"]
         self.estimator = _spawn(argv, log)
-        _wait_for_line(log, "can-mass estimate:", self.estimator, 30.0)
+        _wait_for_line(log, ESTIMATOR_LINE, self.estimator, 30.0)
+        said = log.read_text(errors="replace").split(ESTIMATOR_LINE, 1)[1]
+        #: Which estimator the daemon runs, as it said when it started (its first line).
+        self.estimator_description = said.splitlines()[0].strip()
 
     def start_simulator(self) -> None:
         """The gateway's bus, then the simulator (so the view misses no frame)."""
@@ -188,8 +200,10 @@ class DemoRig:
         stop: threading.Event,
         on_draw: Callable[[GatewayView], None],
         draw_every_s: float,
+        feed: LiveFeed | None = None,
     ) -> None:
-        """Feed ``view`` until the simulator has finished (plus :data:`GRACE_S`)."""
+        """Feed ``view`` (and the web view's ``feed``) until the simulator has finished
+        (plus :data:`GRACE_S`)."""
         assert self.bus is not None and self.simulator is not None
         simulator = self.simulator
         done_at: list[float] = []
@@ -200,7 +214,9 @@ class DemoRig:
             if done_at and now - done_at[0] > GRACE_S:
                 stop.set()
 
-        loop = ReceiveLoop(self.bus, [view])
+        loop = ReceiveLoop(self.bus, [view] if feed is None else [view, feed])
+        if feed is not None:
+            loop.every(PUSH_S, feed.publish)
         loop.every(0.0, simulator_done)
         loop.every(draw_every_s, lambda now: on_draw(view))
         loop.run(stop)
@@ -208,6 +224,13 @@ class DemoRig:
     def stop_processes(self) -> None:
         _stop(self.estimator)
         _stop(self.simulator)
+
+    def held_back(self) -> int | None:
+        """Frames the stopped daemon held back and replaced by newer ones (its exit line
+        says how many), or None if it did not say."""
+        log = self.settings.out_dir / "estimator.log"
+        said = re.findall(r"sent, (\d+) held back", log.read_text(errors="replace"))
+        return int(said[-1]) if said else None
 
     def close(self) -> None:
         """Stop everything started; safe to call twice."""
@@ -226,49 +249,126 @@ class DemoRig:
         self.close()
 
 
-FRESH = ("CONVERGING", "CONVERGED", "HOLD")
+FRESH = DRAWN_STATUSES  # the statuses whose values are estimates
+
+
+def fresh_points(trace: CornerTrace) -> list[int]:
+    """Indices of ``trace`` that are estimates: published with a value and a fresh status.
+
+    Not INIT (nothing learnt yet: no value), DEGRADED (a stale or out-of-prior value,
+    and the daemon's re-publishing once the drive is over) or FAULT: the closing table
+    and the plot show only these as the estimate.
+    """
+    return [i for i, st in enumerate(trace.status) if st in FRESH and trace.mass[i] is not None]
+
+
+def final_rows(view: GatewayView, truths: Sequence[float]) -> list[dict[str, Any]]:
+    """Per corner: the true mass, the last estimate published with a fresh status (once the
+    simulator has stopped, the daemon re-publishes its estimates as stale, DEGRADED) and
+    its 1-sigma [kg], the error [%], when it came within 10 % for good and first CONVERGED
+    [s of sample time]; None where there is none."""
+    rows: list[dict[str, Any]] = []
+    for c, name in enumerate(CORNERS):
+        tr = view.traces[c]
+        truth = truths[c]
+        fresh = fresh_points(tr)
+        last = float(tr.mass[fresh[-1]]) if fresh else None  # type: ignore[arg-type]
+        conv = next((tr.times[i] for i, st in enumerate(tr.status) if st == "CONVERGED"), None)
+        within = [tr.mass[i] for i in fresh]
+        rows.append(
+            {
+                "corner": name,
+                "true kg": truth,
+                "estimate kg": last,
+                "+/- kg": (tr.std[fresh[-1]] or 0.0) if fresh else None,
+                "error %": None if last is None else 100 * (last / truth - 1.0),
+                "within 10% from s": time_within([tr.times[i] for i in fresh], within, truth)
+                if fresh
+                else None,
+                "CONVERGED at s": conv,
+            }
+        )
+    return rows
 
 
 def final_table(view: GatewayView, truths: Sequence[float]) -> tuple[str, bool]:
-    """The closing table, and whether every corner ended within 10 %.
-
-    The estimate shown is the last one published with a fresh status: once the
-    simulator has stopped, the daemon re-publishes its estimates as stale (DEGRADED).
-    """
+    """The closing table of :func:`final_rows`, and whether every corner ended within 10 %."""
     header = (
         f"{'corner':<7}{'true kg':>9}{'estimate kg':>13}{'+/- kg':>8}{'error':>8}"
         f"{'within 10% from':>17}{'CONVERGED at':>14}"
     )
-    rows = [header]
+    lines = [header]
     all_ok = True
     tot_true = tot_est = 0.0
-    for c, name in enumerate(CORNERS):
-        tr = view.traces[c]
-        truth = truths[c]
-        tot_true += truth
-        fresh = [i for i, st in enumerate(tr.status) if st in FRESH and tr.mass[i] is not None]
-        if not fresh:
+
+    def when(t: float | None) -> str:
+        return "never" if t is None else f"{t:.1f} s"
+
+    for row in final_rows(view, truths):
+        tot_true += row["true kg"]
+        if row["estimate kg"] is None:
             all_ok = False
-            rows.append(f"{name:<7}{truth:>9.1f}{'n/a':>13}")
+            lines.append(f"{row['corner']:<7}{row['true kg']:>9.1f}{'n/a':>13}")
             continue
-        last = float(tr.mass[fresh[-1]])  # type: ignore[arg-type]
-        std = tr.std[fresh[-1]] or 0.0
-        tot_est += last
-        err = last / truth - 1.0
-        t10 = time_within([tr.times[i] for i in fresh], [tr.mass[i] for i in fresh], truth)
-        conv = next((tr.times[i] for i, st in enumerate(tr.status) if st == "CONVERGED"), None)
-        all_ok &= abs(err) <= 0.10
-        rows.append(
-            f"{name:<7}{truth:>9.1f}{last:>13.1f}{std:>8.1f}{100 * err:>+7.1f}%"
-            f"{'never' if t10 is None else f'{t10:.1f} s':>17}"
-            f"{'never' if conv is None else f'{conv:.1f} s':>14}"
+        tot_est += row["estimate kg"]
+        all_ok &= abs(row["error %"]) <= 10.0
+        lines.append(
+            f"{row['corner']:<7}{row['true kg']:>9.1f}{row['estimate kg']:>13.1f}"
+            f"{row['+/- kg']:>8.1f}{row['error %']:>+7.1f}%"
+            f"{when(row['within 10% from s']):>17}{when(row['CONVERGED at s']):>14}"
         )
     if tot_est:
-        rows.append(
+        lines.append(
             f"{'total':<7}{tot_true:>9.1f}{tot_est:>13.1f}{'':>8}"
             f"{100 * (tot_est / tot_true - 1):>+7.1f}%"
         )
-    return "\n".join(rows), all_ok
+    return "\n".join(lines), all_ok
+
+
+def demo_report(view: GatewayView, settings: DemoSettings) -> DriveReport:
+    """The demo's drive report: the traces the gateway view kept, the true masses, the
+    daemon's last EstimatorDiag counters, the closing table's rows."""
+    traces = [
+        Trace.from_points(name, tr.times, tr.mass, tr.std, tr.status)
+        for name, tr in zip(CORNERS, view.traces, strict=True)
+    ]
+    vt = view.vehicle_trace
+    traces.append(Trace.from_points(TOTAL, vt.times, vt.mass, vt.std, vt.status))
+    truths = dict(zip(CORNERS, settings.masses, strict=True))
+    truths[TOTAL] = sum(settings.masses)
+    masses = " ".join(f"{m:g}" for m in settings.masses)
+    about = (
+        f"{settings.duration_s:g} s of simulated off-road driving at {settings.speedup:g}x "
+        f"real time, seed {settings.seed}, true masses {masses} kg; the estimates as the "
+        "gateway decoded them from the bus"
+    )
+    summary = [
+        {k: v for k, v in row.items() if k != "within 10% from s"}
+        for row in final_rows(view, settings.masses)
+    ]
+    return DriveReport("can-mass demo", traces, dict(view.diag), summary, truths, [about])
+
+
+def lost_frames_line(view: GatewayView, held_back: int | None, speedup: float) -> str:
+    """Why the gateway counted frames as lost: the daemon's send pacing held them back.
+
+    Each message goes out at most ``speedup`` times per ICD cycle. A daemon that falls
+    behind the sped-up stream (a loaded machine: the Overruns counter) catches up with
+    several estimates at once; the newest of each message goes out and the others are
+    never sent, which receivers see as counter jumps (can_mass/services/pacing.py).
+    """
+    lost = view.checker.total.lost
+    if lost == 0:
+        return "gateway: no estimate frame lost"
+    if held_back is None:
+        return f"gateway: {lost} estimate frames lost (the daemon did not say what it held back)"
+    overruns = view.diag.get("Overruns", 0)
+    why = (
+        f"gateway: {lost} estimate frames counted lost: the daemon held back {held_back} "
+        f"(it fell behind the {speedup:g}x stream, Overruns {overruns}, and sent the newest "
+        "estimate of each message at most once per ICD cycle, never the ones it replaced)"
+    )
+    return why if lost <= held_back else f"{why}; {lost - held_back} lost on the bus"
 
 
 def write_traces(path: Path, view: GatewayView) -> None:
@@ -296,7 +396,7 @@ def plot_convergence(path: Path, view: GatewayView, truths: Sequence[float]) -> 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), dpi=100, sharex=True)
     for c, (name, ax) in enumerate(zip(CORNERS, axes.ravel(), strict=True)):
         tr = view.traces[c]
-        keep = [i for i, m in enumerate(tr.mass) if m is not None]
+        keep = fresh_points(tr)
         t = [tr.times[i] for i in keep]
         m = [float(tr.mass[i]) for i in keep]  # type: ignore[arg-type]
         s = [float(tr.std[i] or 0.0) for i in keep]

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -37,13 +38,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from can_mass.core.bulk import BulkPipeline, StreamingNeeded
+from can_mass.core.corners import STUCK_SAMPLES
 from can_mass.core.estimates import EstimateBatch
 from can_mass.core.j1939 import J1939Publisher
 from can_mass.core.node import EstimatorNode, NodeOptions, Published
 from can_mass.core.pipeline import PipelineConfig
 from can_mass.core.plausibility import PlausibilityLimits
-from can_mass.errors import LogFileError
+from can_mass.errors import ConfigError, LogFileError
 from can_mass.services.gateway import CSV_HEADER, csv_row
+from can_mass.services.report import DriveReport, TraceRecorder, index_html, render_report
 from can_mass.wire.arrays import ArrayChecker
 from can_mass.wire.codec import FrameClass, decode_reference
 from can_mass.wire.dbc import (
@@ -55,6 +58,8 @@ from can_mass.wire.dbc import (
     EstStatus,
 )
 from can_mass.wire.logs import CHUNK_FRAMES, ReadReport, log_format, read_chunks, scan_log
+
+log = logging.getLogger(__name__)
 
 #: The columns of ``--summary`` (one row per file and corner).
 SUMMARY_COLUMNS = (
@@ -105,6 +110,8 @@ class FileResult:
     engine: str = "fast"
     sample_time_s: float = 0.0
     wall_s: float = 0.0
+    #: What a drive report draws of the file (bounded; services/report.py).
+    trace: TraceRecorder = field(default_factory=TraceRecorder, compare=False, repr=False)
 
     @property
     def failed(self) -> bool:
@@ -152,6 +159,7 @@ class _Judge:
                 self.result.corners[ce.corner] = seen
                 seen.first_converged_s = batch.time_s if first is None else first
         self.result.sample_time_s = batch.time_s
+        self.result.trace(batch)
 
     def close(self) -> None:
         """A corner that never converged reports its last estimate."""
@@ -210,6 +218,14 @@ def replay_drive(
             return _drive(paths, _FastEngine(cfg, opts), on_file_done, on_bytes)
         except StreamingNeeded:
             pass  # replayed whole through the streaming node
+        except Exception as err:  # noqa: BLE001  (a defect of the fast path: not the end)
+            log.warning(
+                "warning: the fast path failed on %s (%s: %s); replaying it through the "
+                "streaming node",
+                ", ".join(str(p) for p in paths),
+                type(err).__name__,
+                err,
+            )
     return _drive(paths, _StreamingEngine(cfg, outs, opts), on_file_done, on_bytes)
 
 
@@ -419,6 +435,8 @@ class _StreamGuard:
     def __init__(self, limits: PlausibilityLimits, n_corners: int) -> None:
         self.limits = limits
         self._last: list[tuple[int, float, float] | None] = [None] * n_corners
+        #: Per corner and signal (zu, zs): samples in a row equal to the one before.
+        self._same = np.zeros((n_corners, 2), dtype=np.int64)
 
     def check(
         self,
@@ -446,7 +464,27 @@ class _StreamGuard:
             jump = self.limits.max_step
             if (np.abs(np.diff(cu)) > jump).any() or (np.abs(np.diff(cz)) > jump).any():
                 raise StreamingNeeded("an implausible step of an acceleration")
+            for j, signal in enumerate((cu, cz)):
+                self._same[c, j] = _same_in_a_row(signal, int(self._same[c, j]), last is None)
             self._last[c] = (int(k[-1]), float(cu[-1]), float(cz[-1]))
+
+
+def _same_in_a_row(signal: NDArray[np.float64], carried: int, first: bool) -> int:
+    """Of ``signal`` (the last value of the chunk before first, unless ``first``), the
+    samples in a row equal to the one before them at its end, with ``carried`` before.
+    Raises StreamingNeeded as soon as any such run inside is long enough to be stuck."""
+    equal = signal[1:] == signal[:-1]
+    if first:
+        carried = 0
+    n = equal.size
+    if not n:
+        return carried
+    steps = np.arange(n)
+    last_change = np.maximum.accumulate(np.where(equal, -1, steps))
+    run = np.where(last_change < 0, steps + 1 + carried, steps - last_change)
+    if run.max() >= STUCK_SAMPLES - 1:
+        raise StreamingNeeded("a signal that may be stuck (CornerState.stuck)")
+    return int(run[-1])
 
 
 def reset_after(node: EstimatorNode) -> dict[int, float]:
@@ -462,7 +500,13 @@ def replay_one_file(
     options: NodeOptions | None = None,
 ) -> FileResult:
     """One file as its own drive (the unit of work of ``--jobs`` and ``--dask``)."""
-    (result,) = replay_drive([path], _shared(config), streaming=streaming, options=options)
+    try:
+        (result,) = replay_drive([path], _shared(config), streaming=streaming, options=options)
+    except (LogFileError, OSError) as err:
+        return FileResult(file=str(path), error=str(err))
+    except Exception as err:  # a defect, not the file's: still that file's row only
+        log.exception("replay of %s failed", path)
+        return FileResult(file=str(path), error=f"replay failed: {type(err).__name__}: {err}")
     return result
 
 
@@ -481,11 +525,19 @@ def expand_paths(args: Iterable[str]) -> tuple[list[str], list[str]]:
 
     A directory stands for its log files (by suffix, recursively, in sorted order); a file
     named on the command line is replayed whatever its suffix (a wrong one is its error).
+
+    Raises
+    ------
+    ConfigError
+        A path that does not exist (a typo is no drive to replay, and ``nodir/`` has no
+        suffix to complain of).
     """
     files: list[str] = []
     skipped: list[str] = []
     for arg in args:
         path = Path(arg)
+        if not path.exists():
+            raise ConfigError(f"{arg}: no such file or directory")
         if not path.is_dir():
             files.append(arg)
             continue
@@ -512,6 +564,68 @@ def write_summary(out: IO[str], results: Iterable[FileResult], jsonl: bool) -> i
         for row in rows:
             writer.writerow(["" if row[k] is None else row[k] for k in SUMMARY_COLUMNS])
     return len(rows)
+
+
+def drive_report(results: Sequence[FileResult], title: str) -> DriveReport:
+    """The report of one drive over ``results`` (its files, in order)."""
+    trace = TraceRecorder()
+    counters: dict[str, int] = {}
+    for result in results:
+        trace.extend(result.trace)
+        for key, value in result.counters.items():
+            counters[key] = counters.get(key, 0) + value
+    last = results[-1]
+    summary = []
+    for name, c in zip(CORNERS, last.corners, strict=True):
+        summary.append(
+            {
+                "corner": name,
+                "mass kg": c.mass,
+                "+/- kg (1 sigma)": c.mass_std,
+                "damping N*s/m": None if c.damping is None else round(c.damping),
+                "status": "-" if c.status is None else c.status.name,
+                "at s": c.sample_time_s,
+                "first CONVERGED s": c.first_converged_s,
+            }
+        )
+    frames = sum(r.frames for r in results)
+    about = (
+        f"{len(results)} file{'s' if len(results) > 1 else ''}, {frames} frames, "
+        f"{last.sample_time_s:.1f} s of sample time ({last.engine} path); the mass is each "
+        "corner's last CONVERGED estimate (else its last one)"
+    )
+    notes = [about]
+    notes += [f"{r.file}: error: {r.error}" for r in results if r.error]
+    if trace.changes_dropped:
+        notes.append(f"{trace.changes_dropped} status changes beyond the report's bound not drawn")
+    return DriveReport(title, list(trace.traces.values()), counters, summary, notes=notes)
+
+
+def write_reports(results: Sequence[FileResult], path: str | Path, per_file: bool) -> list[Path]:
+    """``--report``: one HTML report of the drive at ``path``, or with ``per_file`` one per
+    file in the directory ``path`` with an ``index.html``; the files written."""
+    out = Path(path)
+    if not per_file:
+        title = "can-mass drive report: " + ", ".join(Path(r.file).name for r in results)
+        out.write_text(render_report(drive_report(results, title)), encoding="utf-8")
+        return [out]
+    out.mkdir(parents=True, exist_ok=True)
+    written, entries = [], []
+    for i, result in enumerate(results):
+        page = out / f"{i + 1:04d}-{Path(result.file).name}.html"
+        report = drive_report([result], f"can-mass drive report: {result.file}")
+        page.write_text(render_report(report), encoding="utf-8")
+        written.append(page)
+        masses = ", ".join(f"{r['corner']} {_text(r['mass kg'])}" for r in report.summary)
+        about = f"error: {result.error}" if result.error else f"{masses} kg"
+        entries.append((page.name, result.file, about))
+    index = out / "index.html"
+    index.write_text(index_html("can-mass drive reports", entries), encoding="utf-8")
+    return [*written, index]
+
+
+def _text(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"
 
 
 class CsvSink:
@@ -541,8 +655,10 @@ __all__ = [
     "CsvSink",
     "FileResult",
     "Outputs",
+    "drive_report",
     "expand_paths",
     "replay_drive",
     "replay_one_file",
+    "write_reports",
     "write_summary",
 ]
