@@ -68,7 +68,12 @@ def node_options_from_args(args: argparse.Namespace, command: str) -> NodeOption
     channel = getattr(args, "log_channel", None)
     speedup = getattr(args, "speedup", 1.0)  # estimate's: the sensors' timestamps run slow
     return NodeOptions(
-        key, args.insecure_commands, limits, inputs=inputs, channel=channel, input_speedup=speedup
+        key,
+        args.insecure_commands,
+        limits,
+        inputs=inputs,
+        channel=channel,
+        input_speedup=speedup,
     )
 
 

@@ -181,7 +181,6 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "each message may go out K times per ICD cycle (default 1: never more often "
         "than the ICD's 100 ms / 1 s, whatever arrives)",
     )
-    add_vehicle_option(p, INPUTS_HELP)
     p.add_argument(
         "--sign-key-file",
         metavar="FILE",
@@ -189,6 +188,7 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         help="sign every estimate cycle with an EstimateAuth frame (ICD v1.3): a key of "
         "32 hex digits, mode 0600 (can-mass command --new-key FILE writes one)",
     )
+    add_vehicle_option(p, INPUTS_HELP)
     add_node_options(p)
     add_bus_options(p)
     p.set_defaults(func=_do_estimate)

@@ -138,6 +138,8 @@ class EstimatorNode:
         Obey unauthenticated (ICD v1) commands when there is no key: bench use only.
     limits : PlausibilityLimits, optional
         What a sensor sample may be (:mod:`can_mass.core.plausibility`).
+    signer : EstimateSigner, optional
+        Sign each estimate cycle with an EstimateAuth frame (ICD v1.3, ``--sign-key-file``).
     inputs : VehicleInputs, optional
         Take the accelerations from the vehicle's own messages instead of SuspAccel_*
         (a profile's ``[inputs]``; :mod:`can_mass.core.vehicle_inputs`).
@@ -147,8 +149,6 @@ class EstimatorNode:
     input_speedup : float
         With ``inputs``: the sensors run this many times faster than their timestamps say
         (``estimate --speedup`` beside a sped-up simulator); 1 on a vehicle and in replay.
-    signer : EstimateSigner, optional
-        Sign each estimate cycle with an EstimateAuth frame (ICD v1.3, ``--sign-key-file``).
 
     Attributes
     ----------
@@ -240,22 +240,7 @@ class EstimatorNode:
         """Check one received frame and act on it; returns the frames to send."""
         if self._diverts and (handled := self._channel_or_inputs(msg, now)) is not None:
             return handled
-        fid = msg.arbitration_id
-        reset_after = self._reset_after.get(fid)
-        if reset_after is not None:
-            last = self._last_frame_at.get(fid)
-            if last is not None and now - last > reset_after:
-                # Silent for 15 cycles or more: the 0..14 counter may have come round
-                # unseen, so the next frame starts a new sequence instead of being judged
-                # (say, REPEATED) against a stale counter. The samples missed are in
-                # the SampleIndex, and the silence in Timeouts.
-                self.checker.reset(fid)
-            self._last_frame_at[fid] = now
-        elif fid == ESTIMATOR_CMD_ID and not self.insecure_commands:
-            # Commands come from more than one sender, and a sender's counter is its
-            # freshness modulo 15: the freshness, not the E2E counter, tells a replay,
-            # so a counter equal to the previous command's is no reason to refuse.
-            self.checker.reset(fid)
+        self._new_sequence_if_due(msg.arbitration_id, now)
         res = self.checker.check(msg)
         if res.frame_class == FrameClass.UNKNOWN_ID:
             return self._not_ours(msg, now)
@@ -274,6 +259,24 @@ class EstimatorNode:
         if res.frame_id == ESTIMATOR_CMD_ID and res.values is not None:
             return self._command(msg.data, res.values, now)
         return []
+
+    def _new_sequence_if_due(self, fid: int, now: float) -> None:
+        """Forget a frame ID's last E2E counter where it no longer tells anything."""
+        reset_after = self._reset_after.get(fid)
+        if reset_after is not None:
+            last = self._last_frame_at.get(fid)
+            if last is not None and now - last > reset_after:
+                # Silent for 15 cycles or more: the 0..14 counter may have come round
+                # unseen, so the next frame starts a new sequence instead of being judged
+                # (say, REPEATED) against a stale counter. The samples missed are in
+                # the SampleIndex, and the silence in Timeouts.
+                self.checker.reset(fid)
+            self._last_frame_at[fid] = now
+        elif fid == ESTIMATOR_CMD_ID and not self.insecure_commands:
+            # Commands come from more than one sender, and a sender's counter is its
+            # freshness modulo 15: the freshness, not the E2E counter, tells a replay,
+            # so a counter equal to the previous command's is no reason to refuse.
+            self.checker.reset(fid)
 
     def _not_ours(self, msg: can.Message, now: float) -> list[can.Message]:
         """A frame of no ICD ID: a J1939 Request for the weights (answered), or foreign."""
@@ -308,8 +311,7 @@ class EstimatorNode:
         if not taken.accepted:
             return []
         samples = taken.samples
-        # A good input frame: the sensors are not silent, and the pipeline may use it.
-        self._last_sensor_at = self._last_usable_at = now
+        self._last_sensor_at = now
         self._last_idle_at = None
         out: list[can.Message] = []
         for corner, index, zu, zs in samples:
@@ -327,18 +329,18 @@ class EstimatorNode:
             # (SecondSender in EstimatorDiag says why) until one alone is left.
             self.pipeline.sensor_status(corner, SensorStatus.FAULT)
             return []
-        # A frame the pipeline may use: the sensors are not silent. A taken-over ID's
-        # frames are not: with every corner taken over (a second simulator on the bus)
-        # the silence makes tick() publish them FAULT, values not available (ICD), where
-        # the last estimates, with values, were left standing (issue 21).
-        self._last_usable_at = now
-        self._last_idle_at = None
         return self._checked_sample(corner, index, zu, zs, now)
 
     def _checked_sample(
         self, corner: int, index: int, zu: float, zs: float, now: float
     ) -> list[can.Message]:
         """A sample from a sender judged alone: its plausibility, then the pipeline."""
+        # A frame the pipeline may use: the sensors are not silent. A taken-over ID's
+        # frames are not: with every corner taken over (a second simulator on the bus)
+        # the silence makes tick() publish them FAULT, values not available (ICD), where
+        # the last estimates, with values, were left standing (issue 21).
+        self._last_sensor_at = self._last_usable_at = now  # also a vehicle's own inputs
+        self._last_idle_at = None
         if not self.plausibility.plausible(corner, index, zu, zs):
             return []
         batches = self.pipeline.push(corner, index, zu, zs)
