@@ -42,7 +42,7 @@ examples:
   can-mass command --show-freshness                      # the value for --reset-freshness
 
 exit status: 0 the command was obeyed (or sent, with --no-wait or --insecure);
-1 refused (the acknowledgement's reason is printed) or no acknowledgement in time.
+1 refused (the reason the acknowledgement gives is printed) or no acknowledgement in time.
 """
 
 
