@@ -615,7 +615,10 @@ def drive_report(results: Sequence[FileResult], title: str) -> DriveReport:
             counters[key] = counters.get(key, 0) + value
     last = results[-1]
     summary = []
-    for name, c in zip(CORNERS, last.corners, strict=True):
+    # The corners, then the vehicle estimator's total and axle loads (the --summary's rows).
+    named = [*zip(CORNERS, last.corners, strict=True)]
+    named += [(key, last.body[key]) for key in BODY_ROWS if key in last.body]
+    for name, c in named:
         summary.append(
             {
                 "corner": name,
@@ -631,7 +634,7 @@ def drive_report(results: Sequence[FileResult], title: str) -> DriveReport:
     about = (
         f"{len(results)} file{'s' if len(results) > 1 else ''}, {frames} frames, "
         f"{last.sample_time_s:.1f} s of sample time ({last.engine} path); the mass is each "
-        "corner's last CONVERGED estimate (else its last one)"
+        "corner's (the total's, an axle's) last CONVERGED estimate (else its last one)"
     )
     notes = [about]
     notes += [f"{r.file}: error: {r.error}" for r in results if r.error]

@@ -146,14 +146,19 @@ def test_the_live_page_follows_the_bus_in_a_bounded_page(
     for status in seen:
         assert statuses[status] == {_rgb(STATUS_COLOURS[status])}, (status, statuses[status])
     # 30 s of sample time past a full window: the DOM and the heap stay where they were.
+    # A section's rows appear once, when its message first arrives (the vehicle estimator's
+    # CG and axle loads once past INIT, before the second measurement): bounded, not equal.
     nodes = [m[1] for m in memory]
-    assert max(nodes) == min(nodes), f"DOM elements grew: {memory}"
+    assert max(nodes[1:]) == min(nodes[1:]), f"DOM elements grew: {memory}"
+    assert nodes[-1] - nodes[0] <= 16, f"DOM elements grew: {memory}"
     heaps = [m[2] for m in memory]
     assert max(heaps) - heaps[0] < 1_000_000, f"JS heap grew: {memory}"
     stats = page.evaluate("window.canMassStats")
-    # Each of the 5 series keeps the page's window (10 s at 10 points per s), no more:
-    # the window is full (a few frames lost to the daemon's pacing on a loaded machine).
-    assert 5 * 80 <= stats["points"] <= 5 * 101, stats
+    # Each series (the 4 corners and the total; the vehicle estimator's axle loads and CG
+    # too) keeps the page's window (10 s at 10 points per s), no more: the window is full
+    # (a few frames lost to the daemon's pacing on a loaded machine).
+    assert stats["series"] >= 5, stats
+    assert stats["series"] * 80 <= stats["points"] <= stats["series"] * 101, stats
     assert stats["updates"] >= 10, stats
     print(f"memory (sample s, DOM elements, heap bytes): {memory}; page stats: {stats}")
 

@@ -70,7 +70,10 @@ def test_a_drive_report_renders_its_figures_from_the_replay(page, fleet, tmp_pat
 
 def test_per_file_reports_have_an_index_that_links_each(page, fleet, tmp_path, capsys):
     out = tmp_path / "reports"
-    assert main(["replay", str(fleet), "--per-file", "--report", str(out)]) == 0
+    # The 20 s quarter-car drive: the per-corner estimator learns it within its 20 s (the
+    # vehicle estimator, for one body, is still INIT there and draws no estimate).
+    args = ["replay", str(fleet), "--per-file", "--report", str(out), "--model", "corner"]
+    assert main(args) == 0
     assert "wrote 2 reports and" in capsys.readouterr().err
     page.goto((out / "index.html").as_uri())
     links = page.eval_on_selector_all("a", "as => as.map(a => a.textContent)")
@@ -78,4 +81,5 @@ def test_per_file_reports_have_an_index_that_links_each(page, fleet, tmp_path, c
     page.click("text=b.log")
     assert page.url.endswith("0002-b.log.html")
     assert "b.log" in page.inner_text("h1")
-    assert all(f["points"] >= 100 for f in _figures(page)[:5])
+    figures = _figures(page)
+    assert all(f["points"] >= 100 for f in figures[:5]), figures

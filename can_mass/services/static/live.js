@@ -22,7 +22,7 @@
   const CORNER_TITLES = {FL: "front left", FR: "front right", RL: "rear left", RR: "rear right"};
   const CG = /cg|gravity/i, AXLE = /axle/i;
   const $ = (id) => document.getElementById(id);
-  const stats = window.canMassStats = {updates: 0, renderMs: 0, renderMsMax: 0, points: 0};
+  const stats = window.canMassStats = {updates: 0, renderMs: 0, renderMsMax: 0, points: 0, series: 0};
 
   let schema = {}, colours = {}, windowS = 300, nowS = 0, notFaults = new Set(), drawn = new Set();
   const series = new Map();  // "Message.Signal" -> {t: [], v: [], s: [], st: []}
@@ -335,6 +335,7 @@
     const ms = performance.now() - start;
     stats.updates += 1; stats.renderMs = ms; stats.renderMsMax = Math.max(stats.renderMsMax, ms);
     stats.points = 0; series.forEach((s) => { stats.points += s.t.length; });
+    stats.series = series.size;
     stats.sampleTime = nowS;
   }
 
