@@ -92,16 +92,18 @@ def test_not_available_is_the_all_ones_raw_value_named_so():
     assert not_available_raw(4, {5: "FAULT", 15: "NOT_AVAILABLE"}) is None  # an enum
 
 
-def test_diag_page_6_only_with_the_vehicle_estimators_counter():
+def test_diag_page_6_carries_the_vehicle_estimators_counter():
     stats = FrameStats()
-    plain = diag_counters(stats, timeouts=0, rejected_cmds=0, overruns=0)
-    assert len(Encoder().encode_diag(plain)) == 6  # a per-corner daemon's frames, as in v1.2
+    # Page 6 is always sent (StuckSensor beside it); a per-corner daemon's count is 0.
+    plain = Encoder().encode_diag(diag_counters(stats, timeouts=0, rejected_cmds=0, overruns=0))
     vehicle = diag_counters(stats, timeouts=0, rejected_cmds=0, overruns=0, sensor_inconsistent=3)
     frames = Encoder().encode_diag(vehicle)
-    assert len(frames) == 7
+    assert len(frames) == len(plain) == 7
     checker = FrameChecker()
     values = [checker.check(f).values for f in frames]
-    assert values[6] == {"DiagPage": 6, "SensorInconsistent": 3}
+    assert values[6] is not None and values[6]["DiagPage"] == 6
+    assert values[6]["SensorInconsistent"] == 3
+    assert FrameChecker().check(plain[6]).values["SensorInconsistent"] == 0
 
 
 def test_cantools_command_line_decodes_a_log_of_them(tmp_path):
