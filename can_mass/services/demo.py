@@ -407,8 +407,10 @@ def corner_truths(settings: DemoSettings, body: bool) -> tuple[float, ...]:
 def _body_rows(view: GatewayView, total: float, truths: Sequence[float]) -> list[str]:
     """The vehicle estimator's total and axle loads against the truth, and its CG."""
     rows = []
-    v = view.vehicle or {}
-    axles = view.body.get("AxleLoad", {})
+    # The last learned values: once the drive ends the sensors fall silent and the body goes
+    # to FAULT (no values) until the demo stops the daemon.
+    v = view.fresh.get("VehicleMass", view.vehicle or {})
+    axles = view.fresh.get("AxleLoad", view.body.get("AxleLoad", {}))
     for name, truth, est, std in (
         ("total", total, v.get("TotalMass"), v.get("TotalMassStd")),
         ("front", truths[0] + truths[1], axles.get("FrontAxleLoad"), axles.get("FrontAxleLoadStd")),
@@ -421,7 +423,7 @@ def _body_rows(view: GatewayView, total: float, truths: Sequence[float]) -> list
             f"{name:<7}{truth:>9.1f}{float(est):>13.1f}{float(std or 0.0):>8.1f}"
             f"{100 * (float(est) / truth - 1):>+7.1f}%"
         )
-    cg = view.body.get("VehicleCg", {})
+    cg = view.fresh.get("VehicleCg", view.body.get("VehicleCg", {}))
     if cg.get("CgFromFront") is not None:
         rows.append(
             f"centre of gravity: {cg['CgFromFront']:.3f} +/- {cg.get('CgFromFrontStd') or 0:.3f} "

@@ -64,6 +64,8 @@ from can_mass.wire.j1939 import (
 )
 from can_mass.wire.secoc import EstimateVerifier
 
+#: Statuses whose values are learned ones (not INIT, DEGRADED or FAULT).
+_FRESH_STATUSES = frozenset({EstStatus.CONVERGING, EstStatus.CONVERGED, EstStatus.HOLD})
 CSV_HEADER = ("time_s", "corner", "mass_kg", "damping_Nspm", "mass_std_kg", "status")
 _MASS_EST_CYCLE = cycle_time_s(MASS_EST_NAMES[0])
 assert _MASS_EST_CYCLE is not None  # MassEst_* are cyclic in ICD v1
@@ -191,6 +193,8 @@ class GatewayView(can.Listener):
         #: the vehicle estimator sends them; empty before one arrives).
         self.body: dict[str, dict[str, Any]] = {}
         self._body_ids = {fid: name for name, fid in BODY_MESSAGE_IDS.items()}
+        #: The latest VehicleMass and body frames with a learned value, by message name.
+        self.fresh: dict[str, dict[str, Any]] = {}
         self.diag: dict[str, int] = {}
         self.traces = [CornerTrace() for _ in CORNERS]
         #: The VehicleMass history if kept (mass: TotalMass, std: TotalMassStd), at the
@@ -253,6 +257,7 @@ class GatewayView(can.Listener):
             self._take_vehicle(values)
         elif res.frame_id in self._body_ids:
             self.body[self._body_ids[res.frame_id]] = values
+            self._keep_fresh(self._body_ids[res.frame_id], values)
         elif res.frame_id == DAMPER_EST_ID:
             self.dampers[int(values["Corner"])] = values
         else:
@@ -318,8 +323,15 @@ class GatewayView(can.Listener):
 
     def _take_vehicle(self, values: dict[str, Any]) -> None:
         self.vehicle = values
+        self._keep_fresh("VehicleMass", values)
         if self.keep_history:
             _append(self.vehicle_trace, self.sample_time_s, values, "TotalMass", "TotalMassStd")
+
+    def _keep_fresh(self, name: str, values: dict[str, Any]) -> None:
+        """The latest frame of ``name`` with a learned value (CONVERGING, CONVERGED, HOLD):
+        what a closing report shows once the sensors have gone silent (the body FAULT)."""
+        if values.get("EstStatus") in _FRESH_STATUSES:
+            self.fresh[name] = values
 
     def _render_body(self) -> list[str]:
         """The lines of the vehicle estimator's CG, axle loads and inertias (ICD v1.3)."""
