@@ -203,7 +203,9 @@ def test_demo_runs_end_to_end(tmp_path):
     # The banner names the estimator the daemon said it runs (it was hard-coded "PCE, S = 7").
     assert "estimator: PCE-ML (--method ml): the likelihood's global maximum" in out
     # Frames the gateway missed are explained: held back by the daemon's send pacing.
-    lost = next(ln for ln in out.splitlines() if ln.startswith("gateway: ") and "lost" in ln)
+    # The last such line: the table drawn every 10 s (a demo slower than that, under load)
+    # ends in "gateway: N estimate frames accepted, 0 rejected, M lost" too.
+    lost = [ln for ln in out.splitlines() if ln.startswith("gateway: ") and "lost" in ln][-1]
     assert lost == "gateway: no estimate frame lost" or "the daemon held back" in lost, lost
     assert "lost on the bus" not in lost, lost
     assert (tmp_path / "convergence.png").stat().st_size > 10_000
