@@ -103,8 +103,8 @@ def banded_signals(message: Any) -> dict[str, str]:
 
 
 def schema(frame_ids: tuple[int, ...]) -> dict[str, Any]:
-    """What the page needs to know of each message: each signal's unit and decimals, its
-    value names, and which signals are drawn with a band (:func:`banded_signals`)."""
+    """What the page needs to know of each message: each signal's unit and decimals, and
+    which signals are drawn with a band (:func:`banded_signals`)."""
     db = load_database()
     out: dict[str, Any] = {}
     for fid in frame_ids:
