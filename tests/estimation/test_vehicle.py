@@ -202,3 +202,17 @@ def test_payload_at_a_stop_is_relearnt_and_parking_holds() -> None:
     end = -1  # 50 s of driving after the stop
     assert abs(r.total_mass[end] / d.total_mass[end] - 1.0) < 0.01
     assert abs(r.cg_from_front[end] - d.cg_from_front[end]) < 0.03
+
+
+def test_samples_not_adapted_are_not_learnt() -> None:
+    d = clean_drive()
+    held = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    no = np.zeros(4, dtype=bool)
+    for k in range(2000):
+        held.step(d.zu[k], d.zs[k], adapt=no)
+    assert not held.ready
+    assert held.total_mass == VehicleEstimator(VehicleConfig(profile=HMMWV)).total_mass
+    one_missing = np.array([True, True, False, True])  # a corner bridged: the body learns nothing
+    for k in range(2000, 2400):
+        held.step(d.zu[k], d.zs[k], adapt=one_missing)
+    assert not held.ready
