@@ -154,7 +154,7 @@ def full_drive(
         v = 8.0
         kw["speed_profile"] = ((0.0, v), (28.0, v), (30.0, 0.0), (40.0, 0.0), (42.0, v))
         kw["payloads"] = (Payload(35.0, 700.0, 0.8 * prof.wheelbase, -0.3),)
-        duration = 92.0 if vehicle == "hmmwv" else 92.0
+        duration = 92.0
     return simulate_full(
         Scenario(duration=duration, speed=8.0, vehicle=prof,
                  total_mass=0.5 * sum(prof.prior.total_mass), cg_from_front=0.5 * prof.wheelbase,
