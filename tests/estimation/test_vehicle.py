@@ -154,7 +154,7 @@ def full_drive(
         v = 8.0
         kw["speed_profile"] = ((0.0, v), (28.0, v), (30.0, 0.0), (40.0, 0.0), (42.0, v))
         kw["payloads"] = (Payload(35.0, 700.0, 0.8 * prof.wheelbase, -0.3),)
-        duration = 92.0 if vehicle == "hmmwv" else 92.0
+        duration = 92.0
     return simulate_full(
         Scenario(duration=duration, speed=8.0, vehicle=prof,
                  total_mass=0.5 * sum(prof.prior.total_mass), cg_from_front=0.5 * prof.wheelbase,
@@ -202,3 +202,17 @@ def test_payload_at_a_stop_is_relearnt_and_parking_holds() -> None:
     end = -1  # 50 s of driving after the stop
     assert abs(r.total_mass[end] / d.total_mass[end] - 1.0) < 0.01
     assert abs(r.cg_from_front[end] - d.cg_from_front[end]) < 0.03
+
+
+def test_samples_not_adapted_are_not_learnt() -> None:
+    d = clean_drive()
+    held = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    no = np.zeros(4, dtype=bool)
+    for k in range(2000):
+        held.step(d.zu[k], d.zs[k], adapt=no)
+    assert not held.ready
+    assert held.total_mass == VehicleEstimator(VehicleConfig(profile=HMMWV)).total_mass
+    one_missing = np.array([True, True, False, True])  # a corner bridged: the body learns nothing
+    for k in range(2000, 2400):
+        held.step(d.zu[k], d.zs[k], adapt=one_missing)
+    assert not held.ready
