@@ -109,6 +109,8 @@ def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
         est = can_mass(
             "estimate",
             *_remote(bus.url),
+            "--model",
+            "corner",  # the quarter-car world's estimator (and its prior centre, 1008 kg)
             "--state",
             str(state),
             "--save-every",
@@ -140,7 +142,14 @@ def test_kill_9_and_restart_resumes_from_the_saved_state(tmp_path):
             est.wait(10)
             n_before = [len(tr.mass) for tr in view.traces]
             est2 = can_mass(
-                "estimate", *_remote(bus.url), "--state", str(state), "--speedup", SPEEDUP
+                "estimate",
+                *_remote(bus.url),
+                "--model",
+                "corner",
+                "--state",
+                str(state),
+                "--speedup",
+                SPEEDUP,
             )
             line = _wait_for(est2, "can-mass estimate:")
             assert "resumed from" in line, line
@@ -174,7 +183,18 @@ def test_sigterm_stops_every_service_with_exit_0(command, tmp_path):
         }[command]
         bus_args = [] if command == "bus" else _remote(bus.url)
         proc = can_mass(command, *args, *bus_args)
-        time.sleep(1.5)
+        # Up and running (imports and start-up take seconds on a loaded machine, and a
+        # SIGTERM before the stop flag is installed is Python's default: death by signal).
+        started = {
+            "estimate": "estimator:",
+            "gateway": "reading estimates from",
+            "simulate": "real time",
+        }
+        if command == "bus":
+            assert "serving" in proc.stdout.readline()
+        else:
+            _wait_for(proc, started[command])
+        time.sleep(0.5)  # past the few statements between that line and the stop flag
         assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
         code, _, err = stop(proc)
