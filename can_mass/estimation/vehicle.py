@@ -60,7 +60,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.signal import bilinear, lfilter, lfilter_zi
 
 from can_mass.errors import ConfigError, StateFileError
 from can_mass.vehicles import VehicleProfile
@@ -278,6 +277,10 @@ class VehicleConfig(EstimatorConfig):
 
     def highpass(self) -> tuple[FloatArray, FloatArray]:
         """(b, a) of the high-pass ``s^3 / (s + w)^3`` at ``highpass_hz``, bilinear."""
+        # scipy.signal only where a vehicle estimator is built: replay of another method
+        # starts without it (tests/commands/test_startup.py).
+        from scipy.signal import bilinear  # noqa: PLC0415
+
         w = 2.0 * math.pi * self.highpass_hz
         b, a = bilinear([1.0, 0.0, 0.0, 0.0], np.poly([-w, -w, -w]), 1.0 / self.sample_time)
         return np.asarray(b), np.asarray(a)
@@ -428,6 +431,9 @@ class VehicleEstimator(BatchEstimator):
         self._warp = warp_vector(prof)
         self._body_proj = np.eye(4) - np.outer(self._warp, self._warp)
         self._hp_b, self._hp_a = cfg.highpass()
+        from scipy.signal import lfilter, lfilter_zi  # noqa: PLC0415  (lazy: see highpass())
+
+        self._lfilter, self._lfilter_zi = lfilter, lfilter_zi
         self._lower, self._upper, self._box_lo, self._box_hi = cfg.prior_box()
         self._centre = 0.5 * (self._lower + self._upper)
         self._centre[6:] = math.sqrt(prof.prior.damping[0] * prof.prior.damping[1])
@@ -668,9 +674,10 @@ class VehicleEstimator(BatchEstimator):
         y, dy = model.outputs(states, sens)
         both = np.concatenate((zs - y, dy.reshape(n, 4 * N_THETA), y), axis=1)
         if self._hp_fresh:
-            self._hp_state = lfilter_zi(self._hp_b, self._hp_a)[:, None] * both[0][None, :]
+            start = self._lfilter_zi(self._hp_b, self._hp_a)
+            self._hp_state = start[:, None] * both[0][None, :]
             self._hp_fresh = False
-        high, self._hp_state = lfilter(self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state)
+        high, self._hp_state = self._lfilter(self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state)
         resid, sens_high = high[:, :4], high[:, 4:-4].reshape(n, 4, N_THETA)
         noise_var = self._update_noise(zs)
         self.excited = self._update_excitation(zu, noise_var)

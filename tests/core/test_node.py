@@ -68,7 +68,10 @@ def test_node_state_round_trip_keeps_counters_and_estimates(frames):
     again = EstimatorNode()
     again.load_state_dict(state)
     assert again.diag_counters() == node.diag_counters()
-    np.testing.assert_array_equal(again.pipeline.estimator.mass, node.pipeline.estimator.mass)
+    # To rounding: the vehicle estimator's corner loads are recomputed from its saved M, a, e.
+    np.testing.assert_allclose(
+        again.pipeline.estimator.mass, node.pipeline.estimator.mass, rtol=1e-12
+    )
     # The E2E counters of the estimate frames continue where they were.
     assert again.encoder.next_counter("MassEst_FL") == node.encoder.next_counter("MassEst_FL")
 

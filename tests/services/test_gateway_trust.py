@@ -13,10 +13,12 @@ import pytest
 from can_mass.core.node import EstimatorNode
 from can_mass.services.gateway import GatewayView
 from can_mass.wire.dbc import (
+    AXLE_LOAD_ID,
     DAMPER_EST_ID,
     ESTIMATE_AUTH_ID,
     ESTIMATOR_DIAG_ID,
     MASS_EST_IDS,
+    VEHICLE_CG_ID,
     VEHICLE_MASS_ID,
     EstStatus,
 )
@@ -89,16 +91,19 @@ def test_with_the_key_only_authentic_cycles_are_shown(frames):
     # A replayed cycle, its EstimateAuth included, is stale; the right MAC does not help.
     # (An older cycle than the last: the last one again is a repeated E2E counter.)
     auths = [i for i, (_, m) in enumerate(sent) if m.arbitration_id == ESTIMATE_AUTH_ID]
-    old_cycle = [m for _, m in sent[auths[-3] - 5 : auths[-3] + 1]]
+    # The vehicle estimator's cycle: the corners, the total, the CG and the axle loads.
+    old_cycle = [m for _, m in sent[auths[-3] - 7 : auths[-3] + 1]]
     assert [m.arbitration_id for m in old_cycle] == [
         *MASS_EST_IDS,
         VEHICLE_MASS_ID,
+        VEHICLE_CG_ID,
+        AXLE_LOAD_ID,
         ESTIMATE_AUTH_ID,
     ]
     stale = view.refused["stale"]
     for m in old_cycle:
         view.receive(m)
-    assert view.refused["stale"] == stale + 5 and view.take_released() == []
+    assert view.refused["stale"] == stale + 7 and view.take_released() == []
 
 
 def test_with_the_key_an_unsigned_daemon_is_shown_nothing(frames):

@@ -11,7 +11,9 @@ import can
 import pytest
 
 from can_mass.core.node import EstimatorNode
+from can_mass.core.pipeline import PipelineConfig
 from can_mass.errors import ConfigError
+from can_mass.estimation import PceMlConfig
 from can_mass.services.daemon import EstimatorDaemon, status_line
 from can_mass.services.metrics import MetricsExporter
 from can_mass.wire.codec import decode_reference
@@ -25,7 +27,9 @@ def fed_daemon(frames):
     bus = can.Bus(interface="virtual", channel="test-metrics")
     # Unpaced: what it sent is its estimates after 30 s, not the first burst the ICD's
     # cycle lets out of frames that come 30 s at once (those are INIT, without values).
-    daemon = EstimatorDaemon(bus, EstimatorNode(keep_published=False), send_speedup=None)
+    # The per-corner estimator of the quarter-car drive (the vehicle estimator is INIT at 30 s).
+    node = EstimatorNode(PipelineConfig(estimator=PceMlConfig()), keep_published=False)
+    daemon = EstimatorDaemon(bus, node, send_speedup=None)
     try:
         for msg in frames[: 30 * 800]:
             daemon.on_message_received(msg)

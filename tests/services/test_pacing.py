@@ -57,6 +57,8 @@ def test_the_pages_of_estimator_diag_are_paced_apart():
             "StatusNotOk",
             "Implausible",
             "SecondSender",
+            "StuckSensor",  # page 6, ICD v1.3
+            "SensorInconsistent",
         ),
         0,
     )
