@@ -48,7 +48,16 @@ def _hil(url: str) -> list[str]:
 
 def _estimate(url: str) -> subprocess.Popen[str]:
     daemon = can_mass(
-        "estimate", "--interface", "remote", "--channel", url, "--no-state", "--speedup", SPEEDUP
+        "estimate",
+        "--interface",
+        "remote",
+        "--channel",
+        url,
+        "--no-state",
+        "--speedup",
+        SPEEDUP,
+        "--model",
+        "corner",  # the example's estimator, for its four quarter cars
     )
     first = daemon.stderr.readline() if daemon.stderr else ""
     if "can-mass estimate:" not in first:  # its bus is open once it says so

@@ -1,13 +1,23 @@
 """The README's example of the pytest plugin (can_mass.testing): a HIL test in a few lines."""
 
+import pytest
+
+from can_mass.core.pipeline import PipelineConfig
+from can_mass.estimation import PceMlConfig
+
 # Only needed where can-mass is not installed: installed, pytest loads the plugin itself.
 pytest_plugins = ["can_mass.testing"]
 
 MASSES = (803.0, 880.0, 1100.0, 1250.0)  # kg: FL, FR, RL, RR
 
 
+@pytest.fixture
+def can_mass_config():
+    # The per-corner estimator (`can-mass estimate --model corner`) for four quarter cars.
+    return PipelineConfig(estimator=PceMlConfig())
+
+
 def test_the_daemon_learns_each_corners_mass(can_mass_daemon, can_mass_simulator, can_mass_bus):
-    # four quarter cars: the per-corner estimator's world (a full vehicle is issue 18's)
     can_mass_simulator.drive(
         duration=60.0, masses=MASSES, model="quarter-car", speedup=20.0, wait=False
     )

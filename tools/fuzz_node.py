@@ -152,7 +152,10 @@ def fuzz(n_frames: int, seed: int = 0, key: bytes = bytes(range(16))) -> FuzzRep
     genuine = list(log_frames(Scenario(duration=DRIVE_S, seed=seed)))
     period = genuine[-1].timestamp + 0.005
     node = EstimatorNode(command_key=key)
-    lo, hi = node.pipeline.config.estimator.mass_range
+    estimator = node.pipeline.config.estimator
+    # A corner's prior; the vehicle estimator's corner loads: what its prior's loads put there.
+    prior = getattr(estimator, "mass_range", None)
+    lo, hi = prior if prior is not None else estimator.profile.corner_load_range()
     view = GatewayView()
     limit = signal_range("MassEst_FL", "SprungMass")[1]
     report = FuzzReport()

@@ -674,10 +674,13 @@ class VehicleEstimator(BatchEstimator):
         y, dy = model.outputs(states, sens)
         both = np.concatenate((zs - y, dy.reshape(n, 4 * N_THETA), y), axis=1)
         if self._hp_fresh:
-            start = self._lfilter_zi(self._hp_b, self._hp_a)
-            self._hp_state = start[:, None] * both[0][None, :]
+            self._hp_state = (
+                self._lfilter_zi(self._hp_b, self._hp_a)[:, None] * both[0][None, :]
+            )
             self._hp_fresh = False
-        high, self._hp_state = self._lfilter(self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state)
+        high, self._hp_state = self._lfilter(
+            self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state
+        )
         resid, sens_high = high[:, :4], high[:, 4:-4].reshape(n, 4, N_THETA)
         noise_var = self._update_noise(zs)
         self.excited = self._update_excitation(zu, noise_var)

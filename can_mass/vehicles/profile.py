@@ -380,6 +380,15 @@ class VehicleProfile:
             loads.append(axle_loads[CORNER_AXLE[c]] * share)
         return loads[0], loads[1], loads[2], loads[3]
 
+    def corner_load_range(self) -> tuple[float, float]:
+        """Smallest and largest static corner load [kg] a load inside the prior puts on a
+        corner (the total mass, CG from front and lateral at their ranges' ends)."""
+        p = self.prior
+        axles = (self.front, self.rear)
+        return _corner_load_range(
+            p.total_mass, p.cg_from_front, p.cg_lateral, self.wheelbase, axles, self.track
+        )
+
     def static_axle_loads(self, total_mass: float, cg_from_front: float) -> tuple[float, float]:
         """Static sprung load of the front and the rear axle [kg]: ``M b / L`` and ``M a / L``."""
         front = total_mass * (self.wheelbase - cg_from_front) / self.wheelbase
