@@ -115,7 +115,7 @@ ICD = (
         ("EstimatorDiag", 0x320, 1000, "MASS_EST", DIAG),
         ("EstimatorCmd", 0x0F0, 0, "GATEWAY", CMD),
         ("EstimatorCmdAck", 0x0F1, 0, "MASS_EST", ACK),
-        ("EstimateAuth", 0x311, 100, "MASS_EST", AUTH),
+        ("EstimateAuth", 0x31F, 100, "MASS_EST", AUTH),
     ]
 )
 NA_SIGNALS = {
