@@ -147,17 +147,37 @@ def datagrams(
     return got
 
 
+def _stats() -> dict[int, list[str]]:
+    """Every process's ``/proc/PID/stat`` fields after the command name, by PID."""
+    out = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat", encoding="ascii", errors="replace") as stat:
+                    out[int(entry)] = stat.read().rsplit(")", 1)[1].split()
+            except OSError:  # gone meanwhile
+                continue
+    return out
+
+
 def cpu_ticks(*procs: subprocess.Popen[str]) -> int:
-    """CPU time the processes have used so far, in clock ticks (Linux ``/proc``): it
-    grows for as long as they work, however slowly a loaded machine lets them."""
+    """CPU time the processes and all their descendants have used so far, in clock ticks
+    (Linux ``/proc``; a pool's parent waits while its workers compute): it grows for as
+    long as they work, however slowly a loaded machine lets them."""
+    stats = _stats()
+    children: dict[int, list[int]] = {}
+    for pid, fields in stats.items():
+        children.setdefault(int(fields[1]), []).append(pid)  # ppid
     total = 0
-    for proc in procs:
-        try:
-            with open(f"/proc/{proc.pid}/stat", encoding="ascii") as stat:
-                fields = stat.read().rsplit(")", 1)[1].split()
-        except OSError:  # it has exited
+    todo = [proc.pid for proc in procs]
+    while todo:
+        pid = todo.pop()
+        fields = stats.get(pid)
+        if fields is None:  # it has exited
             continue
-        total += int(fields[11]) + int(fields[12])  # utime, stime
+        # utime, stime, and the children's it has waited for (cutime, cstime).
+        total += sum(int(f) for f in fields[11:15])
+        todo += children.get(pid, [])
     return total
 
 
