@@ -4,6 +4,8 @@ one channel of a multi-channel log, in every format; ``simulate --vehicle`` writ
 own messages."""
 
 import csv
+import dataclasses
+import shutil
 from pathlib import Path
 
 import can
@@ -52,6 +54,16 @@ def test_simulate_vehicle_writes_the_trucks_own_messages_of_a_truck_drive(tmp_pa
     assert [bytes(f.data) for f in frames] == [bytes(f.data) for f in expected]
 
 
+def _hmmwv_read_as_the_truck(folder: Path) -> Path:
+    """The hmmwv profile with the example truck's ``[inputs]`` (its DBC beside it)."""
+    example = VehicleProfile.from_toml(EXAMPLE)
+    shutil.copy(EXAMPLE.parent / "truck.dbc", folder / "truck.dbc")
+    path = folder / "hmmwv-own-signals.toml"
+    hmmwv = dataclasses.replace(VehicleProfile.named("hmmwv"), inputs=example.inputs)
+    path.write_text(hmmwv.to_toml())
+    return path
+
+
 @pytest.mark.slow
 def test_a_truck_log_in_its_own_format_estimates_as_the_same_drive_in_icd_format(
     two_formats, tmp_path, capsys
@@ -61,8 +73,12 @@ def test_a_truck_log_in_its_own_format_estimates_as_the_same_drive_in_icd_format
     assert {f.arbitration_id for f in frames} == {0x18FF5A10, 0x18FF5A11, 0x18FF5A12, 0x18FF5A13}
     assert all(f.is_extended_id for f in frames)
     ours, theirs = tmp_path / "icd.csv", tmp_path / "own.csv"
-    assert main(["replay", str(icd), "--summary", str(ours)]) == 0
-    assert main(["replay", str(own), "--vehicle", str(EXAMPLE), "--summary", str(theirs)]) == 0
+    # The drive is the hmmwv's four quarter cars: both formats through the same estimator,
+    # the per-corner one on the hmmwv, read once from SuspAccel and once through [inputs].
+    profile = _hmmwv_read_as_the_truck(tmp_path)
+    assert main(["replay", str(icd), "--model", "corner", "--summary", str(ours)]) == 0
+    args = ["replay", str(own), "--vehicle", str(profile), "--model", "corner"]
+    assert main([*args, "--summary", str(theirs)]) == 0
     out = capsys.readouterr().out
     assert "crc_error" not in out and "input_gaps" not in out  # nothing bad, nothing dropped
     icd_rows, own_rows = _summary(ours), _summary(theirs)
