@@ -4,7 +4,6 @@ loads on the wire (ICD v1.3), against the simulator's truth and the estimator's 
 from __future__ import annotations
 
 import threading
-import time
 
 import can
 import numpy as np
@@ -15,6 +14,7 @@ from can_mass.services.daemon import EstimatorDaemon
 from can_mass.services.gateway import GatewayView
 from can_mass.services.simulator import sample_frames
 from can_mass.sim import Scenario, simulate
+from can_mass.testing import ProgressDeadline
 from can_mass.wire.codec import Encoder
 
 #: A loaded hmmwv with its centre of gravity behind the middle and to the left.
@@ -53,16 +53,17 @@ def _through_the_daemon(frames: list[can.Message]) -> list[dict]:
             if i % 64 == 0:  # keep the gateway's queue short
                 while (msg := gateway_bus.recv(timeout=0)) is not None:
                     take(msg)
-        # The daemon works off its queue; the last sample's frames are then on the bus. A
-        # deadline that only a daemon doing nothing at all would run into.
+        # The daemon works off its queue; the last sample's frames are then on the bus. It
+        # goes on re-publishing (stale) once the sensors are silent, so the wait ends at the
+        # count, and gives up only when no frame has come for 60 s (a daemon doing nothing).
         expected = (len(frames) // 4) // 20
-        deadline = time.monotonic() + 300.0
-        while time.monotonic() < deadline:
-            msg = gateway_bus.recv(timeout=2.0)
-            if msg is None and sum(g["message"] == "AxleLoad" for g in got) >= expected:
-                break
-            if msg is not None:
+        stalled = ProgressDeadline(60.0)
+        while sum(g["message"] == "AxleLoad" for g in got) < expected:
+            assert not stalled.expired(len(got)), f"{len(got)} frames, then none for 60 s"
+            if (msg := gateway_bus.recv(timeout=0.5)) is not None:
                 take(msg)
+                while (msg := gateway_bus.recv(timeout=0)) is not None:
+                    take(msg)
     finally:
         stop.set()
         worker.join()
