@@ -4,8 +4,8 @@ The daemon (the pytest plugin's, in a thread) estimates a simulated drive sent t
 faster than real time; the gateway's web view (tests/browser/conftest.py, LiveGateway)
 decodes the estimate frames and pushes them to the page. The test reads the same frames
 on its own end of the bus and holds the page to them. Everything waits on sample time
-(what the frames say), never on how fast this machine is; the wall-clock deadlines only
-stop a test that would otherwise hang.
+(what the frames say), never on how fast this machine is; a wait gives up only when neither
+the bus nor the page has moved on for HANG_S of wall time (a hang, not a slow machine).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import pytest
 
 from can_mass.services.report import STATUS_COLOURS
 from can_mass.services.web import LiveServer
+from can_mass.testing import ProgressDeadline
 from can_mass.wire.dbc import MASS_EST_NAMES, load_database
 from tests.support import MASSES, http_get
 
@@ -87,10 +88,11 @@ def _memory(page: Any, cdp: Any) -> tuple[int, int]:
 
 
 def _until(condition: Any, what: str, log: FrameLog) -> None:
-    deadline = time.monotonic() + HANG_S
+    stalled = ProgressDeadline(HANG_S)
     while not condition():
         log.read()
-        assert time.monotonic() < deadline, f"{what}: not within {HANG_S:g} s of wall time"
+        progress = sum(len(frames) for frames in log.seen.values())
+        assert not stalled.expired(progress), f"{what}: no new frame for {HANG_S:g} s"
         time.sleep(0.1)
 
 
@@ -120,9 +122,10 @@ def test_the_live_page_follows_the_bus_in_a_bounded_page(
 
     compared, statuses = 0, {}
     memory: list[tuple[float, int, int]] = []
-    deadline = time.monotonic() + HANG_S
+    stalled = ProgressDeadline(HANG_S)
     while not memory or sample_time() - memory[0][0] < WATCH_S:
-        assert time.monotonic() < deadline, f"page at {sample_time():.1f} s of sample time"
+        # Gives up only when the page's sample time stands still for HANG_S (a hang).
+        assert not stalled.expired(sample_time()), f"page stuck at {sample_time():.1f} s"
         log.read()
         for shown in _shown(page):
             statuses.setdefault(shown["status"], set()).add(shown["colour"])
