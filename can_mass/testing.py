@@ -21,7 +21,8 @@ installed, load it with ``pytest_plugins = ["can_mass.testing"]`` in a test modu
 A HIL test then reads estimates in a few lines (README, "Testing with the pytest plugin";
 tests/test_plugin_example.py is that example, run with the suite).
 
-Three options point the same tests at a real bus and a device under test:
+Three options point the same tests at a real bus and a device under test (a fourth,
+``--can-mass-stall S``, sets how long a wait lasts without a new estimate frame):
 
 ``--can-mass-interface NAME`` and ``--can-mass-channel CHANNEL``
     The bus of the fixtures (python-can's interface and channel: ``socketcan can0``,
@@ -33,8 +34,8 @@ Three options point the same tests at a real bus and a device under test:
     still plays the sensors.
 
 Waiting (:meth:`CanMassBus.wait_for`) is bounded by sample time and by a stall of the
-frames, never by the wall clock alone (:class:`ProgressDeadline`): a slow machine
-slows a test down but does not fail it.
+frames (``--can-mass-stall``, 30 s by default), never by the wall clock alone
+(:class:`ProgressDeadline`): a slow machine slows a test down but does not fail it.
 
 Every pytest run in an environment with can-mass installed imports this module, so it
 imports nothing but pytest at the top: python-can, numpy and the rest of can-mass are
@@ -44,6 +45,7 @@ imported when a test first uses a fixture.
 from __future__ import annotations
 
 import itertools
+import math
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -109,11 +111,16 @@ def _open(interface: str, channel: str | None) -> can.BusABC:
 class CanMassBus:
     """The test's end of the bus ``channel``; decodes what it reads into :attr:`view`."""
 
-    def __init__(self, channel: str | None, interface: str = VIRTUAL) -> None:
+    def __init__(
+        self, channel: str | None, interface: str = VIRTUAL, stall_s: float = STALL_S
+    ) -> None:
         from can_mass.services.gateway import GatewayView  # noqa: PLC0415
 
         self.channel = channel
         self.interface = interface
+        #: Wall seconds without a new estimate frame after which :meth:`wait_for` gives up
+        #: (``--can-mass-stall``).
+        self.stall_s = stall_s
         #: The latest estimates, per-corner traces, diagnostics and J1939 weights read.
         self.view: GatewayView = GatewayView()
         # No can_filters: python-can's software filters stop recv(timeout=0) at the first
@@ -134,15 +141,18 @@ class CanMassBus:
     def wait_for(
         self,
         condition: Callable[[GatewayView], bool],
-        timeout_s: float = STALL_S,
+        timeout_s: float | None = None,
         sample_time_s: float = 600.0,
     ) -> None:
         """Read until ``condition(view)`` holds.
 
         AssertionError once ``sample_time_s`` [s] of estimates (the view's sample time)
         have been read without it, or after ``timeout_s`` [s] of wall time without a new
-        estimate frame: the limits follow the device's progress, not the wall clock.
+        estimate frame (default :attr:`stall_s`): the limits follow the device's progress,
+        not the wall clock.
         """
+        if timeout_s is None:
+            timeout_s = self.stall_s
         stalled = ProgressDeadline(timeout_s)
         while not condition(self.view):
             progress = self.view.checker.total.accepted
@@ -295,10 +305,27 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         help="thread: can_mass_daemon runs the daemon in the test process (default); "
         "external: it starts nothing and the tests check the device that answers on the bus",
     )
+    group.addoption(
+        "--can-mass-stall",
+        type=float,
+        default=STALL_S,
+        metavar="S",
+        help=f"wall seconds without a new estimate frame after which a wait gives up "
+        f"(default {STALL_S:g}): longer for a device slow to start, shorter to fail fast",
+    )
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    _interface(config)  # a wrong combination of the options stops the run at once (exit 4)
+    # A wrong combination or value of the options stops the run at once (exit 4).
+    _interface(config)
+    _stall_s(config)
+
+
+def _stall_s(config: pytest.Config) -> float:
+    stall_s: float = config.getoption("--can-mass-stall")
+    if not math.isfinite(stall_s) or stall_s <= 0:
+        raise pytest.UsageError(f"--can-mass-stall {stall_s:g}: must be a number of seconds > 0")
+    return stall_s
 
 
 def _interface(config: pytest.Config) -> str:
@@ -336,7 +363,7 @@ def can_mass_bus(
     request: pytest.FixtureRequest, can_mass_channel: str | None
 ) -> Iterator[CanMassBus]:
     """The test's end of the bus (:class:`CanMassBus`)."""
-    bus = CanMassBus(can_mass_channel, _interface(request.config))
+    bus = CanMassBus(can_mass_channel, _interface(request.config), _stall_s(request.config))
     try:
         yield bus
     finally:

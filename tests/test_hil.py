@@ -90,12 +90,19 @@ def test_with_no_device_on_the_bus_the_external_test_fails(tmp_path):
             *_hil(bus.url),
             "--can-mass-dut",
             "external",
+            "--can-mass-stall",
+            "3",  # fail fast: nothing is coming
             EXAMPLE,
             "-o",
             "addopts=",
         )
     assert code == 1 and "1 failed" in out, out
-    assert "not seen on the bus: no estimate frame for" in out
+    assert "not seen on the bus: no estimate frame for 3 s" in out
+
+
+def test_a_stall_that_is_not_a_positive_number_is_a_usage_error(tmp_path):
+    code, out = _pytest(tmp_path, "--can-mass-stall", "0", EXAMPLE)
+    assert code == 4 and "--can-mass-stall 0: must be a number of seconds > 0" in out, out
 
 
 def test_external_without_an_interface_is_a_usage_error(tmp_path):

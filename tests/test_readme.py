@@ -16,7 +16,9 @@ def test_quick_start_is_two_commands_demo_then_tests():
     commands = _quick_start_commands()
     assert len(commands) == 2 and all("\n" not in c for c in commands)
     assert commands[0].endswith("can-mass demo") and "pip install -e '.[demo]'" in commands[0]
-    assert commands[1].endswith("-m pytest") and "pip install -e '.[dev]'" in commands[1]
+    tests = commands[1].split("&&")[-1].strip()
+    assert tests.startswith(".venv/bin/python -m pytest")
+    assert "pip install -e '.[dev]'" in commands[1]
 
 
 def test_ci_runs_the_readme_test_command():

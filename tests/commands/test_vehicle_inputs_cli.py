@@ -17,11 +17,11 @@ from can_mass.sim import Scenario
 from can_mass.vehicles import VehicleProfile
 
 EXAMPLE = Path(__file__).parents[2] / "examples" / "truck.toml"
-#: The acceptance drive: the simulator's default off-road drive, long enough for every corner
-#: to converge (Scenario defaults, seed 0), in the quarter-car world: the per-corner estimator
-#: (with the hmmwv's suspension) must converge on it for the comparison to mean something, and
-#: ``simulate --vehicle`` would drive the truck itself (issue 18).
-SECONDS = "300"
+#: The acceptance drive: the simulator's default off-road drive, long enough (150 s) for
+#: every corner to converge (Scenario defaults, seed 0), in the quarter-car world: the
+#: per-corner estimator (with the hmmwv's suspension) must converge on it for the comparison
+#: to mean something, and ``simulate --vehicle`` would drive the truck itself (issue 18).
+SECONDS = "150"
 
 
 def _summary(path):

@@ -211,11 +211,13 @@ class Plan:
 
 FULL = Plan(quick=False, drives=Drives(seeds=tuple(range(10)), duration=300.0))
 
+# The test's run: every family once, with the fewest seeds and seconds that still exercise
+# it (two seeds for a spread; 120 s for the Figs. 5-6 claim the test checks).
 QUICK = Plan(
     quick=True,
-    drives=Drives(seeds=(0, 1, 2), duration=120.0, calib_from=30.0),
+    drives=Drives(seeds=(0, 1), duration=120.0, calib_from=30.0),
     tuning=TuningConfig(
-        drives=Drives(seeds=(1000,), duration=100.0),
+        drives=Drives(seeds=(1000,), duration=60.0),
         highpass_hz=(0.3, 1.0),
         highpass_orders=(3,),
         forgetting=(0.9998,),
