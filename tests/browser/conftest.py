@@ -16,7 +16,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import can
 import pytest
 
 CHROMIUM = os.environ.get("CAN_MASS_CHROMIUM", "/usr/bin/chromium")
@@ -95,14 +94,17 @@ def page(browser: Any, request: pytest.FixtureRequest, tmp_path: Path) -> Iterat
 class LiveGateway:
     """The gateway's web view (:class:`~can_mass.services.web.LiveFeed` in the receive
     loop, :class:`~can_mass.services.web.LiveServer` on a free port) on its own end of
-    the virtual bus ``channel``, in a thread, as ``can-mass gateway --web`` runs it."""
+    the test's bus (``interface``, ``channel``: the plugin's, so ``--can-mass-interface``
+    and ``--can-mass-channel`` put it on a real bus too), in a thread, as ``can-mass
+    gateway --web`` runs it."""
 
-    def __init__(self, channel: str, window_s: float) -> None:
+    def __init__(self, interface: str, channel: str | None, window_s: float) -> None:
         from can_mass.services.receive import ReceiveLoop  # noqa: PLC0415
         from can_mass.services.web import PUSH_S, LiveFeed, LiveServer  # noqa: PLC0415
+        from can_mass.wire.bus import open_bus  # noqa: PLC0415
 
         self.feed = LiveFeed(window_s=window_s)
-        self._bus = can.Bus(interface="virtual", channel=channel)
+        self._bus = open_bus(interface, channel)
         self.server = LiveServer(self.feed, "127.0.0.1", 0)
         loop = ReceiveLoop(self._bus, [self.feed])
         loop.every(PUSH_S, self.feed.publish)
@@ -115,17 +117,19 @@ class LiveGateway:
         return self.server.url
 
     def close(self) -> None:
+        from can_mass.wire.bus import close_bus  # noqa: PLC0415
+
         self._stop.set()
         self._thread.join()
         self.server.close()
-        self._bus.shutdown()
+        close_bus(self._bus)
 
 
 @pytest.fixture
 def live_gateway(can_mass_bus: Any) -> Iterator[LiveGateway]:
     """The live web view on the test's bus, keeping 10 s of sample time (so that a 30 s
     drive fills its window three times)."""
-    gateway = LiveGateway(can_mass_bus.channel, window_s=10.0)
+    gateway = LiveGateway(can_mass_bus.interface, can_mass_bus.channel, window_s=10.0)
     try:
         yield gateway
     finally:

@@ -1,8 +1,10 @@
 """The live web view in headless Chromium, fed by a real gateway on a virtual bus.
 
-The daemon (the pytest plugin's, in a thread) estimates a simulated drive sent ten times
-faster than real time; the gateway's web view (tests/browser/conftest.py, LiveGateway)
-decodes the estimate frames and pushes them to the page. The test reads the same frames
+The daemon (the pytest plugin's, in a thread) estimates a simulated drive sent twenty times
+faster than real time (the plugin's HIL options put all of it on a real bus, and
+``--can-mass-dut external`` tests a device there instead); the gateway's web view
+(tests/browser/conftest.py, LiveGateway) decodes the estimate frames and pushes them to the
+page. The test reads the same frames
 on its own end of the bus and holds the page to them. Everything waits on sample time
 (what the frames say), never on how fast this machine is; a wait gives up only when neither
 the bus nor the page has moved on for HANG_S of wall time (a hang, not a slow machine).
@@ -97,11 +99,19 @@ def _until(condition: Any, what: str, log: FrameLog) -> None:
 
 
 @pytest.fixture
-def paced_daemon(can_mass_bus):
-    """The plugin's daemon, sending every estimate of the sped-up drive (``--speedup``)."""
-    from can_mass.testing import DaemonThread  # noqa: PLC0415
+def paced_daemon(request, can_mass_bus):
+    """The plugin's daemon, sending every estimate of the sped-up drive (``--speedup``), on
+    the plugin's bus; with ``--can-mass-dut external`` the device already there (it must
+    send at the drive's pace too: ``can-mass estimate --speedup 20``)."""
+    from can_mass.testing import DUT_EXTERNAL, DaemonThread, ExternalDevice  # noqa: PLC0415
 
-    daemon = DaemonThread(can_mass_bus.channel, send_speedup=SPEEDUP)
+    daemon: DaemonThread | ExternalDevice
+    if request.config.getoption("--can-mass-dut") == DUT_EXTERNAL:
+        daemon = ExternalDevice(can_mass_bus.interface, can_mass_bus.channel)
+    else:
+        daemon = DaemonThread(
+            can_mass_bus.channel, interface=can_mass_bus.interface, send_speedup=SPEEDUP
+        )
     try:
         yield daemon
     finally:
@@ -166,7 +176,9 @@ def test_the_live_page_follows_the_bus_in_a_bounded_page(
     print(f"memory (sample s, DOM elements, heap bytes): {memory}; page stats: {stats}")
 
 
-def test_the_page_says_not_published_until_a_message_arrives(page, live_gateway):
+def test_the_page_says_not_published_until_a_message_arrives(request, page, live_gateway):
+    if request.config.getoption("--can-mass-dut") == "external":
+        pytest.skip("a device under test already publishes on the bus: nothing to wait for")
     page.goto(live_gateway.url)
     page.wait_for_selector("#link:not(.down)")
     for section in ("#cg", "#axles", "#j1939"):
