@@ -128,8 +128,9 @@ def _per_axle(make: Any, zu: np.ndarray, zs: np.ndarray) -> tuple[np.ndarray, np
     return mass, std
 
 
-def measure(run: Run) -> dict[str, Any]:
-    """Simulate one run and score the three estimators on it."""
+def measure(run: Run, cached: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Simulate one run and score the three estimators on it; given a ``cached`` result of the
+    same run, only the vehicle estimator (the others' figures are taken from it)."""
     t0 = time.process_time()
     prof = VehicleProfile.named(run.vehicle)
     drive = simulate(run.scenario())
@@ -139,13 +140,14 @@ def measure(run: Run) -> dict[str, Any]:
     truth_split = drive.axle_loads[:, 0] / drive.total_mass
     out: dict[str, Any] = {"run": run.__dict__, "methods": {}}
     r = VehicleEstimator(VehicleConfig(profile=prof)).run(zu, zs)
-    ml = _per_axle(lambda ax: PceMlEstimator(PceMlConfig().for_vehicle(prof, ax), 2), zu, zs)
-    pa = _per_axle(lambda ax: PceEstimator(PceConfig().for_vehicle(prof, ax), 2), zu, zs)
-    series = {
-        "vehicle": (r.corner_load, r.corner_load_std, r.total_mass, r.total_mass_std),
-        "PCE-ML": (ml[0], ml[1], ml[0].sum(axis=1), np.sqrt((ml[1] ** 2).sum(axis=1))),
-        "paper": (pa[0], pa[1], pa[0].sum(axis=1), np.sqrt((pa[1] ** 2).sum(axis=1))),
-    }
+    series = {"vehicle": (r.corner_load, r.corner_load_std, r.total_mass, r.total_mass_std)}
+    if cached is None:
+        ml = _per_axle(lambda ax: PceMlEstimator(PceMlConfig().for_vehicle(prof, ax), 2), zu, zs)
+        pa = _per_axle(lambda ax: PceEstimator(PceConfig().for_vehicle(prof, ax), 2), zu, zs)
+        series["PCE-ML"] = (ml[0], ml[1], ml[0].sum(axis=1), np.sqrt((ml[1] ** 2).sum(axis=1)))
+        series["paper"] = (pa[0], pa[1], pa[0].sum(axis=1), np.sqrt((pa[1] ** 2).sum(axis=1)))
+    else:
+        out["methods"].update({m: v for m, v in cached["methods"].items() if m != "vehicle"})
     n = zu.shape[0]
     t = np.arange(1, n + 1) * TS
     for name, (corner, corner_std, total, total_std) in series.items():
@@ -177,6 +179,11 @@ def measure(run: Run) -> dict[str, Any]:
         veh["parked_drift_kg"] = float(np.ptp(r.total_mass[parked][400:]))
     out["cpu_s"] = time.process_time() - t0
     return out
+
+
+def _remeasure(job: tuple[Run, dict[str, Any] | None]) -> dict[str, Any]:
+    """:func:`measure` of ``(run, cached)`` (one argument, for ``pool.map``)."""
+    return measure(*job)
 
 
 def _pct(x: float) -> str:
@@ -316,6 +323,9 @@ def main(argv: list[str] | None = None) -> int:
                         "already there are not run again")  # fmt: skip
     parser.add_argument("--cached-only", action="store_true", help="only the runs in --cache "
                         "(the tables of a Monte Carlo cut short)")  # fmt: skip
+    parser.add_argument("--recompute", choices=["vehicle"], help="for runs already in --cache, "
+                        "run again only the vehicle estimator (the per-corner baselines do not "
+                        "change with it) and update the cache")  # fmt: skip
     args = parser.parse_args(argv)
     # Seed by seed, every speed of a seed in turn: a run cut short still covers every speed.
     runs = [draw(s, v, args.duration) for s in range(args.seeds) for v in args.speeds]
@@ -323,16 +333,18 @@ def main(argv: list[str] | None = None) -> int:
              for s in range(args.payload_seeds) for v in args.payload_speeds]  # fmt: skip
     t0 = time.time()
     results: list[dict[str, Any]] = []
-    todo = []
+    todo: list[tuple[Run, dict[str, Any] | None]] = []
     for run in runs:
         cached = _cached(args.cache, run)
         if cached is None:
             if not args.cached_only:
-                todo.append(run)
+                todo.append((run, None))
+        elif args.recompute:
+            todo.append((run, cached))
         else:
             results.append(cached)
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        for i, res in enumerate(pool.map(measure, todo), 1):
+        for i, res in enumerate(pool.map(_remeasure, todo), 1):
             results.append(res)
             if args.cache is not None:
                 args.cache.mkdir(parents=True, exist_ok=True)

@@ -131,9 +131,22 @@ class VehicleConfig(EstimatorConfig):
         Sensor noise 1-sigma assumed before the online estimate has data [m/s^2].
     saturation : float
         A reading at or beyond this [m/s^2] is taken as clipped (the wire's range is +-163.84):
-        it and the 0.1 s after it are not learnt from. Measured: a truck at 12 m/s on
+        it and the ``clip_hold_s`` after it are not learnt from. Measured: a truck at 12 m/s on
         the default terrain clips ``zu''`` on about 8 % of samples, and fitted through the
         clipping the total mass wandered by -28 to +55 %.
+    clip_hold_s : float
+        Time after a clipped sample that is not learnt from [s]. Longer does not help
+        (measured on the truck at 8 and 12 m/s: 0.3-2 s leave 0-66 s of 300 s to learn from,
+        and the total is no better): the model's deflections carry the clipped ``zu''`` peak's
+        lost area (up to 1 m/s of deflection rate per peak) for seconds.
+    clip_rel_std, clip_cg_std : float
+        What clipping costs, in the 1-sigma: ``clip_rel_std`` times the clipped share of the
+        excited samples (any of the eight channels at full scale) is added in quadrature to
+        the relative 1-sigma of the total, the corner and the axle loads, ``clip_cg_std`` [m]
+        times it to the CG's. Measured (docs/ml_design.md): the truck at 8 and 12 m/s clips
+        8 and 18-27 % of its samples and is then +0.6 to +2.1 and +4 to +6 % off in total
+        mass at 300 s (0.08-0.28 times the share), 1-4 cm in ``a``; with the real,
+        unclipped accelerations the same drives are within 0.35 %.
     min_excitation : float
         A block is learnt from when the unsprung power exceeds this many times the noise power.
     stop_s : float
@@ -179,6 +192,9 @@ class VehicleConfig(EstimatorConfig):
     roll_index_range: tuple[float, float] = (0.7, 1.3)
     noise_std_prior: float = 0.54
     saturation: float = 163.0
+    clip_hold_s: float = 0.1
+    clip_rel_std: float = 0.25
+    clip_cg_std: float = 0.2
     min_excitation: float = 2.0
     stop_s: float = 2.0
     warmup_s: float = 2.0
@@ -214,7 +230,8 @@ class VehicleConfig(EstimatorConfig):
                      "sensor_warp"):  # fmt: skip
             check_positive(name, getattr(self, name))
         check_positive("saturation", self.saturation)
-        for name in ("min_excitation", "change_rel", "model_floor", "cg_floor"):
+        for name in ("min_excitation", "change_rel", "model_floor", "cg_floor", "clip_hold_s",
+                     "clip_rel_std", "clip_cg_std"):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
@@ -465,6 +482,8 @@ class VehicleEstimator(BatchEstimator):
         self._hp_fresh = True
         self._warm = 0
         self._clip_hold = 0  # samples still not learnt after a clipped one
+        self._excited_n = 0  # excited samples since the reset, and those clipped among them
+        self._clipped_n = 0
         self._gens: list[_Quadratic] = []
         self._prior = _Quadratic(self._centre)  # the carried dampers after a load change
         self._scores = np.zeros((self._lags, N_THETA))  # the last blocks' scores, newest last
@@ -614,6 +633,7 @@ class VehicleEstimator(BatchEstimator):
         self._model_power[:] = 0.0
         self._warp_power = 0.0
         self._learnt = 0.0
+        self._excited_n = self._clipped_n = 0
         self._sensor_blocks = 0
         self._sensor_run[:] = 0
         self.changes = 0
@@ -691,10 +711,13 @@ class VehicleEstimator(BatchEstimator):
         if not self.excited:
             weight[:] = 0.0
         clipped = np.max(np.abs(self._buf[:, :n]), axis=(0, 2)) >= self.config.saturation
+        if self.excited:
+            self._excited_n += n
+            self._clipped_n += int(np.count_nonzero(clipped))
         if clipped.any() or self._clip_hold:
             # A clipped reading is no suspension's motion, and the model driven by a clipped
             # zu'' is off for a moment after it: that sample and the next 0.1 s are not learnt.
-            hold = round(0.1 / self.config.sample_time)
+            hold = round(self.config.clip_hold_s / self.config.sample_time)
             last = np.where(clipped, np.arange(n), -(10**9))
             last = np.maximum.accumulate(last)
             since = np.arange(n) - last
@@ -962,7 +985,11 @@ class VehicleEstimator(BatchEstimator):
         mc, ac, ec = (float(np.clip(theta[j], lo[j], hi[j])) for j in range(3))
         loads, jac = corner_load_jacobian(prof, mc, ac, ec)
         load_var = np.einsum("ij,jk,ik->i", jac, cov[:3, :3], jac)
-        load_std = np.sqrt(np.maximum(load_var, 0.0) + (cfg.model_floor * loads) ** 2)
+        # The model's own floor and what clipping costs (see VehicleConfig.clip_rel_std).
+        clip_share = self._clipped_n / max(self._excited_n, 1)
+        rel_var = cfg.model_floor**2 + (cfg.clip_rel_std * clip_share) ** 2
+        cg_floor = math.hypot(cfg.cg_floor, cfg.clip_cg_std * clip_share)
+        load_std = np.sqrt(np.maximum(load_var, 0.0) + rel_var * loads**2)
         axle = np.array(prof.static_axle_loads(mc, ac))
         ajac = np.array(
             [[(prof.wheelbase - ac) / prof.wheelbase, -mc / prof.wheelbase],
@@ -970,11 +997,11 @@ class VehicleEstimator(BatchEstimator):
         )  # fmt: skip
         axle_std = np.sqrt(
             np.maximum(np.einsum("ij,jk,ik->i", ajac, cov[:2, :2], ajac), 0.0)
-            + (cfg.model_floor * axle) ** 2
+            + rel_var * axle**2
         )
-        total_std = math.sqrt(std[0] ** 2 + (cfg.model_floor * m) ** 2)
-        a_std = math.hypot(std[1], cfg.cg_floor)
-        e_std = math.hypot(std[2], cfg.cg_floor)
+        total_std = math.sqrt(std[0] ** 2 + rel_var * m**2)
+        a_std = math.hypot(std[1], cg_floor)
+        e_std = math.hypot(std[2], cg_floor)
         if not ready:
             total_std = self._prior_std_total
             a_std = (hi[1] - lo[1]) / math.sqrt(12.0)
