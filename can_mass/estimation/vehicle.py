@@ -710,10 +710,7 @@ class VehicleEstimator(BatchEstimator):
             self._warm = max(0, self._warm - n)
         if not self.excited:
             weight[:] = 0.0
-        clipped = np.max(np.abs(self._buf[:, :n]), axis=(0, 2)) >= self.config.saturation
-        if self.excited:
-            self._excited_n += n
-            self._clipped_n += int(np.count_nonzero(clipped))
+        clipped = self._clipped(n)
         if clipped.any() or self._clip_hold:
             # A clipped reading is no suspension's motion, and the model driven by a clipped
             # zu'' is off for a moment after it: that sample and the next 0.1 s are not learnt.
@@ -745,6 +742,15 @@ class VehicleEstimator(BatchEstimator):
             self._gate_buf[:] = 1.0
             self._gated = False
         self._refresh(learnt)
+
+    def _clipped(self, n: int) -> BoolArray:
+        """The block's samples (n,) with a reading at full scale; counted while excited (the
+        clipped share enters the 1-sigma, see :attr:`VehicleConfig.clip_rel_std`)."""
+        clipped = np.max(np.abs(self._buf[:, :n]), axis=(0, 2)) >= self.config.saturation
+        if self.excited:
+            self._excited_n += n
+            self._clipped_n += int(np.count_nonzero(clipped))
+        return np.asarray(clipped)
 
     def _update_noise(self, zs: FloatArray) -> float:
         """The body sensors' noise variance from the 4th difference of ``zs''`` (as PCE-ML)."""
@@ -996,8 +1002,7 @@ class VehicleEstimator(BatchEstimator):
              [ac / prof.wheelbase, mc / prof.wheelbase]]
         )  # fmt: skip
         axle_std = np.sqrt(
-            np.maximum(np.einsum("ij,jk,ik->i", ajac, cov[:2, :2], ajac), 0.0)
-            + rel_var * axle**2
+            np.maximum(np.einsum("ij,jk,ik->i", ajac, cov[:2, :2], ajac), 0.0) + rel_var * axle**2
         )
         total_std = math.sqrt(std[0] ** 2 + rel_var * m**2)
         a_std = math.hypot(std[1], cg_floor)
