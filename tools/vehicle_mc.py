@@ -326,11 +326,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--recompute", choices=["vehicle"], help="for runs already in --cache, "
                         "run again only the vehicle estimator (the per-corner baselines do not "
                         "change with it) and update the cache")  # fmt: skip
+    parser.add_argument("--vehicle", choices=["hmmwv", "truck"], help="only this vehicle's runs "
+                        "(of the same draws)")  # fmt: skip
     args = parser.parse_args(argv)
     # Seed by seed, every speed of a seed in turn: a run cut short still covers every speed.
     runs = [draw(s, v, args.duration) for s in range(args.seeds) for v in args.speeds]
     runs += [draw(100 + s, v, max(args.duration, 215.0), payload=True)
              for s in range(args.payload_seeds) for v in args.payload_speeds]  # fmt: skip
+    runs = [r for r in runs if args.vehicle in (None, r.vehicle)]
     t0 = time.time()
     results: list[dict[str, Any]] = []
     todo: list[tuple[Run, dict[str, Any] | None]] = []
