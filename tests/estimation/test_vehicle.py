@@ -174,7 +174,8 @@ def test_full_vehicle_drive_is_recovered() -> None:
     assert np.all(np.abs(r.axle_load[-1] / d.axle_loads[-1] - 1.0) < 0.03)
     # The 1-sigma is neither absurdly wide nor absurdly narrow. The truck at 8 m/s clips (7.8 %
     # of its samples here), which its 1-sigma pays for (VehicleConfig.clip_rel_std).
-    at_scale = (np.abs(np.concatenate((d.zu_dd, d.zs_dd), axis=1)) >= 163.0).any(axis=1)
+    readings = np.abs(np.concatenate((d.zu_dd, d.zs_dd), axis=1))
+    at_scale = np.asarray(np.any(readings >= 163.0, axis=1), dtype=bool)
     clip = VehicleConfig().clip_rel_std * float(at_scale[r.excited].mean())
     assert 0.0005 < r.total_mass_std[-1] / d.total_mass[-1] < math.hypot(0.02, clip)
 

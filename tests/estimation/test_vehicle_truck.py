@@ -4,7 +4,9 @@ measured on can_mass.sim (docs/ml_design.md, "The vehicle estimator")."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cache
+from typing import Any
 
 import numpy as np
 import pytest
@@ -32,7 +34,8 @@ def drive(vehicle: str, speed: float, seed: int = 1) -> SimResult:
 
 def clipped_share(d: SimResult, excited: np.ndarray) -> float:
     """Share of the excited samples with any of the eight readings at full scale."""
-    at_scale = (np.abs(np.concatenate((d.zu_dd, d.zs_dd), axis=1)) >= FULL_SCALE).any(axis=1)
+    readings = np.abs(np.concatenate((d.zu_dd, d.zs_dd), axis=1))
+    at_scale = np.asarray(np.any(readings >= FULL_SCALE, axis=1), dtype=bool)
     return float(at_scale[excited].mean())
 
 
@@ -86,4 +89,5 @@ def test_a_short_truck_drive_below_the_clipping_speeds(seed: int) -> None:
 def test_clip_settings_are_checked() -> None:
     for name in ("clip_hold_s", "clip_rel_std", "clip_cg_std"):
         with pytest.raises(ConfigError, match=name):
-            VehicleConfig(profile=TRUCK, **{name: -0.1})
+            changes: dict[str, Any] = {name: -0.1}
+            replace(VehicleConfig(profile=TRUCK), **changes)
