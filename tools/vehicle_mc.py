@@ -257,6 +257,7 @@ def tables(results: list[dict[str, Any]]) -> str:
                     f"{100 * _worst([x['corner_300'] for x in rows]):.2f} | "
                     f"{_worst([x['split_pp'] for x in rows]):.2f} |"
                 )
+    lines += ["", *_by_frame(plain)]
     loaded = [r for r in results if r["run"]["payload"] is not None]
     if loaded:
         title = "After 700 kg put on at a 20 s stop (vehicle estimator), 45 s of driving after it:"
@@ -271,6 +272,42 @@ def tables(results: list[dict[str, Any]]) -> str:
                 f"{v['parked_drift_kg']:.1f} |"
             )
     return "\n".join(lines)
+
+
+def _by_frame(plain: list[dict[str, Any]]) -> list[str]:
+    """The vehicle estimator against issue 19's acceptance lines, by vehicle and frame (and the
+    truck's speeds that clip its sensors apart)."""
+
+    def kind(r: dict[str, Any]) -> str:
+        run = r["run"]
+        if run["vehicle"] != "truck":
+            return run["vehicle"]
+        if run["frame_torsion"] is not None:
+            return "truck, twisting frame"
+        return "truck, rigid, " + ("1.5-4 m/s" if run["speed"] < 6.0 else "8-12 m/s (clipping)")
+
+    title = ("Vehicle estimator by vehicle and frame (issue 19's acceptance: 3 / 2 / 1 / 0.5 %, "
+             "CG 5 / 2 cm at 120 / 300 s, corners 2 %, split 0.5 pp, 1 sigma 55-85 %, "
+             "2 sigma >= 90 %):")  # fmt: skip
+    lines = [title, ""]
+    lines += _header("runs of", "runs", "worst total 30 / 60 / 120 / 300 s [%]",
+                     "worst a 120 / 300 s [cm]", "worst corner 300 s [%]",
+                     "worst split 300 s [pp]", "total in 1 / 2 sigma",
+                     "corners in 1 / 2 sigma")  # fmt: skip
+    for group in sorted({kind(r) for r in plain}):
+        rows = [r["methods"]["vehicle"] for r in plain if kind(r) == group]
+        worst = [_worst([x["total"].get(c, float("nan")) for x in rows]) for c in CHECKS]
+        cg = [100 * _worst([x["cg"].get(c, float("nan")) for x in rows]) for c in (120.0, 300.0)]
+        lines.append(
+            f"| {group} | {len(rows)} | " + " / ".join(f"{100 * w:.2f}" for w in worst)
+            + f" | {cg[0]:.1f} / {cg[1]:.1f} | {100 * _worst([x['corner_300'] for x in rows]):.2f}"
+            f" | {_worst([x['split_pp'] for x in rows]):.2f} | "
+            f"{100 * np.mean([x['total_in1'] for x in rows]):.0f} / "
+            f"{100 * np.mean([x['total_in2'] for x in rows]):.0f} % | "
+            f"{100 * np.mean([x['corner_in1'] for x in rows]):.0f} / "
+            f"{100 * np.mean([x['corner_in2'] for x in rows]):.0f} % |"
+        )  # fmt: skip
+    return lines
 
 
 def write_results(text: str, command: str) -> None:
