@@ -281,7 +281,7 @@ def _by_frame(plain: list[dict[str, Any]]) -> list[str]:
     def kind(r: dict[str, Any]) -> str:
         run = r["run"]
         if run["vehicle"] != "truck":
-            return run["vehicle"]
+            return str(run["vehicle"])
         if run["frame_torsion"] is not None:
             return "truck, twisting frame"
         return "truck, rigid, " + ("1.5-4 m/s" if run["speed"] < 6.0 else "8-12 m/s (clipping)")
