@@ -34,7 +34,8 @@ The design (measured in docs/ml_design.md, "The vehicle estimator"):
    sensor bias and the slow part alike on both sides.
 4. **Confidence.** The sandwich ``H^-1 V H^-1`` with ``V`` the Newey-West variance of the
    per-block scores (coloured residuals), the delta method to every output, a relative model
-   floor.
+   floor, and what clipped sensors cost (``clip_rel_std``: the model cannot undo a clipped
+   ``zu''``, so its share of the drive widens the 1-sigma).
 5. **Load changes, standstill, prior**: as PCE-ML (:mod:`.pce_ml`). Blocks whose unsprung power
    is within ``min_excitation`` times the noise are not learnt (HOLD, no drift while parked);
    driving on after a stop opens a new generation marked post-stop, whose own fit is compared
