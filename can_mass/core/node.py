@@ -39,7 +39,13 @@ from can_mass.core.vehicle_inputs import VehicleInputAdapter, combined_stats
 from can_mass.errors import StateFileError, reading_state
 from can_mass.vehicles.inputs import VehicleInputs
 from can_mass.wire.bus import CanFilter, exact_filters
-from can_mass.wire.codec import Encoder, FrameChecker, FrameClass, FrameStats, diag_counters
+from can_mass.wire.codec import (
+    Encoder,
+    FrameChecker,
+    FrameClass,
+    FrameStats,
+    diag_counters,
+)
 from can_mass.wire.dbc import (
     AXLE_LOAD_NAME,
     BODY_MESSAGE_IDS,
@@ -48,6 +54,7 @@ from can_mass.wire.dbc import (
     ESTIMATOR_CMD_ACK_NAME,
     ESTIMATOR_CMD_ID,
     ESTIMATOR_DIAG_NAME,
+    FRAME_LENGTH,
     MASS_EST_NAMES,
     SAMPLE_PERIOD_S,
     SUSP_ACCEL_IDS,
@@ -59,7 +66,13 @@ from can_mass.wire.dbc import (
     cycle_time_s,
     signal_range,
 )
-from can_mass.wire.e2e import COUNTER_MAX, COUNTER_MODULUS
+from can_mass.wire.e2e import (
+    COUNTER_INVALID,
+    COUNTER_MAX,
+    COUNTER_MODULUS,
+    crc_from_register,
+    id_register,
+)
 from can_mass.wire.j1939 import request_filters
 from can_mass.wire.secoc import CmdResult, CommandAuthenticator, EstimateSigner, TokenBucket
 
@@ -85,6 +98,7 @@ CMD_CHECKS_PER_S = 10.0
 CMD_CHECK_BURST = 20.0
 #: RATE_LIMITED acknowledgements per second: the sender hears of it, the bus is not flooded.
 RATE_LIMITED_ACKS_PER_S = 1.0
+_RATE_LIMITED_KEY = CmdResult.RATE_LIMITED.name.lower()
 
 
 @dataclass(frozen=True)
@@ -206,6 +220,9 @@ class EstimatorNode:
         self.save_freshness: Callable[[int], None] | None = None
         self.signer = signer
         self._cmd_checks = TokenBucket(CMD_CHECKS_PER_S, CMD_CHECK_BURST)
+        #: Commands go through :meth:`_command_frame` (all but an ICD v1 bench daemon's).
+        self._budgeted_commands = not self.insecure_commands
+        self._cmd_crc_register = id_register(ESTIMATOR_CMD_ID)
         self._limited_acks = TokenBucket(RATE_LIMITED_ACKS_PER_S, 1.0)
         self.plausibility = PlausibilityFilter(limits or PlausibilityLimits(), len(SUSP_ACCEL_IDS))
         self.senders = [SenderWatch() for _ in SUSP_ACCEL_IDS]
@@ -246,10 +263,12 @@ class EstimatorNode:
         return filters
 
     # ------------------------------------------------------------------ input
-    def receive(self, msg: can.Message, now: float) -> list[can.Message]:
+    def receive(self, msg: can.Message, now: float) -> list[can.Message]:  # noqa: PLR0911  (one return per kind of frame)
         """Check one received frame and act on it; returns the frames to send."""
         if self._diverts and (handled := self._channel_or_inputs(msg, now)) is not None:
             return handled
+        if msg.arbitration_id == ESTIMATOR_CMD_ID and self._budgeted_commands:
+            return self._command_frame(msg, now)
         self._new_sequence_if_due(msg.arbitration_id, now)
         res = self.checker.check(msg)
         if res.frame_class == FrameClass.UNKNOWN_ID:
@@ -282,11 +301,6 @@ class EstimatorNode:
                 # the SampleIndex, and the silence in Timeouts.
                 self.checker.reset(fid)
             self._last_frame_at[fid] = now
-        elif fid == ESTIMATOR_CMD_ID and not self.insecure_commands:
-            # Commands come from more than one sender, and a sender's counter is its
-            # freshness modulo 15: the freshness, not the E2E counter, tells a replay,
-            # so a counter equal to the previous command's is no reason to refuse.
-            self.checker.reset(fid)
 
     def _not_ours(self, msg: can.Message, now: float) -> list[can.Message]:
         """A frame of no ICD ID: a J1939 Request for the weights (answered), or foreign."""
@@ -356,23 +370,56 @@ class EstimatorNode:
         batches = self.pipeline.push(corner, index, zu, zs)
         return self._publish(batches, now) if batches else []
 
+    def _command_frame(self, msg: can.Message, now: float) -> list[can.Message]:
+        """An EstimatorCmd frame when commands need a MAC: the check budget comes before
+        the decode, so that a flood of forged frames costs little more than any frame.
+
+        Past the budget a frame whose E2E is good (length, CRC, counter) is counted as
+        such and dropped undecoded, its MAC unchecked (defect 1 of issue 21), but for
+        one a second that is decoded and answered RATE_LIMITED; a frame within the
+        budget, or with a bad E2E, gets the full check.
+        """
+        data = msg.data
+        e2e_good = (
+            len(data) == FRAME_LENGTH
+            and data[0] == crc_from_register(self._cmd_crc_register, data)
+            and data[1] & 0x0F != COUNTER_INVALID
+            and not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd)
+        )
+        budget = e2e_good and self._cmd_checks.take(now)
+        if e2e_good and not budget and not self._limited_acks.take(now):
+            self.checker.count(ESTIMATOR_CMD_ID, FrameClass.OK)
+            self.rate_limited_cmds += 1
+            self.cmd_results[_RATE_LIMITED_KEY] += 1
+            return []
+        # Commands come from more than one sender, and a sender's counter is its
+        # freshness modulo 15: the freshness, not the E2E counter, tells a replay,
+        # so a counter equal to the previous command's is no reason to refuse.
+        self.checker.reset(ESTIMATOR_CMD_ID)
+        res = self.checker.check(msg)
+        if e2e_good and not budget and res.values is not None:
+            # A RATE_LIMITED acknowledgement (one a second): decoded, so that it echoes
+            # a command that is one.
+            self.rate_limited_cmds += 1
+            self.cmd_results[_RATE_LIMITED_KEY] += 1
+            return [self._ack(data, CmdResult.RATE_LIMITED, now)]
+        if res.values is None:
+            if budget:  # out of range: it needed no check after all
+                self._cmd_checks.give_back()
+            return []
+        return self._command(data, res.values, now)
+
     def _command(
         self, data: bytes | bytearray, values: dict[str, Any], now: float
     ) -> list[can.Message]:
-        """An EstimatorCmd whose E2E and ranges are good: obeyed only if authentic.
+        """An EstimatorCmd whose E2E and ranges are good, within the check budget (a
+        check taken by :meth:`_command_frame`): obeyed only if authentic.
 
-        Returns its EstimatorCmdAck (none for an ICD v1 bench daemon, none past the
-        acknowledgement budget of rate-limited commands).
+        Returns its EstimatorCmdAck (none for an ICD v1 bench daemon).
         """
         if self.authenticator is None and self.insecure_commands:
             self.pipeline.command(int(values["Command"]), int(values["CornerMask"]))
             return []
-        if not self._cmd_checks.take(now):
-            # Past the budget: not even the MAC is computed (defect 1 of issue 21).
-            self.rate_limited_cmds += 1
-            result = CmdResult.RATE_LIMITED
-            self.cmd_results[result.name.lower()] += 1
-            return [self._ack(data, result, now)] if self._limited_acks.take(now) else []
         result = self._judge(data)
         self.cmd_results[result.name.lower()] += 1
         if result is CmdResult.ACCEPTED:

@@ -26,8 +26,9 @@ Pitfalls of python-can-remote 0.3 handled here (measured on this machine):
   and logged, never its connection; memory stays bounded (issue 11). The kernel's
   send buffer per client is bounded too (:data:`CLIENT_SNDBUF`).
 * Its websocket reads a frame with four ``recv`` calls and unmasks it byte by byte in
-  Python: here reads are buffered and unmasking is one integer XOR, so one server
-  thread takes a storm of some 20 000 frames/s (``python tools/soak.py --storm``).
+  Python: here reads are buffered and unmasking is one integer XOR
+  (:mod:`~can_mass.wire.remote`), so one server thread takes a storm of some 20 000
+  frames/s (``python tools/soak.py --storm``).
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import socket
-import struct
 import threading
 import time
 import uuid
@@ -47,6 +47,7 @@ import can
 
 from can_mass.errors import BusError
 from can_mass.wire.bus import DEFAULT_REMOTE_PORT, LOOPBACK_HOST, describe_bus, one_line
+from can_mass.wire.remote import buffered_websocket_class
 
 log = logging.getLogger(__name__)
 
@@ -56,8 +57,6 @@ DEFAULT_SERVER_CHANNEL = "can-mass"
 #: at 200 Hz, 0.4 s of a 20k frames/s storm that its filters let through (a queued frame
 #: is some 400 bytes).
 DEFAULT_CLIENT_QUEUE = 8192
-#: Bytes read from a client's socket at once.
-_READ_CHUNK = 65536
 #: Seconds between two warnings about one client's dropped frames.
 _DROP_LOG_EVERY_S = 10.0
 #: Kernel send buffer [bytes] of each client's socket (Linux doubles it): some 5 000
@@ -77,49 +76,13 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
             RemoteServer,
             RemoteServerProtocol,
         )
-        from can_remote.websocket import WebSocket, WebsocketClosed, get_accept_key  # noqa: PLC0415
+        from can_remote.websocket import WebsocketClosed, get_accept_key  # noqa: PLC0415
     except ImportError as err:
         raise BusError(
             "the remote bus needs python-can-remote: pip install 'can-mass[remote]'"
         ) from err
 
-    class BufferedWebSocket(WebSocket):
-        """The library's websocket, reading the socket in large chunks and unmasking a
-        frame with one XOR (its own code makes four ``recv`` calls and a Python loop
-        over the bytes of every frame: the server's ceiling under a storm)."""
-
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
-            super().__init__(*args, **kwargs)
-            self._buffer = bytearray()
-
-        def wait(self, timeout: float | None = None) -> bool:
-            return bool(self._buffer) or super().wait(timeout)
-
-        def _read_exactly(self, n: int) -> bytearray:
-            buffer = self._buffer
-            while len(buffer) < n:
-                chunk = self.socket.recv(_READ_CHUNK)
-                if not chunk:
-                    raise WebsocketClosed(1006, "Socket closed unexpectedly")
-                buffer += chunk
-            out = buffer[:n]
-            del buffer[:n]
-            return out
-
-        def read_frame(self) -> tuple[int, bytearray]:
-            b1, b2 = self._read_exactly(2)
-            length = b2 & 0x7F
-            if length == 126:
-                (length,) = struct.unpack(">H", self._read_exactly(2))
-            elif length == 127:
-                (length,) = struct.unpack(">Q", self._read_exactly(8))
-            mask = self._read_exactly(4) if b2 & 0x80 else None
-            data = self._read_exactly(length)
-            if mask is not None and length:
-                key = (bytes(mask) * (length // 4 + 1))[:length]
-                plain = int.from_bytes(data, "big") ^ int.from_bytes(key, "big")
-                data = bytearray(plain.to_bytes(length, "big"))
-            return b1 & 0xF, data
+    BufferedWebSocket = buffered_websocket_class()
 
     class BoundedProtocol(RemoteServerProtocol):
         """One client: frames for it -> a bounded queue -> a writer thread -> the socket.

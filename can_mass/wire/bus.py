@@ -35,6 +35,7 @@ from typing import Any
 import can
 
 from can_mass.errors import BusError, ConfigError
+from can_mass.wire.remote import buffer_remote_bus
 
 log = logging.getLogger(__name__)
 
@@ -256,11 +257,13 @@ def open_bus(
             config["can_filters"] = wanted
     where = describe_bus(config.get("interface"), config.get("channel"))
     try:
-        return can.Bus(ignore_config=True, **config)
+        bus = can.Bus(ignore_config=True, **config)
     except _OPEN_FAULTS as err:
         raise BusError(
             f"cannot open CAN bus ({where}): {one_line(err)}{_open_hint(config, err)}"
         ) from err
+    # remote: python-can-remote's reads and masking cost more than the node (wire/remote.py).
+    return buffer_remote_bus(bus) if config["interface"] == "remote" else bus
 
 
 def open_bus_waiting(

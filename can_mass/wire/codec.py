@@ -499,6 +499,13 @@ class FrameChecker:
             st.last = None
             st.rejected = 0
 
+    def count(self, frame_id: int, frame_class: FrameClass) -> None:
+        """Count a frame of ``frame_id`` as ``frame_class`` without checking it (the
+        node's forged-command flood past its check budget, whose E2E it checked itself);
+        the ID's counter history is left as it is."""
+        self._state[frame_id].stats.counts[frame_class] += 1
+        self.total.counts[frame_class] += 1
+
     def check(self, msg: can.Message) -> CheckResult:
         """Classify and count one received frame; decode it if accepted. Never raises."""
         special = msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd

@@ -233,9 +233,12 @@ class TokenBucket:
 
     def take(self, now: float) -> bool:
         """True (and one token spent) when an event may happen at ``now``."""
-        if self._stamp is not None and now > self._stamp:
-            self._tokens = min(self.burst, self._tokens + (now - self._stamp) * self.rate)
-        if self._stamp is None or now > self._stamp:
+        stamp = self._stamp
+        if stamp is None or now > stamp:
+            # Inline, no min(): at 10^4 forged frames/s every call counts (issue 21).
+            if stamp is not None:
+                tokens = self._tokens + (now - stamp) * self.rate
+                self._tokens = tokens if tokens < self.burst else self.burst  # noqa: FURB136
             self._stamp = now
         if self._tokens >= 1.0:
             self._tokens -= 1.0

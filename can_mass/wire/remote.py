@@ -1,0 +1,224 @@
+"""python-can-remote's websocket, buffered: what a frame costs a ``remote`` client and server.
+
+python-can-remote 0.3 reads every websocket frame with three or four ``recv`` calls
+after a ``select``, and masks every frame a client sends byte by byte in Python with a
+random byte drawn per mask byte. At 10^4 frames/s that alone is a tenth of a core in
+each process (issue 21's forged-command flood: 8.7 us of the daemon's CPU per frame
+before the node saw it, ``python tools/fuzz_node.py --profile``). Here:
+
+* reads take what the socket has (up to :data:`READ_CHUNK` bytes) into a buffer, and
+  a frame already in the buffer is taken without a system call (a ``recv(timeout=0)``
+  with frames queued does not ``select`` either);
+* a client masks a frame with one integer XOR.
+
+The wire format is the library's, unchanged (RFC 6455 frames, ``can.binary+json.v1``):
+these classes speak to its own server and clients. :func:`buffer_remote_bus` fits a
+python-can ``remote`` bus with them (:func:`~can_mass.wire.bus.open_bus` does);
+:class:`BufferedWebSocket` is also the loopback bus server's
+(:mod:`~can_mass.services.bus_server`).
+"""
+
+from __future__ import annotations
+
+import random
+import struct
+from typing import Any
+
+import can
+
+#: Bytes read from a socket at once.
+READ_CHUNK = 65536
+#: python-can-remote's binary CAN message: type byte, then timestamp, ID, DLC, flags, data.
+_BINARY_MESSAGE = struct.Struct(">BdIBB")
+_BINARY_OPCODE = 0x2
+#: Bits of python-can-remote's binary flags byte.
+_EXTENDED, _REMOTE, _ERROR, _FD, _BRS, _ESI = 0x1, 0x2, 0x4, 0x8, 0x10, 0x20
+
+
+def _websocket_class() -> type:  # noqa: C901  (one class of five small methods)
+    """The library's WebSocket with buffered reads and one-XOR masking (a function: the
+    library is an optional extra, imported when a remote bus is used)."""
+    from can_remote.websocket import WebSocket, WebsocketClosed  # noqa: PLC0415
+
+    class BufferedWebSocket(WebSocket):  # type: ignore[misc]
+        """See the module docstring; :meth:`adopt` turns the library's own one into this."""
+
+        _buffer: bytearray
+
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            self._buffer = bytearray()
+            super().__init__(*args, **kwargs)
+
+        @classmethod
+        def adopt(cls, websocket: Any) -> Any:
+            """``websocket`` (the library's, connected) made one of these, in place."""
+            websocket.__class__ = cls
+            websocket._buffer = bytearray()
+            return websocket
+
+        def wait(self, timeout: float | None = None) -> bool:
+            return bool(self._buffer) or super().wait(timeout)
+
+        def _read_exactly(self, n: int) -> bytearray:
+            buffer = self._buffer
+            while len(buffer) < n:
+                chunk = self.socket.recv(READ_CHUNK)
+                if not chunk:
+                    raise WebsocketClosed(1006, "Socket closed unexpectedly")
+                buffer += chunk
+            out = buffer[:n]
+            del buffer[:n]
+            return out
+
+        def read_frame(self) -> tuple[int, bytearray]:
+            buffer = self._buffer
+            if len(buffer) >= 2 and not buffer[1] & 0x80 and (length := buffer[1]) < 126:
+                # The common case, a short unmasked frame (server to client): one slice.
+                end = 2 + length
+                if len(buffer) >= end:
+                    opcode, data = buffer[0] & 0xF, buffer[2:end]
+                    del buffer[:end]
+                    return opcode, data
+            b1, b2 = self._read_exactly(2)
+            length = b2 & 0x7F
+            if length == 126:
+                (length,) = struct.unpack(">H", self._read_exactly(2))
+            elif length == 127:
+                (length,) = struct.unpack(">Q", self._read_exactly(8))
+            mask = self._read_exactly(4) if b2 & 0x80 else None
+            data = self._read_exactly(length)
+            if mask is not None and length:
+                data = bytearray(_masked(bytes(mask), bytes(data)))
+            return b1 & 0xF, data
+
+        def send_frame(self, opcode: int, data: bytes | bytearray = b"") -> None:
+            if not self.mask or len(data) > 125:
+                super().send_frame(opcode, data)
+                return
+            frame = masked_frame(opcode, bytes(data))
+            with self._send_lock:
+                if not self.closed:
+                    self.socket.sendall(frame)
+
+        def send_raw(self, frames: bytes) -> None:
+            """Frames already made (:func:`masked_frame`), in one ``sendall``: a sender's
+            batch is still one websocket frame, one CAN frame, each."""
+            with self._send_lock:
+                if not self.closed:
+                    self.socket.sendall(frames)
+
+    return BufferedWebSocket
+
+
+def _masked(mask: bytes, data: bytes) -> bytes:
+    """``data`` XORed with the repeated 4-byte ``mask`` (RFC 6455 section 5.3)."""
+    n = len(data)
+    key = (mask * (n // 4 + 1))[:n]
+    return (int.from_bytes(data, "big") ^ int.from_bytes(key, "big")).to_bytes(n, "big")
+
+
+def masked_frame(opcode: int, data: bytes) -> bytes:
+    """One client-to-server websocket frame of ``data`` (at most 125 bytes), masked."""
+    mask = random.getrandbits(32).to_bytes(4, "big")
+    return bytes((0x80 | opcode, 0x80 | len(data))) + mask + _masked(mask, data)
+
+
+def binary_message(msg: can.Message) -> bytes:
+    """``msg`` as python-can-remote's binary message (the payload of one websocket frame)."""
+    flags = (
+        (_EXTENDED if msg.is_extended_id else 0)
+        | (_REMOTE if msg.is_remote_frame else 0)
+        | (_ERROR if msg.is_error_frame else 0)
+        | (_FD if msg.is_fd else 0)
+        | (_BRS if msg.bitrate_switch else 0)
+        | (_ESI if msg.error_state_indicator else 0)
+    )
+    head = _BINARY_MESSAGE.pack(1, msg.timestamp, msg.arbitration_id, msg.dlc, flags)
+    return head + bytes(msg.data)
+
+
+def client_frame(msg: can.Message) -> bytes:
+    """``msg`` as a client sends it to the server: a masked binary websocket frame."""
+    return masked_frame(_BINARY_OPCODE, binary_message(msg))
+
+
+def _protocol_class() -> type:
+    """The library's client protocol, taking a binary CAN message already in the buffer
+    without a call into the websocket (a function, as :func:`_websocket_class`)."""
+    from can_remote.client import RemoteClientProtocol  # noqa: PLC0415
+
+    class BufferedClientProtocol(RemoteClientProtocol):  # type: ignore[misc]
+        """See the module docstring; anything but a whole binary CAN message in the
+        buffer goes the library's way."""
+
+        def recv(self, timeout: float | None = None) -> Any:
+            buffer = self._ws._buffer
+            if (
+                len(buffer) > _MESSAGE_AT
+                and buffer[0] == 0x80 | _BINARY_OPCODE
+                and buffer[1] < 126  # unmasked, short: a server's frame
+                and buffer[2] == 1  # python-can-remote's BINARY_MESSAGE_TYPE
+                and len(buffer) >= (end := 2 + buffer[1])
+            ):
+                _, timestamp, arbitration_id, dlc, flags = _BINARY_MESSAGE.unpack_from(buffer, 2)
+                data = buffer[_MESSAGE_AT:end]
+                del buffer[:end]
+                return can.Message(
+                    timestamp=timestamp,
+                    arbitration_id=arbitration_id,
+                    dlc=dlc,
+                    is_extended_id=bool(flags & _EXTENDED),
+                    is_remote_frame=bool(flags & _REMOTE),
+                    is_error_frame=bool(flags & _ERROR),
+                    is_fd=bool(flags & _FD),
+                    bitrate_switch=bool(flags & _BRS),
+                    error_state_indicator=bool(flags & _ESI),
+                    data=data,
+                )
+            return super().recv(timeout)
+
+    return BufferedClientProtocol
+
+
+#: Where a binary CAN message's data start in a short server frame (2 + 15 bytes).
+_MESSAGE_AT = 2 + _BINARY_MESSAGE.size
+_BUFFERED: type | None = None
+_PROTOCOL: type | None = None
+
+
+def buffered_websocket_class() -> type:
+    """:class:`BufferedWebSocket` (made once; needs python-can-remote)."""
+    global _BUFFERED  # noqa: PLW0603  (the class is made at the first use of the extra)
+    if _BUFFERED is None:
+        _BUFFERED = _websocket_class()
+    return _BUFFERED
+
+
+def buffer_remote_bus(bus: can.BusABC) -> can.BusABC:
+    """A python-can ``remote`` bus with its websocket buffered (see the module docstring);
+    any other bus as it is."""
+    protocol = getattr(bus, "remote_protocol", None)
+    websocket = getattr(protocol, "_ws", None)
+    if websocket is not None and not hasattr(websocket, "_buffer"):
+        global _PROTOCOL  # noqa: PLW0603  (made at the first remote bus, as _BUFFERED)
+        buffered_websocket_class().adopt(websocket)
+        if _PROTOCOL is None:
+            _PROTOCOL = _protocol_class()
+        protocol.__class__ = _PROTOCOL
+    return bus
+
+
+def send_raw(bus: can.BusABC, frames: bytes) -> None:
+    """Write frames made with :func:`client_frame` to a buffered ``remote`` bus at once."""
+    bus.remote_protocol._ws.send_raw(frames)  # type: ignore[attr-defined]
+
+
+__all__ = [
+    "READ_CHUNK",
+    "binary_message",
+    "buffer_remote_bus",
+    "buffered_websocket_class",
+    "client_frame",
+    "masked_frame",
+    "send_raw",
+]
