@@ -47,7 +47,7 @@ import can
 
 from can_mass.errors import BusError
 from can_mass.wire.bus import DEFAULT_REMOTE_PORT, LOOPBACK_HOST, describe_bus, one_line
-from can_mass.wire.remote import buffered_websocket_class
+from can_mass.wire.remote import buffered_websocket_class, server_frames, take_message
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +57,8 @@ DEFAULT_SERVER_CHANNEL = "can-mass"
 #: at 200 Hz, 0.4 s of a 20k frames/s storm that its filters let through (a queued frame
 #: is some 400 bytes).
 DEFAULT_CLIENT_QUEUE = 8192
+#: Frames written to a client with one ``sendall`` at most.
+_WRITE_BATCH = 256
 #: Seconds between two warnings about one client's dropped frames.
 _DROP_LOG_EVERY_S = 10.0
 #: Kernel send buffer [bytes] of each client's socket (Linux doubles it): some 5 000
@@ -136,7 +138,10 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
                 if full:
                     self.dropped_frames += 1
                     self.report_drops()
-            self._ready.set()
+            # Set only when clear (a writer about to wait): Event.set takes a lock each
+            # time, and at 10^4 frames/s that was a tenth of the fan-out.
+            if not self._ready.is_set():
+                self._ready.set()
 
         def report_drops(self) -> None:
             """Log this client's lost frames, at most every :data:`_DROP_LOG_EVERY_S`."""
@@ -168,6 +173,12 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
                 self._ready.set()
                 self.bus.shutdown()
 
+        def recv(self, timeout: float | None = None) -> Any:
+            """A binary CAN message from the buffer at once (:func:`take_message`), else
+            the library's way."""
+            msg = take_message(self._ws._buffer)
+            return msg if msg is not None else super().recv(timeout)
+
         def _receive_from_client(self) -> None:
             """The library's loop, with the server's fan-out instead of the carried bus
             for a virtual one, and no server-side periodic sends (see the module doc)."""
@@ -193,17 +204,27 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
                     )
 
         def _write_to_client(self) -> None:
+            """Everything queued, up to :data:`_WRITE_BATCH` frames, in one ``sendall``
+            (binary clients; each frame is still a websocket frame of its own)."""
             outbox, ready = self.outbox, self._ready
+            binary = self._use_binary
             while self.running:
+                batch = []
                 try:
-                    msg = outbox.popleft()
+                    while len(batch) < _WRITE_BATCH:
+                        batch.append(outbox.popleft())
                 except IndexError:
-                    ready.clear()
-                    if not outbox:
-                        ready.wait(0.5)
-                    continue
+                    if not batch:
+                        ready.clear()
+                        if not outbox:
+                            ready.wait(0.5)
+                        continue
                 try:
-                    self.send_msg(msg)
+                    if binary:
+                        self._ws.send_raw(server_frames(batch))
+                    else:
+                        for msg in batch:
+                            self.send_msg(msg)
                 except OSError:  # the client went away
                     self.running = False
 
@@ -317,6 +338,10 @@ def _filter_matcher(filters: Any) -> Callable[[can.Message], bool]:
     if not filters:
         return lambda msg: True
     rules = [(int(f["can_id"]), int(f["can_mask"]), f.get("extended")) for f in filters]
+    if all(mask == 0x7FF and ext is False for _, mask, ext in rules):
+        # Exact 11-bit IDs (what the daemon asks for): one set look-up per frame.
+        ids = frozenset(can_id & 0x7FF for can_id, _, _ in rules)
+        return lambda msg: not msg.is_extended_id and (msg.arbitration_id & 0x7FF) in ids
 
     def matches(msg: can.Message) -> bool:
         fid, extended = msg.arbitration_id, msg.is_extended_id

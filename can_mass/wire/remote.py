@@ -9,7 +9,9 @@ before the node saw it, ``python tools/fuzz_node.py --profile``). Here:
 * reads take what the socket has (up to :data:`READ_CHUNK` bytes) into a buffer, and
   a frame already in the buffer is taken without a system call (a ``recv(timeout=0)``
   with frames queued does not ``select`` either);
-* a client masks a frame with one integer XOR.
+* a client masks a frame with one integer XOR, and a server unmasks it with one;
+* a server writes the frames queued for a client with one ``sendall``
+  (:func:`server_frames`).
 
 The wire format is the library's, unchanged (RFC 6455 frames, ``can.binary+json.v1``):
 these classes speak to its own server and clients. :func:`buffer_remote_bus` fits a
@@ -123,9 +125,8 @@ def masked_frame(opcode: int, data: bytes) -> bytes:
     return bytes((0x80 | opcode, 0x80 | len(data))) + mask + _masked(mask, data)
 
 
-def binary_message(msg: can.Message) -> bytes:
-    """``msg`` as python-can-remote's binary message (the payload of one websocket frame)."""
-    flags = (
+def _flags(msg: can.Message) -> int:
+    return (
         (_EXTENDED if msg.is_extended_id else 0)
         | (_REMOTE if msg.is_remote_frame else 0)
         | (_ERROR if msg.is_error_frame else 0)
@@ -133,7 +134,11 @@ def binary_message(msg: can.Message) -> bytes:
         | (_BRS if msg.bitrate_switch else 0)
         | (_ESI if msg.error_state_indicator else 0)
     )
-    head = _BINARY_MESSAGE.pack(1, msg.timestamp, msg.arbitration_id, msg.dlc, flags)
+
+
+def binary_message(msg: can.Message) -> bytes:
+    """``msg`` as python-can-remote's binary message (the payload of one websocket frame)."""
+    head = _BINARY_MESSAGE.pack(1, msg.timestamp, msg.arbitration_id, msg.dlc, _flags(msg))
     return head + bytes(msg.data)
 
 
@@ -142,46 +147,71 @@ def client_frame(msg: can.Message) -> bytes:
     return masked_frame(_BINARY_OPCODE, binary_message(msg))
 
 
+def take_message(buffer: bytearray) -> can.Message | None:
+    """The binary CAN message of the whole websocket frame at the start of ``buffer``
+    (a server's, or a client's, masked), taken out of it; None, and ``buffer`` as it
+    was, when it starts with anything else (then the library's own code reads it)."""
+    n = len(buffer)
+    if n < 2 or buffer[0] != 0x80 | _BINARY_OPCODE:
+        return None
+    length = buffer[1] & 0x7F
+    if not _BINARY_MESSAGE.size <= length < 126:
+        return None
+    if buffer[1] & 0x80:
+        end = 6 + length
+        if n < end:
+            return None
+        payload: bytes | bytearray = _masked(bytes(buffer[2:6]), bytes(buffer[6:end]))
+    else:
+        end = 2 + length
+        if n < end:
+            return None
+        payload = buffer[2:end]
+    if payload[0] != 1:  # python-can-remote's BINARY_MESSAGE_TYPE
+        return None
+    _, timestamp, arbitration_id, dlc, flags = _BINARY_MESSAGE.unpack_from(payload)
+    del buffer[:end]
+    return can.Message(
+        timestamp=timestamp,
+        arbitration_id=arbitration_id,
+        dlc=dlc,
+        is_extended_id=bool(flags & _EXTENDED),
+        is_remote_frame=bool(flags & _REMOTE),
+        is_error_frame=bool(flags & _ERROR),
+        is_fd=bool(flags & _FD),
+        bitrate_switch=bool(flags & _BRS),
+        error_state_indicator=bool(flags & _ESI),
+        data=bytearray(payload[_BINARY_MESSAGE.size :]),
+    )
+
+
+def server_frames(msgs: list[can.Message]) -> bytes:
+    """``msgs`` as a server sends them to a client: unmasked binary websocket frames, one
+    per message, for one ``sendall``."""
+    pack = _BINARY_MESSAGE.pack
+    out = bytearray()
+    for msg in msgs:
+        payload = pack(1, msg.timestamp, msg.arbitration_id, msg.dlc, _flags(msg)) + msg.data
+        out += bytes((0x80 | _BINARY_OPCODE, len(payload)))
+        out += payload
+    return bytes(out)
+
+
 def _protocol_class() -> type:
     """The library's client protocol, taking a binary CAN message already in the buffer
     without a call into the websocket (a function, as :func:`_websocket_class`)."""
     from can_remote.client import RemoteClientProtocol  # noqa: PLC0415
 
     class BufferedClientProtocol(RemoteClientProtocol):  # type: ignore[misc]
-        """See the module docstring; anything but a whole binary CAN message in the
-        buffer goes the library's way."""
+        """See :func:`take_message`."""
 
         def recv(self, timeout: float | None = None) -> Any:
-            buffer = self._ws._buffer
-            if (
-                len(buffer) > _MESSAGE_AT
-                and buffer[0] == 0x80 | _BINARY_OPCODE
-                and buffer[1] < 126  # unmasked, short: a server's frame
-                and buffer[2] == 1  # python-can-remote's BINARY_MESSAGE_TYPE
-                and len(buffer) >= (end := 2 + buffer[1])
-            ):
-                _, timestamp, arbitration_id, dlc, flags = _BINARY_MESSAGE.unpack_from(buffer, 2)
-                data = buffer[_MESSAGE_AT:end]
-                del buffer[:end]
-                return can.Message(
-                    timestamp=timestamp,
-                    arbitration_id=arbitration_id,
-                    dlc=dlc,
-                    is_extended_id=bool(flags & _EXTENDED),
-                    is_remote_frame=bool(flags & _REMOTE),
-                    is_error_frame=bool(flags & _ERROR),
-                    is_fd=bool(flags & _FD),
-                    bitrate_switch=bool(flags & _BRS),
-                    error_state_indicator=bool(flags & _ESI),
-                    data=data,
-                )
-            return super().recv(timeout)
+            msg = take_message(self._ws._buffer)
+            return msg if msg is not None else super().recv(timeout)
 
     return BufferedClientProtocol
 
 
-#: Where a binary CAN message's data start in a short server frame (2 + 15 bytes).
-_MESSAGE_AT = 2 + _BINARY_MESSAGE.size
 _BUFFERED: type | None = None
 _PROTOCOL: type | None = None
 
@@ -221,4 +251,6 @@ __all__ = [
     "client_frame",
     "masked_frame",
     "send_raw",
+    "server_frames",
+    "take_message",
 ]
