@@ -60,7 +60,7 @@ from can_mass.core.node import EstimatorNode
 from can_mass.services.gateway import GatewayView
 from can_mass.services.simulator import log_frames
 from can_mass.sim import Scenario
-from can_mass.wire.bus import BUS_FAULTS, close_bus
+from can_mass.wire.bus import BUS_FAULTS, NO_FRAMES, close_bus, open_bus
 from can_mass.wire.dbc import (
     DAMPER_EST_ID,
     ESTIMATOR_CMD_ID,
@@ -71,6 +71,7 @@ from can_mass.wire.dbc import (
     signal_range,
 )
 from can_mass.wire.e2e import COUNTER_MODULUS, e2e_crc
+from can_mass.wire.remote import client_frame, send_raw
 
 #: Every ID the node or the gateway reads.
 FUZZ_IDS = (
@@ -223,7 +224,7 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=10_000.0, help="flood frames/s")
     parser.add_argument("--seconds", type=float, default=30.0, help="flood duration [s]")
     parser.add_argument("--kind", choices=("forged", "foreign"), default="forged")
-    parser.add_argument("--senders", type=int, default=2, help="flooder processes")
+    parser.add_argument("--senders", type=int, default=1, help="flooder processes")
     parser.add_argument("--send-forged", metavar="URL", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.send_forged:
@@ -247,28 +248,38 @@ def main() -> int:
 
 #: An ID no one on the bus reads, for ``--kind foreign``.
 FOREIGN_ID = 0x7F0
+#: Batches a flood sender cycles through (each of rate/100 distinct frames).
+_POOL_BATCHES = 64
 
 
 def send_flood(url: str, rate: float, seconds: float, kind: str) -> int:
     """The flooder process: ``rate`` frames/s for ``seconds`` on the loopback bus at ``url``,
     in batches every 10 ms on absolute deadlines; says when it starts, and the rate it
-    reached. The frames are made before (a pool of 4096), so that sending is all it does."""
+    reached. The frames are made before, as the websocket frames a client sends
+    (:func:`~can_mass.wire.remote.client_frame`, each masked), and a batch goes in one
+    ``sendall``: still one websocket frame, one CAN frame, each, which the bus server
+    reads and hands on to the daemon one by one. It asks the bus server for no frame."""
     rng = np.random.default_rng(21)
-    if kind == "forged":
-        pool = [forged_command(rng, k, 0.0) for k in range(4096)]
-    else:
-        pool = [can.Message(arbitration_id=FOREIGN_ID, is_extended_id=False, data=bytes(8))]
-    bus = can.Bus(interface="remote", channel=url)
     per_batch = max(1, round(rate / 100.0))
+    if kind == "forged":
+        make = lambda k: forged_command(rng, k, time.time())  # noqa: E731
+    else:
+        make = lambda k: can.Message(  # noqa: E731
+            timestamp=time.time(), arbitration_id=FOREIGN_ID, is_extended_id=False, data=bytes(8)
+        )
+    batches = [
+        b"".join(client_frame(make(j * per_batch + k)) for k in range(per_batch))
+        for j in range(_POOL_BATCHES)
+    ]
+    bus = open_bus("remote", url, consumes=NO_FRAMES)
     sent = 0
     print("flood: start", flush=True)
     start = due = time.monotonic()
     dropped = ""
     try:
         while (now := time.monotonic()) - start < seconds:
-            for _ in range(per_batch):
-                bus.send(pool[sent % len(pool)])
-                sent += 1
+            send_raw(bus, batches[(sent // per_batch) % _POOL_BATCHES])
+            sent += per_batch
             due += 0.01
             if due > now:
                 time.sleep(due - now)
@@ -277,125 +288,180 @@ def send_flood(url: str, rate: float, seconds: float, kind: str) -> int:
     finally:
         close_bus(bus)
     elapsed = time.monotonic() - start
+    cpu = time.process_time()
     print(
-        f"flood: {sent} {kind} frames in {elapsed:.1f} s ({sent / elapsed:,.0f}/s){dropped}",
+        f"flood: {sent} {kind} frames in {elapsed:.1f} s ({sent / elapsed:,.0f}/s), "
+        f"{100 * cpu / elapsed:.1f} % of a core{dropped}",
         flush=True,
     )
     return 0
 
 
-def live_flood(rate: float, seconds: float, kind: str, senders: int) -> int:  # noqa: PLR0915
-    """Two live stacks side by side, one flooded; see the module docstring (over 50 lines:
-    a script that starts seven processes and reports)."""
-    from tests.support import can_mass  # noqa: PLC0415
-    from tools.soak import Lines, cpu_s  # noqa: PLC0415
+@dataclass
+class _Phase:
+    """One phase of a live flood: CPU seconds [s] of each process, the daemon's stats."""
 
-    warmup_s, stats_s = 15.0, 5.0
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
-    procs: list[subprocess.Popen[str]] = []
-    with tempfile.TemporaryDirectory(prefix="can-mass-flood-") as tmp:
-        key = Path(tmp) / "cmd.key"
+    seconds: float = 0.0
+    cpu: dict[str, float] = field(default_factory=dict)
+    stats: list[str] = field(default_factory=list)  # the daemon's stats lines
+
+    def load(self, name: str) -> float:
+        """``name``'s CPU over the phase [% of a core]."""
+        return 100.0 * self.cpu.get(name, 0.0) / self.seconds if self.seconds else math.nan
+
+
+class _Stack:
+    """A bus server, a keyed daemon and a simulator on the loopback bus (one tmp dir)."""
+
+    def __init__(self, tmp: str, total_s: float, stats_s: float) -> None:
+        from tests.support import can_mass  # noqa: PLC0415
+        from tools.soak import Lines  # noqa: PLC0415
+
+        env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
         cli = [sys.executable, "-m", "can_mass"]
+        key = Path(tmp) / "cmd.key"
         subprocess.run([*cli, "command", "--new-key", str(key)], check=True, env=env)
-        stacks = {}
-        for name in ("quiet", "flooded"):
-            bus = can_mass("bus", "--port", "0")
-            procs.append(bus)
-            url = bus.stdout.readline().split(" at ", 1)[1].split()[0]  # type: ignore[union-attr]
-            remote = ["--interface", "remote", "--channel", url]
-            keyed = ["--cmd-key-file", str(key), "--cmd-freshness-file", f"{tmp}/{name}.json"]
-            subprocess.run(
-                [*cli, "estimate", *keyed, "--reset-freshness", "0"], check=True, env=env
-            )
-            est = can_mass(
-                "estimate", *remote, *keyed, "--no-state", "--stats-every", f"{stats_s:g}"
-            )
-            procs.append(est)
-            stacks[name] = (url, est, Lines(est.stderr))
+        self.procs: dict[str, subprocess.Popen[str]] = {}
+        self.procs["bus server"] = bus = can_mass("bus", "--port", "0")
+        self.url = bus.stdout.readline().split(" at ", 1)[1].split()[0]  # type: ignore[union-attr]
+        remote = ["--interface", "remote", "--channel", self.url]
+        keyed = ["--cmd-key-file", str(key), "--cmd-freshness-file", f"{tmp}/freshness.json"]
+        subprocess.run([*cli, "estimate", *keyed, "--reset-freshness", "0"], check=True, env=env)
+        self.procs["daemon"] = est = can_mass(
+            "estimate", *remote, *keyed, "--no-state", "--stats-every", f"{stats_s:g}"
+        )
+        self.lines = Lines(est.stderr)
         time.sleep(3.0)
-        total = warmup_s + seconds + 60.0
-        for url, _, _ in stacks.values():
-            sim = can_mass(
-                "simulate",
-                "--interface",
-                "remote",
-                "--channel",
-                url,
-                "--duration",
-                f"{total:g}",
-                "--seed",
-                "11",
-            )
-            procs.append(sim)
-            Lines(sim.stderr)
-        time.sleep(warmup_s)
-        flooders = [
-            subprocess.Popen(
-                [
-                    sys.executable,
-                    __file__,
-                    "--send-forged",
-                    stacks["flooded"][0],
-                    "--rate",
-                    f"{rate / senders:g}",
-                    "--seconds",
-                    f"{seconds:g}",
-                    "--kind",
-                    kind,
-                ],
-                stdout=subprocess.PIPE,
-                text=True,
-            )
-            for _ in range(senders)
-        ]
-        procs += flooders
-        for flooder in flooders:  # the window opens when every sender is sending
-            flooder.stdout.readline()  # type: ignore[union-attr]
-        t0 = time.monotonic()
-        cpu0 = {name: cpu_s(est.pid) for name, (_, est, _) in stacks.items()}
-        lines0 = {name: len(lines.lines) for name, (_, _, lines) in stacks.items()}
-        said = [f.communicate(timeout=seconds + 120)[0].strip() for f in flooders]
-        elapsed = time.monotonic() - t0
-        cpu = {
-            name: 100.0 * (cpu_s(est.pid) - cpu0[name]) / elapsed
-            for name, (_, est, _) in stacks.items()
-        }
-        time.sleep(stats_s + 1.0)  # the stats line that covers the flood's end
-        p99 = {
-            name: _worst_p99(lines.lines[lines0[name] :]) for name, (_, _, lines) in stacks.items()
-        }
-        last = {name: lines.last("stats:") or "" for name, (_, _, lines) in stacks.items()}
-        for proc in reversed(procs):
+        self.procs["simulator"] = sim = can_mass(
+            "simulate", *remote, "--duration", f"{total_s:g}", "--seed", "11"
+        )
+        Lines(sim.stderr)
+
+    def cpu(self) -> dict[str, float]:
+        from tools.soak import cpu_s  # noqa: PLC0415
+
+        return {name: cpu_s(proc.pid) for name, proc in self.procs.items()}
+
+    def measure(self, seconds: float, wait: object = None) -> _Phase:
+        """The CPU of each process over ``seconds`` (or until ``wait()`` returns)."""
+        t0, cpu0, lines0 = time.monotonic(), self.cpu(), len(self.lines.lines)
+        if callable(wait):
+            wait()
+        else:
+            time.sleep(seconds)
+        cpu1 = self.cpu()
+        phase = _Phase(time.monotonic() - t0, {k: cpu1[k] - cpu0[k] for k in cpu1})
+        phase.stats = self.lines.lines[lines0:]
+        return phase
+
+    def stop(self) -> None:
+        for proc in reversed(self.procs.values()):
             if proc.poll() is None:
                 proc.send_signal(2)
-        for proc in procs:
+        for proc in self.procs.values():
             try:
                 proc.wait(30)
             except subprocess.TimeoutExpired:
                 proc.kill()
-    sent = sum(int(line.split()[1]) for line in said if line.startswith("flood:"))
-    print(
-        f"live flood: {senders} senders: {'; '.join(said)}; {sent / elapsed:,.0f} frames/s "
-        f"over {elapsed:.1f} s"
-    )
-    for name in stacks:
-        print(
-            f"live flood: {name} daemon {cpu[name]:.1f} % of a core over {elapsed:.1f} s, "
-            f"worst latency p99 {p99[name]:.1f} ms ({stats_s:g} s windows)"
+
+
+def live_flood(rate: float, seconds: float, kind: str, senders: int) -> int:
+    """A live stack, measured without and then with a flood; see the module docstring."""
+    warmup_s, stats_s = 15.0, 5.0
+    with tempfile.TemporaryDirectory(prefix="can-mass-flood-") as tmp:
+        stack = _Stack(tmp, warmup_s + 2 * seconds + 60.0, stats_s)
+        flooders: list[subprocess.Popen[str]] = []
+        try:
+            time.sleep(warmup_s)
+            quiet = stack.measure(seconds)
+            said: list[str] = []
+            before = len(stack.lines.lines)
+            flooders = _start_flooders(stack.url, rate, seconds, kind, senders)
+            flood = stack.measure(
+                seconds,
+                lambda: said.extend(
+                    f.communicate(timeout=seconds + 120)[0].strip() for f in flooders
+                ),
+            )
+            time.sleep(stats_s + 1.0)  # the stats line that covers the flood's end
+            # From the last line before the flood (the counts it started from) on.
+            flood.stats = stack.lines.lines[max(0, before - 1) :]
+            last = stack.lines.last("stats:") or ""
+        finally:
+            for flooder in flooders:
+                if flooder.poll() is None:
+                    flooder.kill()
+            stack.stop()
+    return _flood_report(quiet, flood, said, last, rate, senders, stats_s)
+
+
+def _start_flooders(
+    url: str, rate: float, seconds: float, kind: str, senders: int
+) -> list[subprocess.Popen[str]]:
+    """The sender processes, once every one of them is sending."""
+    flooders = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                __file__,
+                *("--send-forged", url, "--rate", f"{rate / senders:g}"),
+                *("--seconds", f"{seconds:g}", "--kind", kind),
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
         )
-    extra = cpu["flooded"] - cpu["quiet"]
-    reached = sent / elapsed
-    per_frame_us = 1e4 * extra / reached if reached else float("nan")
+        for _ in range(senders)
+    ]
+    for flooder in flooders:  # the window opens when every sender is sending
+        flooder.stdout.readline()  # type: ignore[union-attr]
+    return flooders
+
+
+def _flood_report(
+    quiet: _Phase,
+    flood: _Phase,
+    said: list[str],
+    last: str,
+    rate: float,
+    senders: int,
+    stats_s: float,
+) -> int:
+    """Print the figures of a live flood; 0 when it met issue 21's acceptance."""
+    sent = sum(int(line.split()[1]) for line in said if line.startswith("flood:"))
+    reached = sent / flood.seconds
+    took = _count_delta(flood.stats, "RejectedCmds")
+    print(f"live flood: load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(
-        f"live flood: {per_frame_us:.1f} us of the daemon's CPU per flood frame at "
-        f"{reached:,.0f}/s: {per_frame_us * 1e-2 * rate / 100:.1f} % of a core at {rate:,.0f}/s "
-        "(extrapolated when the senders could not reach the rate)"
+        f"live flood: {senders} sender(s): {'; '.join(said)}; {reached:,.0f} frames/s over "
+        f"{flood.seconds:.1f} s; the daemon took {took} of them ({took / flood.seconds:,.0f}/s;"
+        f" the bus server dropped {max(0, sent - took)} as the daemon's oldest)"
+    )
+    for name in flood.cpu:
+        print(
+            f"live flood: {name} {quiet.load(name):.1f} % of a core without the flood, "
+            f"{flood.load(name):.1f} % with it"
+        )
+    extra = flood.load("daemon") - quiet.load("daemon")
+    per_frame_us = 1e6 * (flood.cpu["daemon"] - quiet.cpu["daemon"] * flood.seconds / quiet.seconds)
+    per_frame_us /= took if took else math.nan
+    p99 = {"quiet": _worst_p99(quiet.stats), "flood": _worst_p99(flood.stats[1:])}
+    print(
+        f"live flood: the flood cost the daemon {extra:+.1f} % of a core (its own CPU time, "
+        f"per second of the flood minus per second without); {per_frame_us:.1f} us per "
+        f"flood frame it took: {per_frame_us * rate * 1e-4:.1f} % of a core at {rate:,.0f}/s"
     )
     print(
-        f"live flood: the flood cost the daemon {extra:+.1f} % of a core; "
-        f"flooded daemon's last stats: {last['flooded'].split('stats: ', 1)[-1]}"
+        f"live flood: the daemon's worst latency p99 ({stats_s:g} s windows) "
+        f"{p99['quiet']:.1f} ms without the flood, {p99['flood']:.1f} ms with it"
     )
-    return 0 if extra <= 5.0 and p99["flooded"] < 100.0 else 1
+    print(f"live flood: the daemon's last stats: {last.split('stats: ', 1)[-1]}")
+    return 0 if extra <= 5.0 and p99["flood"] < 100.0 and reached >= 0.95 * rate else 1
+
+
+def _count_delta(lines: list[str], counter: str) -> int:
+    """How far ``counter`` of the daemon's stats lines went up over ``lines``."""
+    values = [int(m.group(1)) for line in lines if (m := re.search(rf"{counter} (\d+)", line))]
+    return values[-1] - values[0] if len(values) > 1 else 0
 
 
 def _worst_p99(lines: list[str]) -> float:

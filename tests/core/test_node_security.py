@@ -148,3 +148,36 @@ def test_every_judged_command_is_acknowledged_with_the_reason():
     assert no_key["Result"] == CmdResult.NO_KEY
     # An ICD v1 bench daemon (--insecure-commands) stays as it was: no acknowledgement.
     assert EstimatorNode(insecure_commands=True).receive(first, 0.0) == []
+
+
+def test_past_the_budget_a_forged_command_is_counted_but_not_decoded():
+    """Issue 21's live flood: past the check budget a forged command's E2E is checked
+    and counted (RxFrames, and a bad CRC as CrcErrors), but it is not decoded: the
+    checker's full check runs for the budget's frames and one a second for the
+    RATE_LIMITED acknowledgement only."""
+    node = EstimatorNode(command_key=KEY)
+    full_checks = 0
+    check = node.checker.check
+
+    def counted(msg):
+        nonlocal full_checks
+        full_checks += 1
+        return check(msg)
+
+    node.checker.check = counted
+    flood = _forged_commands(20_000, 10_000.0)
+    bad_crc = 0
+    for i, (now, frame) in enumerate(flood):
+        if i % 100 == 50:  # a broken frame among them: counted as what it is
+            frame.data[0] ^= 0xFF
+            bad_crc += 1
+        node.receive(frame, now)
+    seconds = flood[-1][0]
+    checked = CMD_CHECK_BURST + CMD_CHECKS_PER_S * seconds
+    assert full_checks <= checked + bad_crc + seconds + 2
+    counters = node.diag_counters()
+    assert counters["RxFrames"] == len(flood)
+    assert counters["CrcErrors"] == bad_crc
+    assert counters["RejectedCmds"] == len(flood)
+    assert node.cmd_results["rate_limited"] >= len(flood) - bad_crc - checked - 1
+    assert node.pipeline.counters.commands == 0
