@@ -26,15 +26,19 @@ published mass outside the estimator's prior (PCE-ML reports a mass beyond it at
 prior's edge) or not finite, and on any value the gateway accepts outside the DBC's
 physical limits. It prints the frames per second and what the node counted.
 
-``--live-flood`` measures the same flood on live processes (issue 21's acceptance): two
-stacks side by side, each a bus server (``can-mass bus``), a daemon with a command key
-and a simulator on the loopback bus, the same drive; one of them is also sent
-``--rate`` forged commands per second for ``--seconds`` by a sender process of its own
-(``--kind foreign`` sends frames of an ID no one reads instead, to tell the cost of
-carrying 10^4 frames/s from that of judging them). It prints each daemon's CPU [% of a
-core] over the flood and its latency p99 (``--stats-every``), and exits 1 when the
-flooded daemon used more than 5 % of a core more than the quiet one, or its p99 went
-over 100 ms.
+``--live-flood`` measures the same flood on live processes (issue 21's acceptance): a
+bus server (``can-mass bus``), a daemon with a command key and a simulator on the
+loopback bus, measured for ``--seconds`` without a flood and then for ``--seconds`` while
+``--senders`` processes send ``--rate`` forged commands per second in all (``--kind
+foreign`` sends frames of an ID no one reads instead, to tell the cost of carrying 10^4
+frames/s from that of judging them). It prints the load average, the rate the senders
+reached and how many frames the daemon took, each process's own CPU time per second of
+each phase [% of a core] (from /proc, not the wall clock), what the flood cost the
+daemon in % of a core and in us of CPU per frame (which the machine's load changes
+least), and the daemon's worst latency p99 of each phase (``--stats-every`` windows:
+the age of the frame that completed an estimate when its frames went out). It exits 1
+when the daemon used more than 5 % of a core more with the flood, its p99 went over
+100 ms, or the senders reached less than 95 % of the rate.
 """
 
 from __future__ import annotations

@@ -209,7 +209,7 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
             outbox, ready = self.outbox, self._ready
             binary = self._use_binary
             while self.running:
-                batch = []
+                batch: list[can.Message] = []
                 try:
                     while len(batch) < _WRITE_BATCH:
                         batch.append(outbox.popleft())

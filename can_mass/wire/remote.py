@@ -42,7 +42,7 @@ def _websocket_class() -> type:  # noqa: C901  (one class of five small methods)
     library is an optional extra, imported when a remote bus is used)."""
     from can_remote.websocket import WebSocket, WebsocketClosed  # noqa: PLC0415
 
-    class BufferedWebSocket(WebSocket):  # type: ignore[misc]
+    class BufferedWebSocket(WebSocket):
         """See the module docstring; :meth:`adopt` turns the library's own one into this."""
 
         _buffer: bytearray
@@ -202,7 +202,7 @@ def _protocol_class() -> type:
     without a call into the websocket (a function, as :func:`_websocket_class`)."""
     from can_remote.client import RemoteClientProtocol  # noqa: PLC0415
 
-    class BufferedClientProtocol(RemoteClientProtocol):  # type: ignore[misc]
+    class BufferedClientProtocol(RemoteClientProtocol):
         """See :func:`take_message`."""
 
         def recv(self, timeout: float | None = None) -> Any:
@@ -212,11 +212,11 @@ def _protocol_class() -> type:
     return BufferedClientProtocol
 
 
-_BUFFERED: type | None = None
+_BUFFERED: Any = None
 _PROTOCOL: type | None = None
 
 
-def buffered_websocket_class() -> type:
+def buffered_websocket_class() -> Any:
     """:class:`BufferedWebSocket` (made once; needs python-can-remote)."""
     global _BUFFERED  # noqa: PLW0603  (the class is made at the first use of the extra)
     if _BUFFERED is None:
