@@ -290,14 +290,15 @@ def send_flood(url: str, rate: float, seconds: float, kind: str) -> int:
     except (*BUS_FAULTS, OSError) as err:  # the bus server dropped this sender (issue 21 #3)
         dropped = f", then dropped by the bus server ({type(err).__name__})"
     finally:
+        # The line ends the measured phase: said before the close, which waits for the
+        # server's answer.
+        elapsed = time.monotonic() - start
+        print(
+            f"flood: {sent} {kind} frames in {elapsed:.1f} s ({sent / elapsed:,.0f}/s), "
+            f"{100 * time.process_time() / elapsed:.1f} % of a core{dropped}",
+            flush=True,
+        )
         close_bus(bus)
-    elapsed = time.monotonic() - start
-    cpu = time.process_time()
-    print(
-        f"flood: {sent} {kind} frames in {elapsed:.1f} s ({sent / elapsed:,.0f}/s), "
-        f"{100 * cpu / elapsed:.1f} % of a core{dropped}",
-        flush=True,
-    )
     return 0
 
 
@@ -383,10 +384,10 @@ def live_flood(rate: float, seconds: float, kind: str, senders: int) -> int:
             flooders = _start_flooders(stack.url, rate, seconds, kind, senders)
             flood = stack.measure(
                 seconds,
-                lambda: said.extend(
-                    f.communicate(timeout=seconds + 120)[0].strip() for f in flooders
-                ),
+                lambda: said.extend(f.stdout.readline().strip() for f in flooders),  # type: ignore[union-attr]
             )
+            for flooder in flooders:
+                flooder.wait(60)
             time.sleep(stats_s + 1.0)  # the stats line that covers the flood's end
             # From the last line before the flood (the counts it started from) on.
             flood.stats = stack.lines.lines[max(0, before - 1) :]

@@ -223,7 +223,9 @@ class EstimatorNode:
         #: Commands go through :meth:`_command_frame` (all but an ICD v1 bench daemon's).
         self._budgeted_commands = not self.insecure_commands
         self._cmd_crc_register = id_register(ESTIMATOR_CMD_ID)
-        self._limited_acks = TokenBucket(RATE_LIMITED_ACKS_PER_S, 1.0)
+        #: When [s, the node's clock] the next RATE_LIMITED acknowledgement may go: a
+        #: bucket of one, as a time (one comparison a frame under a flood).
+        self._next_limited_ack_s = -math.inf
         self.plausibility = PlausibilityFilter(limits or PlausibilityLimits(), len(SUSP_ACCEL_IDS))
         self.senders = [SenderWatch() for _ in SUSP_ACCEL_IDS]
         #: Frames none of ours, by kind (in the daemon's stats line; all are in RxFrames).
@@ -387,11 +389,13 @@ class EstimatorNode:
             and not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd)
         )
         budget = e2e_good and self._cmd_checks.take(now)
-        if e2e_good and not budget and not self._limited_acks.take(now):
-            self.checker.count(ESTIMATOR_CMD_ID, FrameClass.OK)
-            self.rate_limited_cmds += 1
-            self.cmd_results[_RATE_LIMITED_KEY] += 1
-            return []
+        if e2e_good and not budget:
+            if now < self._next_limited_ack_s:
+                self.checker.count(ESTIMATOR_CMD_ID, FrameClass.OK)
+                self.rate_limited_cmds += 1
+                self.cmd_results[_RATE_LIMITED_KEY] += 1
+                return []
+            self._next_limited_ack_s = now + 1.0 / RATE_LIMITED_ACKS_PER_S
         # Commands come from more than one sender, and a sender's counter is its
         # freshness modulo 15: the freshness, not the E2E counter, tells a replay,
         # so a counter equal to the previous command's is no reason to refuse.

@@ -157,20 +157,23 @@ def take_message(buffer: bytearray) -> can.Message | None:
     length = buffer[1] & 0x7F
     if not _BINARY_MESSAGE.size <= length < 126:
         return None
-    if buffer[1] & 0x80:
-        end = 6 + length
-        if n < end:
-            return None
-        payload: bytes | bytearray = _masked(bytes(buffer[2:6]), bytes(buffer[6:end]))
-    else:
-        end = 2 + length
-        if n < end:
-            return None
-        payload = buffer[2:end]
+    masked = buffer[1] & 0x80
+    end = (6 if masked else 2) + length
+    if n < end:
+        return None
+    payload = _masked(bytes(buffer[2:6]), bytes(buffer[6:end])) if masked else buffer[2:end]
     if payload[0] != 1:  # python-can-remote's BINARY_MESSAGE_TYPE
         return None
     _, timestamp, arbitration_id, dlc, flags = _BINARY_MESSAGE.unpack_from(payload)
     del buffer[:end]
+    if not flags:  # a classic data frame with an 11-bit ID: the defaults, fewer arguments
+        return can.Message(
+            timestamp=timestamp,
+            arbitration_id=arbitration_id,
+            is_extended_id=False,
+            dlc=dlc,
+            data=bytearray(payload[_BINARY_MESSAGE.size :]),
+        )
     return can.Message(
         timestamp=timestamp,
         arbitration_id=arbitration_id,
