@@ -161,10 +161,15 @@ def take_message(buffer: bytearray) -> can.Message | None:
     end = (6 if masked else 2) + length
     if n < end:
         return None
-    payload = _masked(bytes(buffer[2:6]), bytes(buffer[6:end])) if masked else buffer[2:end]
-    if payload[0] != 1:  # python-can-remote's BINARY_MESSAGE_TYPE
+    if masked:  # a client's frame, at the server
+        payload: bytes | bytearray = _masked(bytes(buffer[2:6]), bytes(buffer[6:end]))
+        start = 0
+    else:  # a server's frame, at a client: read in place, one slice for the data
+        payload, start = buffer, 2
+    if payload[start] != 1:  # python-can-remote's BINARY_MESSAGE_TYPE
         return None
-    _, timestamp, arbitration_id, dlc, flags = _BINARY_MESSAGE.unpack_from(payload)
+    _, timestamp, arbitration_id, dlc, flags = _BINARY_MESSAGE.unpack_from(payload, start)
+    data = bytearray(payload[start + _BINARY_MESSAGE.size : start + length])
     del buffer[:end]
     if not flags:  # a classic data frame with an 11-bit ID: the defaults, fewer arguments
         return can.Message(
@@ -172,7 +177,7 @@ def take_message(buffer: bytearray) -> can.Message | None:
             arbitration_id=arbitration_id,
             is_extended_id=False,
             dlc=dlc,
-            data=bytearray(payload[_BINARY_MESSAGE.size :]),
+            data=data,
         )
     return can.Message(
         timestamp=timestamp,
@@ -184,7 +189,7 @@ def take_message(buffer: bytearray) -> can.Message | None:
         is_fd=bool(flags & _FD),
         bitrate_switch=bool(flags & _BRS),
         error_state_indicator=bool(flags & _ESI),
-        data=bytearray(payload[_BINARY_MESSAGE.size :]),
+        data=data,
     )
 
 
@@ -200,23 +205,25 @@ def server_frames(msgs: list[can.Message]) -> bytes:
     return bytes(out)
 
 
-def _protocol_class() -> type:
-    """The library's client protocol, taking a binary CAN message already in the buffer
-    without a call into the websocket (a function, as :func:`_websocket_class`)."""
-    from can_remote.client import RemoteClientProtocol  # noqa: PLC0415
+def _bus_class() -> type:
+    """python-can-remote's bus, taking a binary CAN message already in the buffer before
+    any call into its protocol and websocket (a function, as :func:`_websocket_class`)."""
+    from can_remote.client import RemoteBus  # noqa: PLC0415
 
-    class BufferedClientProtocol(RemoteClientProtocol):
-        """See :func:`take_message`."""
+    class BufferedRemoteBus(RemoteBus):
+        """See :func:`take_message`; :func:`buffer_remote_bus` makes one."""
 
-        def recv(self, timeout: float | None = None) -> Any:
-            msg = take_message(self._ws._buffer)
+        _frames: bytearray  # its websocket's buffer
+
+        def recv(self, timeout: float | None = None) -> can.Message | None:
+            msg = take_message(self._frames)
             return msg if msg is not None else super().recv(timeout)
 
-    return BufferedClientProtocol
+    return BufferedRemoteBus
 
 
 _BUFFERED: Any = None
-_PROTOCOL: type | None = None
+_BUS: type | None = None
 
 
 def buffered_websocket_class() -> Any:
@@ -233,11 +240,12 @@ def buffer_remote_bus(bus: can.BusABC) -> can.BusABC:
     protocol = getattr(bus, "remote_protocol", None)
     websocket = getattr(protocol, "_ws", None)
     if websocket is not None and not hasattr(websocket, "_buffer"):
-        global _PROTOCOL  # noqa: PLW0603  (made at the first remote bus, as _BUFFERED)
+        global _BUS  # noqa: PLW0603  (made at the first remote bus, as _BUFFERED)
         buffered_websocket_class().adopt(websocket)
-        if _PROTOCOL is None:
-            _PROTOCOL = _protocol_class()
-        protocol.__class__ = _PROTOCOL
+        if _BUS is None:
+            _BUS = _bus_class()
+        bus.__class__ = _BUS
+        bus._frames = websocket._buffer  # type: ignore[attr-defined]
     return bus
 
 
