@@ -3,6 +3,7 @@
     python tools/fuzz_node.py                   # 10^6 fuzz frames, seed 0
     python tools/fuzz_node.py --frames 10000 --seed 3
     python tools/fuzz_node.py --live-flood      # forged commands on live processes (below)
+    python tools/fuzz_node.py --reject-cost     # CPU per forged command, in-process
 
 The fuzz frames are interleaved with a genuine four-corner drive (so that there are
 estimates to corrupt), in bursts: for 1 s of every 5 s of the drive one fuzz frame after
@@ -229,10 +230,21 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=30.0, help="flood duration [s]")
     parser.add_argument("--kind", choices=("forged", "foreign"), default="forged")
     parser.add_argument("--senders", type=int, default=1, help="flooder processes")
+    parser.add_argument(
+        "--reject-cost", action="store_true", help="CPU per forged command, in this process"
+    )
     parser.add_argument("--send-forged", metavar="URL", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.send_forged:
         return send_flood(args.send_forged, args.rate, args.seconds, args.kind)
+    if args.reject_cost:
+        for name, us in reject_cost().items():
+            print(
+                f"reject cost: {name}: {us:.2f} us of CPU per forged command "
+                f"({us:.1f} % of a core at 10^4/s)"
+            )
+        print(f"reject cost: load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        return 0
     if args.live_flood:
         return live_flood(args.rate, args.seconds, args.kind, args.senders)
     report = fuzz(args.frames, args.seed)
@@ -461,6 +473,68 @@ def _flood_report(
     )
     print(f"live flood: the daemon's last stats: {last.split('stats: ', 1)[-1]}")
     return 0 if extra <= 5.0 and p99["flood"] < 100.0 and reached >= 0.95 * rate else 1
+
+
+def reject_cost(frames: int = 100_000, repeat: int = 3) -> dict[str, float]:
+    """CPU [us] a forged command costs a daemon's receive side, best of ``repeat`` runs of
+    ``frames`` each, in this process: the server's websocket frames come through a local
+    socket pair into python-can-remote's own client, into the buffered one
+    (:mod:`can_mass.wire.remote`), and into the buffered one and then the daemon's
+    handler (:meth:`EstimatorDaemon.on_message_received`, the node with a key). CPU
+    time, side by side: the ratios hold on a loaded machine better than the figures."""
+    import socket  # noqa: PLC0415
+    import threading  # noqa: PLC0415
+
+    from can_remote.protocol import RemoteProtocolBase  # noqa: PLC0415
+    from can_remote.websocket import WebSocket  # noqa: PLC0415
+
+    from can_mass.services.daemon import EstimatorDaemon  # noqa: PLC0415
+    from can_mass.wire.remote import buffered_websocket_class, server_frames, take_message  # noqa: PLC0415
+
+    rng = np.random.default_rng(0)
+    pool = [forged_command(rng, k, time.time()) for k in range(4096)]
+    wire = server_frames([pool[i % len(pool)] for i in range(frames)])
+
+    def run(buffered: bool, daemon: EstimatorDaemon | None) -> float:
+        ours, theirs = socket.socketpair()
+        with ours, theirs:
+            feeder = threading.Thread(target=ours.sendall, args=(wire,), daemon=True)
+            feeder.start()
+            kind = buffered_websocket_class() if buffered else WebSocket
+            websocket = kind("local", "can.binary+json.v1", sock=theirs)
+            protocol = RemoteProtocolBase(websocket)
+            recv = protocol.recv
+            if buffered:
+                frames_in = websocket._buffer
+                library = recv
+                recv = lambda t: m if (m := take_message(frames_in)) is not None else library(t)  # noqa: E731
+            handle = daemon.on_message_received if daemon is not None else lambda m: None
+            recv(5.0)  # the first frame there
+            t0 = time.process_time()
+            for _ in range(frames - 1):
+                handle(recv(5.0))
+            spent = time.process_time() - t0
+            feeder.join()
+        return 1e6 * spent / (frames - 1)
+
+    def daemon() -> EstimatorDaemon:
+        bus = can.Bus(interface="virtual", channel="fuzz-node-reject-cost")
+        return EstimatorDaemon(bus, EstimatorNode(command_key=bytes(range(16))))
+
+    out = {}
+    for name, buffered, make in (
+        ("python-can-remote's client", False, None),
+        ("buffered client", True, None),
+        ("buffered client + daemon", True, daemon),
+    ):
+        best = math.inf
+        for _ in range(repeat):
+            d = make() if make is not None else None
+            best = min(best, run(buffered, d))
+            if d is not None:
+                close_bus(d.bus)
+        out[name] = best
+    return out
 
 
 def _count_delta(lines: list[str], counter: str) -> int:

@@ -2,9 +2,10 @@
 
 python-can-remote 0.3 reads every websocket frame with three or four ``recv`` calls
 after a ``select``, and masks every frame a client sends byte by byte in Python with a
-random byte drawn per mask byte. At 10^4 frames/s that alone is a tenth of a core in
-each process (issue 21's forged-command flood: 8.7 us of the daemon's CPU per frame
-before the node saw it, ``python tools/fuzz_node.py --profile``). Here:
+random byte drawn per mask byte. At 10^4 frames/s that alone was 6-9 % of a core in a
+receiving daemon (issue 21's forged-command flood: 6-9 us of CPU per frame before the
+node saw it, against 1.3-1.4 us here, ``python tools/fuzz_node.py --reject-cost``), and
+more in a sender. Here:
 
 * reads take what the socket has (up to :data:`READ_CHUNK` bytes) into a buffer, and
   a frame already in the buffer is taken without a system call (a ``recv(timeout=0)``
