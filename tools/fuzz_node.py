@@ -409,7 +409,7 @@ def live_flood(rate: float, seconds: float, kind: str, senders: int) -> int:
                 if flooder.poll() is None:
                     flooder.kill()
             stack.stop()
-    return _flood_report(quiet, flood, said, last, rate, senders, stats_s)
+    return _flood_report(quiet, flood, said, last, rate, kind, stats_s)
 
 
 def _start_flooders(
@@ -440,7 +440,7 @@ def _flood_report(
     said: list[str],
     last: str,
     rate: float,
-    senders: int,
+    kind: str,
     stats_s: float,
 ) -> int:
     """Print the figures of a live flood; 0 when it met issue 21's acceptance."""
@@ -449,9 +449,13 @@ def _flood_report(
     took = _count_delta(flood.stats, "RejectedCmds")
     print(f"live flood: load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(
-        f"live flood: {senders} sender(s): {'; '.join(said)}; {reached:,.0f} frames/s over "
-        f"{flood.seconds:.1f} s; the daemon took {took} of them ({took / flood.seconds:,.0f}/s;"
-        f" the bus server dropped {max(0, sent - took)} as the daemon's oldest)"
+        f"live flood: {len(said)} sender(s): {'; '.join(said)}; {reached:,.0f} frames/s over "
+        f"{flood.seconds:.1f} s; the daemon took {took} of them ({took / flood.seconds:,.0f}/s; "
+        + (
+            f"the bus server dropped {max(0, sent - took)} as the daemon's oldest)"
+            if kind == "forged"
+            else "the bus server passes it none: not an ID it takes)"
+        )
     )
     for name in flood.cpu:
         print(
@@ -472,7 +476,12 @@ def _flood_report(
         f"{p99['quiet']:.1f} ms without the flood, {p99['flood']:.1f} ms with it"
     )
     print(f"live flood: the daemon's last stats: {last.split('stats: ', 1)[-1]}")
-    return 0 if extra <= 5.0 and p99["flood"] < 100.0 and reached >= 0.95 * rate else 1
+    met = extra <= 5.0 and p99["flood"] < 100.0 and reached >= 0.95 * rate
+    print(
+        "live flood: issue 21's acceptance (<= +5 % of a core, p99 < 100 ms) "
+        + ("met" if met else "NOT met")
+    )
+    return 0 if met else 1
 
 
 def reject_cost(frames: int = 100_000, repeat: int = 3) -> dict[str, float]:
