@@ -173,13 +173,7 @@ def take_message(buffer: bytearray) -> can.Message | None:
     data = bytearray(payload[start + _BINARY_MESSAGE.size : start + length])
     del buffer[:end]
     if not flags:  # a classic data frame with an 11-bit ID: the defaults, fewer arguments
-        return can.Message(
-            timestamp=timestamp,
-            arbitration_id=arbitration_id,
-            is_extended_id=False,
-            dlc=dlc,
-            data=data,
-        )
+        return can.Message(timestamp, arbitration_id, False, dlc=dlc, data=data)
     return can.Message(
         timestamp=timestamp,
         arbitration_id=arbitration_id,
