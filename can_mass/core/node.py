@@ -99,6 +99,9 @@ CMD_CHECK_BURST = 20.0
 #: RATE_LIMITED acknowledgements per second: the sender hears of it, the bus is not flooded.
 RATE_LIMITED_ACKS_PER_S = 1.0
 _RATE_LIMITED_KEY = CmdResult.RATE_LIMITED.name.lower()
+#: FrameClass.OK as a plain int: an enum member's look-up is 0.3 us on Python 3.11, a tenth
+#: of a forged command's cost past the budget (``tools/fuzz_node.py --reject-cost``).
+_OK = int(FrameClass.OK)
 
 
 @dataclass(frozen=True)
@@ -391,7 +394,7 @@ class EstimatorNode:
         budget = e2e_good and self._cmd_checks.take(now)
         if e2e_good and not budget:
             if now < self._next_limited_ack_s:
-                self.checker.count(ESTIMATOR_CMD_ID, FrameClass.OK)
+                self.checker.count(ESTIMATOR_CMD_ID, _OK)
                 self.rate_limited_cmds += 1
                 self.cmd_results[_RATE_LIMITED_KEY] += 1
                 return []

@@ -499,7 +499,7 @@ class FrameChecker:
             st.last = None
             st.rejected = 0
 
-    def count(self, frame_id: int, frame_class: FrameClass) -> None:
+    def count(self, frame_id: int, frame_class: FrameClass | int) -> None:
         """Count a frame of ``frame_id`` as ``frame_class`` without checking it (the
         node's forged-command flood past its check budget, whose E2E it checked itself);
         the ID's counter history is left as it is."""
