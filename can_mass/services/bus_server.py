@@ -26,8 +26,9 @@ Pitfalls of python-can-remote 0.3 handled here (measured on this machine):
   and logged, never its connection; memory stays bounded (issue 11). The kernel's
   send buffer per client is bounded too (:data:`CLIENT_SNDBUF`).
 * Its websocket reads a frame with four ``recv`` calls and unmasks it byte by byte in
-  Python: here reads are buffered and unmasking is one integer XOR, so one server
-  thread takes a storm of some 20 000 frames/s (``python tools/soak.py --storm``).
+  Python: here reads are buffered and unmasking is one integer XOR
+  (:mod:`~can_mass.wire.remote`), so one server thread takes a storm of some 20 000
+  frames/s (``python tools/soak.py --storm``).
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import socket
-import struct
 import threading
 import time
 import uuid
@@ -47,6 +47,7 @@ import can
 
 from can_mass.errors import BusError
 from can_mass.wire.bus import DEFAULT_REMOTE_PORT, LOOPBACK_HOST, describe_bus, one_line
+from can_mass.wire.remote import buffered_websocket_class, server_frames, take_message
 
 log = logging.getLogger(__name__)
 
@@ -56,8 +57,8 @@ DEFAULT_SERVER_CHANNEL = "can-mass"
 #: at 200 Hz, 0.4 s of a 20k frames/s storm that its filters let through (a queued frame
 #: is some 400 bytes).
 DEFAULT_CLIENT_QUEUE = 8192
-#: Bytes read from a client's socket at once.
-_READ_CHUNK = 65536
+#: Frames written to a client with one ``sendall`` at most.
+_WRITE_BATCH = 256
 #: Seconds between two warnings about one client's dropped frames.
 _DROP_LOG_EVERY_S = 10.0
 #: Kernel send buffer [bytes] of each client's socket (Linux doubles it): some 5 000
@@ -77,49 +78,13 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
             RemoteServer,
             RemoteServerProtocol,
         )
-        from can_remote.websocket import WebSocket, WebsocketClosed, get_accept_key  # noqa: PLC0415
+        from can_remote.websocket import WebsocketClosed, get_accept_key  # noqa: PLC0415
     except ImportError as err:
         raise BusError(
             "the remote bus needs python-can-remote: pip install 'can-mass[remote]'"
         ) from err
 
-    class BufferedWebSocket(WebSocket):
-        """The library's websocket, reading the socket in large chunks and unmasking a
-        frame with one XOR (its own code makes four ``recv`` calls and a Python loop
-        over the bytes of every frame: the server's ceiling under a storm)."""
-
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
-            super().__init__(*args, **kwargs)
-            self._buffer = bytearray()
-
-        def wait(self, timeout: float | None = None) -> bool:
-            return bool(self._buffer) or super().wait(timeout)
-
-        def _read_exactly(self, n: int) -> bytearray:
-            buffer = self._buffer
-            while len(buffer) < n:
-                chunk = self.socket.recv(_READ_CHUNK)
-                if not chunk:
-                    raise WebsocketClosed(1006, "Socket closed unexpectedly")
-                buffer += chunk
-            out = buffer[:n]
-            del buffer[:n]
-            return out
-
-        def read_frame(self) -> tuple[int, bytearray]:
-            b1, b2 = self._read_exactly(2)
-            length = b2 & 0x7F
-            if length == 126:
-                (length,) = struct.unpack(">H", self._read_exactly(2))
-            elif length == 127:
-                (length,) = struct.unpack(">Q", self._read_exactly(8))
-            mask = self._read_exactly(4) if b2 & 0x80 else None
-            data = self._read_exactly(length)
-            if mask is not None and length:
-                key = (bytes(mask) * (length // 4 + 1))[:length]
-                plain = int.from_bytes(data, "big") ^ int.from_bytes(key, "big")
-                data = bytearray(plain.to_bytes(length, "big"))
-            return b1 & 0xF, data
+    BufferedWebSocket = buffered_websocket_class()
 
     class BoundedProtocol(RemoteServerProtocol):
         """One client: frames for it -> a bounded queue -> a writer thread -> the socket.
@@ -173,7 +138,10 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
                 if full:
                     self.dropped_frames += 1
                     self.report_drops()
-            self._ready.set()
+            # Set only when clear (a writer about to wait): Event.set takes a lock each
+            # time, and at 10^4 frames/s that was a tenth of the fan-out.
+            if not self._ready.is_set():
+                self._ready.set()
 
         def report_drops(self) -> None:
             """Log this client's lost frames, at most every :data:`_DROP_LOG_EVERY_S`."""
@@ -205,6 +173,12 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
                 self._ready.set()
                 self.bus.shutdown()
 
+        def recv(self, timeout: float | None = None) -> Any:
+            """A binary CAN message from the buffer at once (:func:`take_message`), else
+            the library's way."""
+            msg = take_message(self._ws._buffer)
+            return msg if msg is not None else super().recv(timeout)
+
         def _receive_from_client(self) -> None:
             """The library's loop, with the server's fan-out instead of the carried bus
             for a virtual one, and no server-side periodic sends (see the module doc)."""
@@ -230,17 +204,27 @@ def _loopback_server_class() -> type:  # noqa: C901  (four small classes of one 
                     )
 
         def _write_to_client(self) -> None:
+            """Everything queued, up to :data:`_WRITE_BATCH` frames, in one ``sendall``
+            (binary clients; each frame is still a websocket frame of its own)."""
             outbox, ready = self.outbox, self._ready
+            binary = self._use_binary
             while self.running:
+                batch: list[can.Message] = []
                 try:
-                    msg = outbox.popleft()
+                    while len(batch) < _WRITE_BATCH:
+                        batch.append(outbox.popleft())
                 except IndexError:
-                    ready.clear()
-                    if not outbox:
-                        ready.wait(0.5)
-                    continue
+                    if not batch:
+                        ready.clear()
+                        if not outbox:
+                            ready.wait(0.5)
+                        continue
                 try:
-                    self.send_msg(msg)
+                    if binary:
+                        self._ws.send_raw(server_frames(batch))
+                    else:
+                        for msg in batch:
+                            self.send_msg(msg)
                 except OSError:  # the client went away
                     self.running = False
 
@@ -354,6 +338,10 @@ def _filter_matcher(filters: Any) -> Callable[[can.Message], bool]:
     if not filters:
         return lambda msg: True
     rules = [(int(f["can_id"]), int(f["can_mask"]), f.get("extended")) for f in filters]
+    if all(mask == 0x7FF and ext is False for _, mask, ext in rules):
+        # Exact 11-bit IDs (what the daemon asks for): one set look-up per frame.
+        ids = frozenset(can_id & 0x7FF for can_id, _, _ in rules)
+        return lambda msg: not msg.is_extended_id and (msg.arbitration_id & 0x7FF) in ids
 
     def matches(msg: can.Message) -> bool:
         fid, extended = msg.arbitration_id, msg.is_extended_id
