@@ -5,6 +5,7 @@ reads any other (schema: docs/vehicle.md). The shipped profiles are the ``*.toml
 this module, inside the wheel. A leaf package: it imports only ``can_mass.errors``.
 """
 
+from can_mass.vehicles.calibration import Calibration
 from can_mass.vehicles.profile import (
     AXLES,
     CORNER_AXLE,
@@ -22,6 +23,7 @@ __all__ = [
     "CORNER_NAMES",
     "CORNER_SIDE",
     "AxleProfile",
+    "Calibration",
     "PriorRanges",
     "VehicleProfile",
     "shipped_profiles",

@@ -23,13 +23,14 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from can_mass.errors import ConfigError
 from can_mass.vehicles._tables import _check_keys
+from can_mass.vehicles.calibration import Calibration
 from can_mass.vehicles.inputs import VehicleInputs
 
 #: Corner order of every per-corner array (the wire's, ``can_mass.wire.dbc.CORNERS``).
@@ -38,6 +39,16 @@ CORNER_NAMES = ("FL", "FR", "RL", "RR")
 CORNER_AXLE = (0, 0, 1, 1)
 CORNER_SIDE = (1.0, -1.0, 1.0, -1.0)
 AXLES = ("front", "rear")
+#: The build tolerance of an uncalibrated profile's spring rates, 1-sigma (issue 20): a
+#: datasheet rate at the wheel, through a linkage's motion ratio, is rarely better than this.
+DEFAULT_SPRING_TOLERANCE = 0.05
+#: The gain tolerance of one accelerometer, 1-sigma. Industrial MEMS accelerometers specify
+#: their sensitivity within +-2 to +-3 % over part and temperature (limits, about 2-3 sigma), so
+#: 1 % a sensor; the sprung/unsprung ratio of a corner then has sqrt(2) times it.
+DEFAULT_SENSOR_GAIN_TOLERANCE = 0.01
+#: Relative mass error per relative error of a corner's sprung/unsprung gain ratio, measured
+#: (issue 20: a ratio of 1.03 moved the mass by -2.1 points).
+GAIN_RATIO_MASS_SENSITIVITY = 0.7
 
 
 def _number(where: str, key: str, value: Any, *, lower: float, strict: bool) -> float:
@@ -179,6 +190,15 @@ class VehicleProfile:
     inputs : VehicleInputs or None
         The vehicle's own CAN signals of the accelerations (``[inputs]``, docs/inputs.md);
         None: the ICD's SuspAccel frames.
+    spring_tolerance : float
+        1-sigma of the nominal spring rates, a fraction (default 0.05); after a calibration
+        the calibration's own 1-sigma is in force instead (:meth:`spring_rate_tolerance`).
+    sensor_gain_tolerance : float
+        1-sigma of one accelerometer's gain, a fraction (default 0.01).
+    calibration : Calibration or None
+        What one weighed drive taught (``[calibration]``, :mod:`.calibration`). Where given,
+        ``front`` and ``rear`` hold the *effective* spring rates, ``spring_factor x`` the
+        nominal ones the file gives (:meth:`nominal_axle`).
     source : str
         Where it was read from (a path, or ``"shipped:<name>"``); not part of its identity.
     """
@@ -191,8 +211,20 @@ class VehicleProfile:
     prior: PriorRanges
     inputs: VehicleInputs | None = None
     source: str = field(default="", compare=False)
+    spring_tolerance: float = DEFAULT_SPRING_TOLERANCE
+    sensor_gain_tolerance: float = DEFAULT_SENSOR_GAIN_TOLERANCE
+    calibration: Calibration | None = None
+    #: The file's spring rates (front, rear) where a calibration scaled them.
+    nominal_spring_stiffness: tuple[float, float] | None = field(
+        default=None, compare=False, repr=False
+    )
 
     TOP_REQUIRED = frozenset({"name", "wheelbase", "track", "front", "rear", "prior"})
+    TOP_OPTIONAL = frozenset(
+        {"inputs", "spring_tolerance", "sensor_gain_tolerance", "calibration"}
+    )
+    #: A tolerance at or beyond this is no tolerance but an unknown spring or sensor.
+    MAX_TOLERANCE = 0.5
     PRIOR_REQUIRED = frozenset({"total_mass", "cg_from_front", "cg_lateral"})
     PRIOR_OPTIONAL = frozenset({"corner_mass", "damping"})
 
@@ -241,7 +273,7 @@ class VehicleProfile:
         where = f"vehicle profile {source!r}: " if source else "vehicle profile: "
         if not isinstance(data, Mapping):
             raise ConfigError(f"{where}must be a table, not {type(data).__name__}")
-        _check_keys(where, data, set(cls.TOP_REQUIRED), {"inputs"})
+        _check_keys(where, data, set(cls.TOP_REQUIRED), set(cls.TOP_OPTIONAL))
         name = data["name"]
         if not isinstance(name, str) or not name.strip():
             raise ConfigError(f"{where}name {name!r} must be a non-empty string")
@@ -253,7 +285,59 @@ class VehicleProfile:
         inputs = None
         if "inputs" in data:
             inputs = VehicleInputs.from_dict(data["inputs"], where, base)
-        return cls(name.strip(), wheelbase, track, front, rear, prior, inputs, source)
+        tolerances = {
+            key: _tolerance(where, key, data[key], cls.MAX_TOLERANCE)
+            for key in ("spring_tolerance", "sensor_gain_tolerance")
+            if key in data
+        }
+        profile = cls(
+            name.strip(), wheelbase, track, front, rear, prior, inputs, source, **tolerances
+        )
+        if "calibration" in data:
+            return profile.calibrated(Calibration.from_dict(data["calibration"], where))
+        return profile
+
+    def calibrated(self, calibration: Calibration) -> VehicleProfile:
+        """This vehicle with ``calibration`` in force: its axles' spring rates are the nominal
+        ones times the calibration's factors (a calibration already in force is replaced)."""
+        front, rear = self.nominal_axle(0), self.nominal_axle(1)
+        factor = calibration.spring_factor
+        return replace(
+            self,
+            front=replace(front, spring_stiffness=front.spring_stiffness * factor[0]),
+            rear=replace(rear, spring_stiffness=rear.spring_stiffness * factor[1]),
+            calibration=calibration,
+            nominal_spring_stiffness=(front.spring_stiffness, rear.spring_stiffness),
+        )
+
+    def nominal_axle(self, index: int) -> AxleProfile:
+        """Axle 0 (front) or 1 (rear) as the profile's file gives it: the nominal spring rate,
+        before any calibration's factor."""
+        axle = self.axle(index)
+        if self.nominal_spring_stiffness is None:
+            return axle
+        return replace(axle, spring_stiffness=self.nominal_spring_stiffness[index])
+
+    def spring_rate_tolerance(self, index: int) -> float:
+        """1-sigma of axle ``index``'s effective spring rate, a fraction: the calibration's
+        own where calibrated, else the profile's ``spring_tolerance``."""
+        if self.calibration is not None:
+            return self.calibration.spring_factor_std[index]
+        return self.spring_tolerance
+
+    def mass_scale_tolerance(self, index: int) -> float:
+        """Relative 1-sigma that the model's errors put on a corner mass of axle ``index``.
+
+        Accelerations fix only ``k_s / m``, so a spring rate off by a fraction moves the mass
+        by that fraction, and a sprung/unsprung gain ratio off by a fraction moves it by
+        :data:`GAIN_RATIO_MASS_SENSITIVITY` times it; independent, their relative variances
+        add. After a calibration the factor, learnt through these very sensors, holds both:
+        its own 1-sigma alone is in force.
+        """
+        if self.calibration is not None:
+            return self.calibration.spring_factor_std[index]
+        gain = GAIN_RATIO_MASS_SENSITIVITY * math.sqrt(2.0) * self.sensor_gain_tolerance
+        return math.hypot(self.spring_tolerance, gain)
 
     @staticmethod
     def _prior(
@@ -296,12 +380,17 @@ class VehicleProfile:
         """The TOML tables (``from_dict(p.to_dict())`` equals ``p`` but for ``source``)."""
         prior = self.prior
         inputs = {} if self.inputs is None else {"inputs": self.inputs.to_dict()}
+        calibration = {} if self.calibration is None else {
+            "calibration": self.calibration.to_dict()
+        }
         return {
             "name": self.name,
             "wheelbase": self.wheelbase,
             "track": self.track,
-            "front": self.front.to_dict(),
-            "rear": self.rear.to_dict(),
+            "spring_tolerance": self.spring_tolerance,
+            "sensor_gain_tolerance": self.sensor_gain_tolerance,
+            "front": self.nominal_axle(0).to_dict(),
+            "rear": self.nominal_axle(1).to_dict(),
             "prior": {
                 "total_mass": list(prior.total_mass),
                 "cg_from_front": list(prior.cg_from_front),
@@ -310,14 +399,17 @@ class VehicleProfile:
                 "damping": list(prior.damping),
             },
             **inputs,
+            **calibration,
         }
 
     def to_toml(self) -> str:
         """The profile as a TOML text that :meth:`from_toml` reads back to an equal profile."""
         data = self.to_dict()
         lines = [f"name = {_toml_value(data['name'])}"]
-        lines += [f"{k} = {_toml_value(data[k])}" for k in ("wheelbase", "track")]
-        for table in ("front", "rear", "prior"):
+        top = ("wheelbase", "track", "spring_tolerance", "sensor_gain_tolerance")
+        lines += [f"{k} = {_toml_value(data[k])}" for k in top]
+        tables = ("front", "rear", "prior") + (("calibration",) if "calibration" in data else ())
+        for table in tables:
             lines += ["", f"[{table}]"]
             lines += [f"{k} = {_toml_value(v)}" for k, v in data[table].items()]
         if self.inputs is not None:
@@ -415,6 +507,14 @@ def _corner_load_range(
     return total[0] * min(shares), total[1] * max(shares)
 
 
+def _tolerance(where: str, key: str, value: Any, bound: float) -> float:
+    """A 1-sigma fraction in ``[0, bound)``, else a ConfigError naming it."""
+    number = _number(where, key, value, lower=0.0, strict=False)
+    if number >= bound:
+        raise ConfigError(f"{where}{key} {value!r} must be below {bound:g} (a 1-sigma fraction)")
+    return number
+
+
 def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
@@ -435,6 +535,10 @@ def shipped_profiles() -> tuple[str, ...]:
 
 __all__ = [
     "AXLES",
+    "DEFAULT_SENSOR_GAIN_TOLERANCE",
+    "DEFAULT_SPRING_TOLERANCE",
+    "GAIN_RATIO_MASS_SENSITIVITY",
+    "Calibration",
     "CORNER_AXLE",
     "CORNER_NAMES",
     "CORNER_SIDE",

@@ -150,3 +150,99 @@ def test_the_tables_are_not_shared_between_profiles():
     VehicleProfile.from_dict(tables)
     assert tables == keep
     assert tomllib.loads(VehicleProfile.named("hmmwv").to_toml()) == keep
+
+
+# -- the tolerances and [calibration] (issue 20) --------------------------------------------
+_SHA = "ab" * 32
+
+
+def _calibrated_tables():
+    tables = _hmmwv_tables()
+    tables["calibration"] = {
+        "spring_factor": [1.08, 0.95],
+        "spring_factor_std": [0.004, 0.006],
+        "drive": "weighed.log",
+        "drive_sha256": _SHA,
+        "date": "2026-12-20T05:00:00+00:00",
+        "total_mass": 5000.0,
+        "axle_loads": [2600.0, 2400.0],
+    }
+    return tables
+
+
+def test_an_uncalibrated_profile_has_the_default_tolerances():
+    hmmwv = VehicleProfile.named("hmmwv")
+    assert hmmwv.spring_tolerance == 0.05
+    assert hmmwv.sensor_gain_tolerance == 0.01
+    assert hmmwv.calibration is None
+    assert hmmwv.spring_rate_tolerance(1) == 0.05
+    # "about 5 %": the springs' 5 % and the gain ratio's 0.7 x 1.41 % added as variances.
+    assert hmmwv.mass_scale_tolerance(0) == pytest.approx(0.05098, abs=1e-4)
+
+
+def test_a_calibration_scales_the_springs_and_goes_through_toml_and_back(tmp_path):
+    nominal = VehicleProfile.named("hmmwv")
+    profile = VehicleProfile.from_dict(_calibrated_tables())
+    assert profile.front.spring_stiffness == pytest.approx(1.08 * nominal.front.spring_stiffness)
+    assert profile.rear.spring_stiffness == pytest.approx(0.95 * nominal.rear.spring_stiffness)
+    assert profile.nominal_axle(0) == nominal.front
+    assert profile.spring_rate_tolerance(0) == 0.004
+    assert profile.mass_scale_tolerance(1) == 0.006
+    path = tmp_path / "truck-042.toml"
+    path.write_text(profile.to_toml())
+    again = VehicleProfile.from_toml(path)
+    assert again == profile
+    assert again.calibration == profile.calibration
+    assert tomllib.loads(path.read_text())["front"]["spring_stiffness"] == 63528.0
+    # The estimators' configurations take the effective rate.
+    assert PceMlConfig().for_vehicle(profile, axle=1).spring_stiffness == profile.rear.spring_stiffness
+    # Calibrating again starts from the nominal rates, not the calibrated ones.
+    twice = profile.calibrated(profile.calibration)
+    assert twice.front.spring_stiffness == pytest.approx(profile.front.spring_stiffness)
+
+
+def _bad_calibration(key, value):
+    tables = _calibrated_tables()
+    if value is None:
+        del tables["calibration"][key]
+    else:
+        tables["calibration"][key] = value
+    return tables
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("spring_factor", [1.0, 2.5], r"spring_factor\[1\] 2.5 must lie in \(0.5, 2\)"),
+        ("spring_factor", [1.0], r"spring_factor \[1.0\] must be a list of 2 numbers"),
+        ("spring_factor_std", [-0.1, 0.0], r"spring_factor_std\[0\] -0.1 must lie in \[0, 0.5\)"),
+        ("spring_factor_std", None, r"missing key 'spring_factor_std'"),
+        ("drive_sha256", "xyz", r"drive_sha256 'xyz' must be 64 lower-case hex digits"),
+        ("drive", "", r"drive '' must be a non-empty string"),
+        ("axle_loads", [1.0, 2.0], r"axle_loads \[1.0, 2.0\] sum to 3 kg, more than 1 % from total"),
+        ("total_mass", 0, r"total_mass 0 must lie in \(0, inf\)"),
+        ("sensor_gain_ratio", [1, 1, 1, 3], r"sensor_gain_ratio\[3\] 3 must lie in \(0.8, 1.25\)"),
+        ("spring_rate", 1.0, r"unknown key 'spring_rate' \(known keys: axle_loads"),
+    ],
+)
+def test_a_bad_calibration_table_gets_one_error_naming_file_table_key_value_bound(
+    key, value, message
+):
+    with pytest.raises(ConfigError, match=r"'truck-042.toml': \[calibration\] " + message):
+        VehicleProfile.from_dict(_bad_calibration(key, value), source="truck-042.toml")
+
+
+def test_a_calibration_needs_the_load_it_came_from_and_tolerances_are_bounded():
+    tables = _bad_calibration("total_mass", None)
+    del tables["calibration"]["axle_loads"]
+    with pytest.raises(ConfigError, match=r"needs the known load it came from"):
+        VehicleProfile.from_dict(tables)
+    tables = _hmmwv_tables()
+    tables["spring_tolerance"] = 0.7
+    with pytest.raises(ConfigError, match=r"spring_tolerance 0.7 must be below 0.5"):
+        VehicleProfile.from_dict(tables)
+    tables["spring_tolerance"] = -0.01
+    with pytest.raises(ConfigError, match=r"spring_tolerance -0.01 must be a finite number >= 0"):
+        VehicleProfile.from_dict(tables)
+    tables["spring_tolerance"] = 0.0  # a vehicle known exactly
+    assert VehicleProfile.from_dict(tables).mass_scale_tolerance(0) > 0.0  # its gains remain
