@@ -220,9 +220,7 @@ class VehicleProfile:
     )
 
     TOP_REQUIRED = frozenset({"name", "wheelbase", "track", "front", "rear", "prior"})
-    TOP_OPTIONAL = frozenset(
-        {"inputs", "spring_tolerance", "sensor_gain_tolerance", "calibration"}
-    )
+    TOP_OPTIONAL = frozenset({"inputs", "spring_tolerance", "sensor_gain_tolerance", "calibration"})
     #: A tolerance at or beyond this is no tolerance but an unknown spring or sensor.
     MAX_TOLERANCE = 0.5
     PRIOR_REQUIRED = frozenset({"total_mass", "cg_from_front", "cg_lateral"})
@@ -380,9 +378,9 @@ class VehicleProfile:
         """The TOML tables (``from_dict(p.to_dict())`` equals ``p`` but for ``source``)."""
         prior = self.prior
         inputs = {} if self.inputs is None else {"inputs": self.inputs.to_dict()}
-        calibration = {} if self.calibration is None else {
-            "calibration": self.calibration.to_dict()
-        }
+        calibration = (
+            {} if self.calibration is None else {"calibration": self.calibration.to_dict()}
+        )
         return {
             "name": self.name,
             "wheelbase": self.wheelbase,
@@ -535,14 +533,14 @@ def shipped_profiles() -> tuple[str, ...]:
 
 __all__ = [
     "AXLES",
-    "DEFAULT_SENSOR_GAIN_TOLERANCE",
-    "DEFAULT_SPRING_TOLERANCE",
-    "GAIN_RATIO_MASS_SENSITIVITY",
-    "Calibration",
     "CORNER_AXLE",
     "CORNER_NAMES",
     "CORNER_SIDE",
+    "DEFAULT_SENSOR_GAIN_TOLERANCE",
+    "DEFAULT_SPRING_TOLERANCE",
+    "GAIN_RATIO_MASS_SENSITIVITY",
     "AxleProfile",
+    "Calibration",
     "PriorRanges",
     "VehicleProfile",
     "shipped_profiles",

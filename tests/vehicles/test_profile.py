@@ -195,7 +195,9 @@ def test_a_calibration_scales_the_springs_and_goes_through_toml_and_back(tmp_pat
     assert again.calibration == profile.calibration
     assert tomllib.loads(path.read_text())["front"]["spring_stiffness"] == 63528.0
     # The estimators' configurations take the effective rate.
-    assert PceMlConfig().for_vehicle(profile, axle=1).spring_stiffness == profile.rear.spring_stiffness
+    assert (
+        PceMlConfig().for_vehicle(profile, axle=1).spring_stiffness == profile.rear.spring_stiffness
+    )
     # Calibrating again starts from the nominal rates, not the calibrated ones.
     twice = profile.calibrated(profile.calibration)
     assert twice.front.spring_stiffness == pytest.approx(profile.front.spring_stiffness)
@@ -219,7 +221,11 @@ def _bad_calibration(key, value):
         ("spring_factor_std", None, r"missing key 'spring_factor_std'"),
         ("drive_sha256", "xyz", r"drive_sha256 'xyz' must be 64 lower-case hex digits"),
         ("drive", "", r"drive '' must be a non-empty string"),
-        ("axle_loads", [1.0, 2.0], r"axle_loads \[1.0, 2.0\] sum to 3 kg, more than 1 % from total"),
+        (
+            "axle_loads",
+            [1.0, 2.0],
+            r"axle_loads \[1.0, 2.0\] sum to 3 kg, more than 1 % from total",
+        ),
         ("total_mass", 0, r"total_mass 0 must lie in \(0, inf\)"),
         ("sensor_gain_ratio", [1, 1, 1, 3], r"sensor_gain_ratio\[3\] 3 must lie in \(0.8, 1.25\)"),
         ("spring_rate", 1.0, r"unknown key 'spring_rate' \(known keys: axle_loads"),
