@@ -62,7 +62,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from can_mass.errors import ConfigError, StateFileError
-from can_mass.vehicles import VehicleProfile
+from can_mass.vehicles import CORNER_AXLE, VehicleProfile
 
 from .base import (
     DEFAULT_VEHICLE,
@@ -494,6 +494,7 @@ class VehicleEstimator(BatchEstimator):
         self.out_of_prior = False
         self.verifying = False
         self._out = np.zeros((_ROWS, 4))
+        self._fit_rel_std = np.full(4, np.inf)  # the corner loads' 1-sigma from the fit alone
 
     # ------------------------------------------------------------------ estimates
     @property
@@ -522,7 +523,9 @@ class VehicleEstimator(BatchEstimator):
     @property
     def converged(self) -> BoolArray:
         """Per corner: ready, inside the prior, not verifying, ``std / load`` small, sensor ok."""
-        rel = self.mass_std <= self.config.converged_rel_std * self.mass
+        # The fit's own spread, without the profile's tolerances (a 5 % spring tolerance
+        # would otherwise keep an uncalibrated vehicle from ever converging).
+        rel = self._fit_rel_std <= self.config.converged_rel_std
         ok = self.ready and not self.out_of_prior and not self.verifying
         return np.asarray(rel & ok & ~self.sensor_inconsistent)
 
@@ -973,6 +976,15 @@ class VehicleEstimator(BatchEstimator):
             + (cfg.model_floor * axle) ** 2
         )
         total_std = math.sqrt(std[0] ** 2 + (cfg.model_floor * m) ** 2)
+        # The fit's own spread decides convergence; the published std adds what the data
+        # cannot see (issue 20): accelerations fix only k_s / m, so the springs' and the gain
+        # ratios' tolerances scale the mass. Taken as common to an axle and, conservatively,
+        # to both axles in the total (one profile's rates are one guess).
+        self._fit_rel_std = load_std / np.maximum(loads, 1e-9)
+        tol = np.array([prof.mass_scale_tolerance(0), prof.mass_scale_tolerance(1)])
+        load_std = np.hypot(load_std, tol[list(CORNER_AXLE)] * loads)
+        axle_std = np.hypot(axle_std, tol * axle)
+        total_std = math.hypot(total_std, float(tol @ axle))
         a_std = math.hypot(std[1], cfg.cg_floor)
         e_std = math.hypot(std[2], cfg.cg_floor)
         if not ready:

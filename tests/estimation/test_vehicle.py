@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from functools import cache
 
 import numpy as np
@@ -171,8 +172,17 @@ def test_full_vehicle_drive_is_recovered() -> None:
     assert abs(r.total_mass[-1] / d.total_mass[-1] - 1.0) < 0.02
     assert abs(r.cg_from_front[-1] - d.cg_from_front[-1]) < 0.05
     assert np.all(np.abs(r.axle_load[-1] / d.axle_loads[-1] - 1.0) < 0.03)
-    # The 1-sigma is neither absurdly wide nor absurdly narrow.
-    assert 0.0005 * d.total_mass[-1] < r.total_mass_std[-1] < 0.02 * d.total_mass[-1]
+    # The 1-sigma holds the profile's spring and gain tolerances (issue 20): "about 5 %" on an
+    # uncalibrated truck, whatever the drive, while the fit itself is converged.
+    tol = TRUCK.mass_scale_tolerance(0)
+    assert tol * d.total_mass[-1] < r.total_mass_std[-1] < (tol + 0.01) * d.total_mass[-1]
+    # A vehicle known exactly (tolerances 0) publishes the fit's own spread: neither absurdly
+    # wide nor absurdly narrow.
+    exact = replace(TRUCK, spring_tolerance=0.0, sensor_gain_tolerance=0.0)
+    est = VehicleEstimator(VehicleConfig(profile=exact))
+    r0 = est.run(d.zu_dd, d.zs_dd)
+    assert 0.0005 * d.total_mass[-1] < r0.total_mass_std[-1] < 0.02 * d.total_mass[-1]
+    assert np.array_equal(r0.total_mass, r.total_mass)  # the tolerance changes no estimate
 
 
 @pytest.mark.slow
