@@ -519,8 +519,10 @@ class CornerModelConfig(EstimatorConfig):
     def for_vehicle(self, profile: VehicleProfile, axle: int = 0) -> Any:
         """This configuration on one axle (0 front, 1 rear) of another vehicle.
 
-        Takes the axle's spring rate, the profile's corner-mass prior and, where the estimator
-        has one and ``PROFILE_DAMPING``, its damping prior; everything else stays.
+        Takes the axle's spring rate (the calibrated one where the profile has a
+        ``[calibration]``), the profile's corner-mass prior and, where the estimator has one and
+        ``PROFILE_DAMPING``, its damping prior and the mass tolerance of the axle's model
+        (``mass_scale_tolerance``); everything else stays.
         """
         changes: dict[str, Any] = {
             "spring_stiffness": profile.axle(axle).spring_stiffness,
@@ -528,6 +530,8 @@ class CornerModelConfig(EstimatorConfig):
         }
         if self.PROFILE_DAMPING and hasattr(self, "damping_range"):
             changes["damping_range"] = profile.prior.damping
+        if hasattr(self, "mass_scale_tolerance"):
+            changes["mass_scale_tolerance"] = profile.mass_scale_tolerance(axle)
         return replace(self, **changes)
 
 

@@ -130,7 +130,15 @@ class PceMlConfig(CornerModelConfig):
         59 %, 2 sigma 99.2 %; 0.0015 gave 42 % and 90 % with (7, 4, 4) nodes) and keeps 3.2 m/s
         in them (78 %, 99.3 %).
     converged_rel_std : float
-        ``mass_std / mass`` at or below which an estimate counts as converged.
+        ``mass_std / mass`` at or below which an estimate counts as converged (the fit's own
+        spread: without ``mass_scale_tolerance``).
+    mass_scale_tolerance : float
+        Relative 1-sigma the model's tolerances put on the mass, added in quadrature to the
+        published ``mass_std`` (issue 20): accelerations fix only ``k_s / m``, so a spring rate
+        or a gain ratio off by a fraction moves the mass by it. ``for_vehicle`` takes it from
+        the profile (``VehicleProfile.mass_scale_tolerance``: about 5 % uncalibrated, the
+        calibration's own 1-sigma after ``can-mass calibrate``); 0, the default, is a vehicle
+        known exactly (Table I's simulated quarter car).
     min_samples_s : float
         Accumulated sample time [s] before an estimate counts as ready.
     damper_group : int
@@ -165,6 +173,7 @@ class PceMlConfig(CornerModelConfig):
     score_lags_s: float = 3.0
     model_floor: float = 0.002
     converged_rel_std: float = 0.02
+    mass_scale_tolerance: float = 0.0
     min_samples_s: float = 5.0
     damper_group: int = 4
     whitening_ratio: float = 1.5
@@ -185,6 +194,7 @@ class PceMlConfig(CornerModelConfig):
             "min_excitation",
             "model_floor",
             "whitening_ratio",
+            "mass_scale_tolerance",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
@@ -431,8 +441,12 @@ class PceMlEstimator(BatchEstimator):
 
     @property
     def mass_std(self) -> FloatArray:
-        """1-sigma of :attr:`mass` [kg], shape (count,)."""
-        return self._mass_std
+        """1-sigma of :attr:`mass` [kg], shape (count,): the fit's and the model's tolerance
+        (``mass_scale_tolerance``), added as variances."""
+        tolerance = self.config.mass_scale_tolerance
+        if tolerance == 0.0:
+            return self._mass_std
+        return np.asarray(np.hypot(self._mass_std, tolerance * self._mass))
 
     @property
     def damping(self) -> FloatArray:
@@ -605,7 +619,7 @@ class PceMlEstimator(BatchEstimator):
 
     def _snapshot(self) -> FloatArray:
         return np.stack(
-            (self._mass, self.damping, self._mass_std, self.damping_ext, self.damping_cmp)
+            (self._mass, self.damping, self.mass_std, self.damping_ext, self.damping_cmp)
         )
 
     def _estimates(self, history: FloatArray) -> EstimateRun:
