@@ -31,6 +31,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "can_mass.commands.replay",
         "run the estimator over recorded logs (any python-can format) at full speed",
     ),
+    "calibrate": (
+        "can_mass.commands.calibrate",
+        "the spring factors from one weighed drive: write a calibrated vehicle profile",
+    ),
     "command": (
         "can_mass.commands.command",
         "send an EstimatorCmd (reset, hold or resume corners) to the daemon",

@@ -308,6 +308,16 @@ class VehicleProfile:
             nominal_spring_stiffness=(front.spring_stiffness, rear.spring_stiffness),
         )
 
+    def uncalibrated(self) -> VehicleProfile:
+        """This vehicle as its file gives it before any ``[calibration]``: the nominal
+        spring rates, the profile's own tolerances."""
+        if self.calibration is None:
+            return self
+        return replace(
+            self, front=self.nominal_axle(0), rear=self.nominal_axle(1), calibration=None,
+            nominal_spring_stiffness=None,
+        )  # fmt: skip
+
     def nominal_axle(self, index: int) -> AxleProfile:
         """Axle 0 (front) or 1 (rear) as the profile's file gives it: the nominal spring rate,
         before any calibration's factor."""
