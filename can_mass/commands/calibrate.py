@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -82,28 +81,21 @@ def calibrate_drive(
     total_mass: float | None,
     axle_loads: tuple[float, float] | None,
 ) -> VehicleProfile:
-    """``profile`` calibrated on the drive in ``path``: two runs of the vehicle estimator
-    (nominal springs, then the first factors), the factors multiplied; CalibrationRefused
-    or ConfigError (the log cannot be read) naming what is wrong."""
-    from can_mass.estimation.calibration import spring_factors  # noqa: PLC0415
-    from can_mass.vehicles import Calibration  # noqa: PLC0415
+    """``profile`` calibrated on the drive in ``path`` (:func:`~can_mass.estimation.calibration.
+    calibrate`, replaying the log); CalibrationRefused or ConfigError (the log cannot be read)
+    naming what is wrong."""
+    from can_mass.estimation.calibration import calibrate  # noqa: PLC0415
 
     drive = Path(path)
     try:
         digest = hashlib.sha256(drive.read_bytes()).hexdigest()
     except OSError as err:
         raise ConfigError(f"cannot read the drive {path}: {err.strerror}") from err
-    # The fit's own spread, without the tolerances this calibration replaces.
-    exact = replace(profile.uncalibrated(), spring_tolerance=0.0, sensor_gain_tolerance=0.0)
-    loads = {"total_mass": total_mass, "axle_loads": axle_loads}
-    first = spring_factors(_weighed(path, exact), **loads)
-    trial = Calibration(first.factor, first.factor_std, drive.name, digest, "-", total_mass,
-                        axle_loads)  # fmt: skip
-    second = spring_factors(_weighed(path, exact.calibrated(trial)), **loads).times(first)
     date = datetime.now(UTC).isoformat(timespec="seconds")
-    return profile.uncalibrated().calibrated(
-        replace(trial, spring_factor=second.factor, spring_factor_std=second.factor_std, date=date)
-    )
+    return calibrate(
+        profile, lambda p: _weighed(path, p), total_mass=total_mass, axle_loads=axle_loads,
+        drive=drive.name, drive_sha256=digest, date=date,
+    )  # fmt: skip
 
 
 def _weighed(path: str, profile: VehicleProfile) -> WeighedEstimate:

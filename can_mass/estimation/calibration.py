@@ -19,9 +19,12 @@ missing and the bound.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
 
 from can_mass.errors import InputError
+from can_mass.vehicles import Calibration, VehicleProfile
 
 #: A drive shorter than this [s] is refused: the vehicle estimator needs about a minute of
 #: driving to separate the mass from the centre of gravity and the inertias.
@@ -75,6 +78,20 @@ class SpringFactors:
         )
 
 
+def _check_loads(total_mass: float | None, axle_loads: tuple[float, float] | None) -> None:
+    """A known load is given, and each one is a positive number."""
+    if axle_loads is None and total_mass is None:
+        raise CalibrationRefused(
+            "calibrating needs the known load: --total-mass and/or --axle-loads"
+        )
+    given = [("total mass", total_mass)]
+    if axle_loads is not None:
+        given += [("front axle", axle_loads[0]), ("rear axle", axle_loads[1])]
+    for name, value in given:
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise CalibrationRefused(f"the known {name} load {value!r} kg must be > 0")
+
+
 def spring_factors(
     found: WeighedEstimate,
     *,
@@ -82,6 +99,7 @@ def spring_factors(
     axle_loads: tuple[float, float] | None = None,
     min_drive_s: float = MIN_DRIVE_S,
     max_std: float = MAX_FACTOR_STD,
+    spring_tolerance: float = 0.05,
 ) -> SpringFactors:
     """The spring factors (known / estimated load) of one run, or CalibrationRefused.
 
@@ -95,17 +113,14 @@ def spring_factors(
         The known front and rear sprung axle loads [kg]: one factor per axle.
     min_drive_s, max_std : float
         The drive's least length [s] and the largest relative 1-sigma of a load used.
+    spring_tolerance : float
+        The profile's spring tolerance (1-sigma): from a total alone, what each axle's factor
+        keeps of it. A total fixes the axles' weighted mean factor, not their difference: two
+        independent axles at this tolerance each differ from their mean by ``1/sqrt(2)`` of
+        it, added in quadrature to the factor's 1-sigma (measured: one factor from a total
+        left the corner loads' 2-sigma covering 0 % of a run whose axles were 7 points apart).
     """
-    if axle_loads is None and total_mass is None:
-        raise CalibrationRefused(
-            "calibrating needs the known load: --total-mass and/or --axle-loads"
-        )
-    given = [("total mass", total_mass)]
-    if axle_loads is not None:
-        given += [("front axle", axle_loads[0]), ("rear axle", axle_loads[1])]
-    for name, value in given:
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise CalibrationRefused(f"the known {name} load {value!r} kg must be > 0")
+    _check_loads(total_mass, axle_loads)
     if found.duration_s < min_drive_s:
         raise CalibrationRefused(
             f"the drive is {found.duration_s:.1f} s long; calibrating needs >= {min_drive_s:g} s "
@@ -134,7 +149,47 @@ def spring_factors(
                 f"calibrating needs <= {100 * max_std:g} %: drive longer or on a rougher road"
             )
     factor = tuple(k / e for k, e in zip(loads, estimates, strict=True))
+    if axle_loads is None:
+        rel = tuple(math.hypot(r, spring_tolerance / math.sqrt(2.0)) for r in rel)
     return SpringFactors((factor[0], factor[1]), (rel[0], rel[1]))
+
+
+def calibrate(
+    profile: VehicleProfile,
+    weigh: Callable[[VehicleProfile], WeighedEstimate],
+    *,
+    total_mass: float | None = None,
+    axle_loads: tuple[float, float] | None = None,
+    drive: str = "drive",
+    drive_sha256: str = "0" * 64,
+    date: str = "-",
+) -> VehicleProfile:
+    """``profile`` calibrated on one weighed drive: :func:`spring_factors` of two runs.
+
+    Parameters
+    ----------
+    profile : VehicleProfile
+        The vehicle (a calibration it has is replaced: the runs start from its nominal springs).
+    weigh : callable
+        Runs the vehicle estimator over the drive on the profile it is given and returns what
+        it found (``can-mass calibrate``: replay of the log; tools/calibration_mc.py: arrays).
+        It is given profiles whose tolerances are 0, so that the stds are the fit's own.
+    total_mass, axle_loads
+        The known load (:func:`spring_factors`).
+    drive, drive_sha256, date : str
+        What the ``[calibration]`` table records of the drive.
+    """
+    nominal = profile.uncalibrated()
+    exact = replace(nominal, spring_tolerance=0.0, sensor_gain_tolerance=0.0)
+    loads: dict[str, Any] = {"total_mass": total_mass, "axle_loads": axle_loads}
+    loads["spring_tolerance"] = nominal.spring_tolerance
+    first = spring_factors(weigh(exact), **loads)
+    trial = Calibration(first.factor, first.factor_std, drive, drive_sha256, date, total_mass,
+                        axle_loads)  # fmt: skip
+    second = spring_factors(weigh(exact.calibrated(trial)), **loads).times(first)
+    return nominal.calibrated(
+        replace(trial, spring_factor=second.factor, spring_factor_std=second.factor_std)
+    )
 
 
 __all__ = [
@@ -143,5 +198,6 @@ __all__ = [
     "CalibrationRefused",
     "SpringFactors",
     "WeighedEstimate",
+    "calibrate",
     "spring_factors",
 ]

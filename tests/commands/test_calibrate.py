@@ -4,6 +4,7 @@ and the calibrated profile taken by replay like any other."""
 from __future__ import annotations
 
 import csv
+import math
 import tomllib
 from dataclasses import replace
 from pathlib import Path
@@ -131,9 +132,11 @@ def test_calibrate_refuses_a_smooth_drive_naming_what_is_missing():
     with pytest.raises(CalibrationRefused, match=r"rear load is 1.74 % \(1-sigma\) uncertain; "
                        r"calibrating needs <= 1.5 %"):  # fmt: skip
         spring_factors(vague, axle_loads=(2727.0, 2273.0))
-    # From a total alone: one factor for both axles.
-    one = spring_factors(vague, total_mass=5200.0)
-    assert one.factor == (1.04, 1.04) and one.factor_std == (0.012, 0.012)
+    # From a total alone: one factor for both axles, which keeps 1/sqrt(2) of the springs'
+    # tolerance per axle (the total fixes their mean, not their difference).
+    one = spring_factors(vague, total_mass=5200.0, spring_tolerance=0.05)
+    assert one.factor == (1.04, 1.04)
+    assert one.factor_std[0] == pytest.approx(math.hypot(0.012, 0.05 / math.sqrt(2.0)))
 
 
 def test_a_smooth_road_is_refused_by_the_command(tmp_path, capsys):
