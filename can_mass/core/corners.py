@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from can_mass.wire.dbc import EstStatus
 
@@ -174,6 +174,9 @@ class Validity:
     sensor_inconsistent : bool
         The vehicle estimator found this corner's sensor at odds with the rigid body of the
         other three, and left it out (issue 19).
+    model_misfit : bool
+        The vehicle estimator's residual-misfit test found that its model does not fit the
+        data (a wrong spring law, sensor gain or profile; issue 20): the estimate is DEGRADED.
     """
 
     converged: bool
@@ -181,6 +184,7 @@ class Validity:
     excited: bool = True
     out_of_prior: bool = False
     sensor_inconsistent: bool = False
+    model_misfit: bool = False
 
 
 def judge(
@@ -214,8 +218,10 @@ def judge(
     # file is DEGRADED: there an estimate exists and is not fresh.
     first_settle = corner.mode is RESETTLE and corner.adapted == 0
     stale = (corner.mode is not RUN and not first_settle) or silence > limits.silent
-    # validity.sensor_inconsistent: the vehicle estimator's sensor check named this corner.
-    if stale or corner.degraded_until > k or validity.out_of_prior or validity.sensor_inconsistent:
+    # validity.sensor_inconsistent: the vehicle estimator's sensor check named this corner;
+    # validity.model_misfit: its model does not fit the data (issue 20).
+    flagged = validity.sensor_inconsistent or validity.model_misfit
+    if stale or corner.degraded_until > k or validity.out_of_prior or flagged:
         return EstStatus.DEGRADED
     if corner.hold:
         return EstStatus.HOLD
@@ -250,8 +256,5 @@ def vehicle_validity(
         state.stuck and any(e for j, e in enumerate(excited) if j != c)
         for c, state in enumerate(corners)
     ]
-    judged = [
-        v if v.excited or not moving else Validity(v.converged, v.ready, True, v.out_of_prior)
-        for v in validity
-    ]
+    judged = [v if v.excited or not moving else replace(v, excited=True) for v in validity]
     return stuck, judged

@@ -608,6 +608,7 @@ class EstimatorNode:
             second_sender=self.second_sender_frames,
             stuck_sensor=self.pipeline.counters.stuck_sensors,
             sensor_inconsistent=self.pipeline.counters.sensor_inconsistent,
+            model_misfit=self.pipeline.counters.model_misfit,
         )
 
     def diag_frames(self, now: float) -> list[can.Message]:

@@ -174,6 +174,7 @@ class PipelineCounters:
     rejected_commands: int = 0
     stuck_sensors: int = 0  # times a corner was found stuck (EstimatorDiag.StuckSensor)
     sensor_inconsistent: int = 0  # a corner newly found inconsistent (vehicle estimator)
+    model_misfit: int = 0  # the model newly found not to fit the data (vehicle estimator)
 
 
 @dataclass(slots=True)
@@ -202,12 +203,14 @@ def _validity(est: Any) -> list[Validity]:
     if not hasattr(est, "ready"):
         return [Validity(c) for c in converged]
     inconsistent = getattr(est, "sensor_inconsistent", None)
+    misfit = getattr(est, "model_misfit", None)
     flags = zip(
         converged,
         _per_corner(est.ready),
         _per_corner(est.excited),
         _per_corner(est.out_of_prior),
         [False] * N_CORNERS if inconsistent is None else _per_corner(inconsistent),
+        [False] * N_CORNERS if misfit is None else _per_corner(misfit),
         strict=True,
     )
     return [Validity(*f) for f in flags]
@@ -304,6 +307,7 @@ class EstimatorPipeline:
         #: The estimator is one rigid body (the vehicle estimator): it has a total, a CG.
         self.is_body = hasattr(self.estimator, "cg_from_front")
         self._left_out = [False] * N_CORNERS  # corners left out at the last batch
+        self._misfit = False  # the model did not fit at the last batch
         self._new_stream()
 
     def _new_stream(self) -> None:
@@ -619,6 +623,9 @@ class EstimatorPipeline:
             now and not before for now, before in zip(left_out, self._left_out, strict=True)
         )
         self._left_out = left_out
+        misfit = judged[0].model_misfit  # the vehicle's: the same on every corner
+        self.counters.model_misfit += int(misfit and not self._misfit)
+        self._misfit = misfit
         vehicle, body = body_estimates(corners, left_out, _body_values(est))
         return EstimateBatch(time_s, k, tuple(corners), vehicle, body)
 

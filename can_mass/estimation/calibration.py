@@ -72,7 +72,8 @@ class SpringFactors:
 
     def times(self, other: SpringFactors) -> SpringFactors:
         """These factors applied after ``other`` (a second run on ``other``'s springs): the
-        product, with the 1-sigma of the last run (the first's is in the second's estimate)."""
+        product, with the 1-sigma of the last run (the first run's error is in the second's
+        estimate, which starts from it)."""
         return SpringFactors(
             (self.factor[0] * other.factor[0], self.factor[1] * other.factor[1]), self.factor_std
         )
@@ -184,7 +185,8 @@ def calibrate(
     loads: dict[str, Any] = {"total_mass": total_mass, "axle_loads": axle_loads}
     loads["spring_tolerance"] = nominal.spring_tolerance
     first = spring_factors(weigh(exact), **loads)
-    trial = Calibration(first.factor, first.factor_std, drive, drive_sha256, date, total_mass,
+    # The second run's std must be its fit's own too: the trial's factors carry no 1-sigma.
+    trial = Calibration(first.factor, (0.0, 0.0), drive, drive_sha256, date, total_mass,
                         axle_loads)  # fmt: skip
     second = spring_factors(weigh(exact.calibrated(trial)), **loads).times(first)
     return nominal.calibrated(

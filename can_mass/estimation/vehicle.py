@@ -164,6 +164,12 @@ class VehicleConfig(EstimatorConfig):
         there gives a gain error beyond this (and three times any other corner's): see
         :meth:`VehicleEstimator._judge_sensors` and docs/ml_design.md for what was measured.
     sensor_warp : float
+    misfit_gain : float
+        The model is flagged as not fitting the data (``model_misfit``, EstimatorDiag
+        ModelMisfit, the status DEGRADED) when some corner's residual, regressed on the model's
+        output there (the sensor check's gain ``gamma``: a gain error, a spring law or rate
+        the model lacks), exceeds this in magnitude for ``SENSOR_CONFIRM`` consecutive checks
+        (6 s). Set from data: see :meth:`VehicleEstimator._judge_sensors`.
     """
 
     profile: VehicleProfile = DEFAULT_VEHICLE
@@ -194,6 +200,7 @@ class VehicleConfig(EstimatorConfig):
     converged_rel_std: float = 0.02
     sensor_gain: float = 0.15
     sensor_warp: float = 1.5
+    misfit_gain: float = 0.02
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -211,7 +218,7 @@ class VehicleConfig(EstimatorConfig):
         for name in ("noise_std_prior", "stop_s", "warmup_s", "min_samples_s", "change_min_s",
                      "verify_s",
                      "change_z", "score_lags_s", "converged_rel_std", "sensor_gain",
-                     "sensor_warp"):  # fmt: skip
+                     "sensor_warp", "misfit_gain"):  # fmt: skip
             check_positive(name, getattr(self, name))
         check_positive("saturation", self.saturation)
         for name in ("min_excitation", "change_rel", "model_floor", "cg_floor"):
@@ -336,6 +343,10 @@ class VehicleRun(EstimateRun):
     excited: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
     verifying: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
     sensor_inconsistent: BoolArray = field(default_factory=lambda: np.empty((0, 4), dtype=bool))
+    #: The model does not fit the data (:attr:`VehicleEstimator.model_misfit`), shape (T,).
+    model_misfit: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
+    #: Its statistic: the largest corner's ``|gamma|`` at the last check, shape (T,).
+    misfit_gain: FloatArray = field(default_factory=lambda: np.empty(0))
 
 
 class _Quadratic:
@@ -485,6 +496,10 @@ class VehicleEstimator(BatchEstimator):
         self._learnt = 0.0  # samples learnt from since the reset
         self._sensor_blocks = 0  # blocks in the sensor check's means
         self._sensor_run = np.zeros(4, dtype=np.int64)  # consecutive checks a corner stood out
+        self._misfit_run = 0  # consecutive checks the model did not fit
+        self.misfit_gain = 0.0
+        self.model_misfit = False
+        self.model_misfit_count = 0  # times the model was newly found not to fit
         self._published = 0
         self.changes = 0
         self.sensor_inconsistent = np.zeros(4, dtype=bool)
@@ -677,9 +692,7 @@ class VehicleEstimator(BatchEstimator):
         y, dy = model.outputs(states, sens)
         both = np.concatenate((zs - y, dy.reshape(n, 4 * N_THETA), y), axis=1)
         if self._hp_fresh:
-            self._hp_state = (
-                self._lfilter_zi(self._hp_b, self._hp_a)[:, None] * both[0][None, :]
-            )
+            self._hp_state = self._lfilter_zi(self._hp_b, self._hp_a)[:, None] * both[0][None, :]
             self._hp_fresh = False
         high, self._hp_state = self._lfilter(
             self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state
@@ -947,6 +960,23 @@ class VehicleEstimator(BatchEstimator):
         flags = self._sensor_run >= SENSOR_CONFIRM
         self.sensor_inconsistent = flags
         self.sensor_inconsistent_count += flags
+        self._judge_misfit(enough)
+
+    def _judge_misfit(self, enough: bool) -> None:
+        """The residual-misfit test (issue 20): a model that fits leaves a residual that is
+        the sensors' noise, uncorrelated with its own output; one whose springs, gains or
+        geometry are wrong leaves a part of its output in it at some corner. The statistic is
+        the largest corner's regression ``|gamma|`` of residual on output (10 s window).
+
+        Measured (docs/ml_design.md, "The residual-misfit test"): on correct-model drives
+        (hmmwv 3-12 m/s, truck) ``|gamma|`` stays below the threshold ``misfit_gain``; one body
+        sensor reading 5 % high gives ``gamma`` 0.03-0.04 at its corner on the hmmwv."""
+        gain = np.abs(self._resid_model / np.maximum(self._model_power, 1e-12))
+        self.misfit_gain = float(np.max(gain)) if enough else 0.0
+        self._misfit_run = self._misfit_run + 1 if self.misfit_gain > self.config.misfit_gain else 0
+        misfit = self._misfit_run >= SENSOR_CONFIRM
+        self.model_misfit_count += int(misfit and not self.model_misfit)
+        self.model_misfit = misfit
 
     # ------------------------------------------------------------------ publishing
     def _publish(self) -> None:
@@ -1005,6 +1035,7 @@ class VehicleEstimator(BatchEstimator):
         out[_R_CMP] = dampers[[1, 1, 3, 3]]
         out[_R_FLAGS] = (ready, beyond and ready, self.excited, self.verifying)
         out[_R_SENSOR] = self.sensor_inconsistent
+        out[_R_MISFIT] = (self.model_misfit, self.misfit_gain, 0.0, 0.0)
         self.ready = ready
         self.out_of_prior = beyond and ready
         self._published += 1
@@ -1041,6 +1072,8 @@ class VehicleEstimator(BatchEstimator):
             excited=flags[:, 2].copy(),
             verifying=flags[:, 3].copy(),
             sensor_inconsistent=h[:, _R_SENSOR] > 0.5,
+            model_misfit=h[:, _R_MISFIT, 0] > 0.5,
+            misfit_gain=h[:, _R_MISFIT, 1].copy(),
         )
 
     # ------------------------------------------------------------------ persistence
@@ -1129,8 +1162,8 @@ def _psd(matrix: FloatArray, scale: FloatArray) -> FloatArray:
 
 # Rows of the published array (_ROWS, 4): what run() records after each sample.
 (_R_LOAD, _R_LOAD_STD, _R_AXLE, _R_BODY, _R_BODY_STD, _R_INERTIA, _R_EXT, _R_CMP, _R_FLAGS,
- _R_SENSOR) = range(10)  # fmt: skip
-_ROWS = 10
+ _R_SENSOR, _R_MISFIT) = range(11)  # fmt: skip
+_ROWS = 11
 
 
 __all__ = ["VehicleConfig", "VehicleEstimator", "VehicleRun"]

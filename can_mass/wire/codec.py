@@ -668,7 +668,7 @@ class Encoder:
         Parameters
         ----------
         counters
-            Every counter of :data:`~can_mass.wire.dbc.DIAG_PAGES` (pages 0..6), cumulative
+            Every counter of :data:`~can_mass.wire.dbc.DIAG_PAGES` (pages 0..7), cumulative
             since start (e.g. from :func:`diag_counters`); sent modulo 2^24.
 
         Raises
@@ -790,13 +790,15 @@ def diag_counters(
     second_sender: int = 0,
     stuck_sensor: int = 0,
     sensor_inconsistent: int | None = None,
+    model_misfit: int | None = None,
 ) -> dict[str, int]:
     """EstimatorDiag counters from a checker's total :class:`FrameStats`.
 
     ``timeouts``, ``rejected_cmds``, ``overruns``, ``implausible``, ``second_sender`` and
     ``stuck_sensor`` are the daemon's own counts (the checker has no clock, does not know
     which frames are commands, and judges one frame at a time). ``sensor_inconsistent`` is
-    the vehicle estimator's (ICD v1.3, page 6); None, a per-corner estimator's, sends 0.
+    the vehicle estimator's (ICD v1.3, page 6), and ``model_misfit`` too (ICD v1.4, page 7);
+    None, a per-corner estimator's, sends 0.
     """
     return {
         "RxFrames": stats.received,
@@ -813,6 +815,7 @@ def diag_counters(
         "SecondSender": second_sender,
         "StuckSensor": stuck_sensor,
         "SensorInconsistent": sensor_inconsistent or 0,
+        "ModelMisfit": model_misfit or 0,
     }
 
 

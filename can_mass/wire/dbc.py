@@ -93,6 +93,7 @@ DIAG_PAGES: tuple[tuple[str, ...], ...] = (
     ("OutOfRange", "StatusNotOk"),
     ("Implausible", "SecondSender"),  # ICD v1.2
     ("StuckSensor", "SensorInconsistent"),  # ICD v1.3 (the second: the vehicle estimator)
+    ("ModelMisfit",),  # ICD v1.4 (the vehicle estimator's residual-misfit test)
 )
 #: Every EstimatorDiag counter, page by page.
 DIAG_COUNTERS: tuple[str, ...] = tuple(name for page in DIAG_PAGES for name in page)

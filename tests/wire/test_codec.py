@@ -541,7 +541,7 @@ def test_diag_frames_carry_every_counter_modulo_2_24():
     counters = diag_counters(checker.stats(), timeouts=3, rejected_cmds=2, overruns=(1 << 24) + 5)
     assert counters["RxFrames"] == 3 and counters["CrcErrors"] == 1 and counters["LostFrames"] == 2
     frames = Encoder().encode_diag(counters, timestamp=4.0)
-    assert [f.data[1] >> 4 for f in frames] == [0, 1, 2, 3, 4, 5, 6]  # page 6: ICD v1.3
+    assert [f.data[1] >> 4 for f in frames] == [0, 1, 2, 3, 4, 5, 6, 7]  # page 7: ICD v1.4
     merged = {}
     gateway = FrameChecker(ids=["EstimatorDiag"])
     for frame in frames:
