@@ -285,7 +285,8 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         "--can-mass-channel",
         default=None,
         metavar="CHANNEL",
-        help="channel of that bus (can0, ws://127.0.0.1:54701/, ...); needs --can-mass-interface",
+        help="channel of that bus (can0, ws://127.0.0.1:54701/, ...); needs "
+        "--can-mass-interface",
     )
     group.addoption(
         "--can-mass-dut",

@@ -200,7 +200,9 @@ class EstimatorDaemon(can.Listener):
             return "no state file"
         store = self.store
         removed = store.remove_stale_temporaries()
-        tidied = f" (removed {len(removed)} temporary files of unfinished saves)" if removed else ""
+        tidied = (
+            f" (removed {len(removed)} temporary files of unfinished saves)" if removed else ""
+        )
         try:
             state = store.load()
             if state is None:

@@ -32,8 +32,6 @@ BURST_S = 1.0
 def burst(nominal_cycle_s: float) -> float:
     """Frames of a message of this ICD cycle [s] that may go out back to back."""
     return max(BURST, BURST_S / nominal_cycle_s)
-
-
 #: Messages of several frames per cycle, told apart by bits 12-15 (DiagPage, Corner).
 _SUB_FRAMED = frozenset({ESTIMATOR_DIAG_ID, DAMPER_EST_ID})
 
