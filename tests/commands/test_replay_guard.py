@@ -29,7 +29,10 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 #: on), and EstimatorDiag has a seventh page (StuckSensor, 0 here), so its E2E counters
 #: and CRCs move on; every other frame is as before, byte for byte (logs compared).
 #: Both together (the merge of issues 21 and 22): the CSV is issue 22's, the frames both changes.
-FRAMES_SHA256 = "d7b4247f7789a48e24e595fc384b246d05ea85a9e5da14c142a177a0751f672e"
+#: ICD v1.4 (issue 20): EstimatorDiag has an eighth page (ModelMisfit, 0 here), so its E2E
+#: counters and CRCs move on; the CSV, every other frame, and pages 0..6 past their E2E bytes
+#: are as before (logs compared: 1350 other frames and 196 pages 0..6 the same, 28 pages 7).
+FRAMES_SHA256 = "d9c07adaff61f10ccbe5aeac08d61d2f27edca87639d24cef3b4751132e60d6a"
 
 
 def _frames_digest(path: Path) -> str:

@@ -59,6 +59,7 @@ def test_the_pages_of_estimator_diag_are_paced_apart():
             "SecondSender",
             "StuckSensor",  # page 6, ICD v1.3
             "SensorInconsistent",
+            "ModelMisfit",  # page 7, ICD v1.4
         ),
         0,
     )

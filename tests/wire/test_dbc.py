@@ -45,7 +45,7 @@ VEHICLE = [
     ("TotalMassStd", 32, 16, False, 0.1, 0, 0, 6553.4, "kg"),
     ("CornerMask", 48, 4, False, 1, 0, 0, 15, None),
 ]
-DIAG = [*E2E, ("DiagPage", 12, 4, False, 1, 0, 0, 6, None)] + [
+DIAG = [*E2E, ("DiagPage", 12, 4, False, 1, 0, 0, 7, None)] + [  # page 7: ICD v1.4
     (name, 16 if i == 0 else 40, 24, False, 1, 0, 0, 16777215, None)
     for page in DIAG_PAGES
     for i, name in enumerate(page)

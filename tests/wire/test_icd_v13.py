@@ -98,11 +98,26 @@ def test_diag_page_6_carries_the_vehicle_estimators_counter():
     plain = Encoder().encode_diag(diag_counters(stats, timeouts=0, rejected_cmds=0, overruns=0))
     vehicle = diag_counters(stats, timeouts=0, rejected_cmds=0, overruns=0, sensor_inconsistent=3)
     frames = Encoder().encode_diag(vehicle)
-    assert len(frames) == len(plain) == 7
+    assert len(frames) == len(plain) == 8  # page 7 since ICD v1.4
     checker = FrameChecker()
     values = [checker.check(f).values for f in frames]
     assert values[6] is not None and values[6]["DiagPage"] == 6
     assert values[6]["SensorInconsistent"] == 3
+
+
+def test_diag_page_7_carries_the_model_misfit_counter():
+    """ICD v1.4 (issue 20): the vehicle estimator's residual-misfit test, page 7, one counter;
+    a per-corner daemon sends 0, and stock cantools reads it."""
+    stats = FrameStats()
+    plain = Encoder().encode_diag(diag_counters(stats, timeouts=0, rejected_cmds=0, overruns=0))
+    vehicle = diag_counters(stats, timeouts=0, rejected_cmds=0, overruns=0, model_misfit=2)
+    frames = Encoder().encode_diag(vehicle)
+    assert FrameChecker().check(plain[7]).values["ModelMisfit"] == 0
+    values = FrameChecker().check(frames[7]).values
+    assert values["DiagPage"] == 7 and values["ModelMisfit"] == 2
+    assert frames[7].data[5:] == bytes(3)  # bits 40-63 free
+    db = cantools.database.load_file(str(DBC_PATH))
+    assert db.decode_message("EstimatorDiag", bytes(frames[7].data))["ModelMisfit"] == 2
     assert FrameChecker().check(plain[6]).values["SensorInconsistent"] == 0
 
 
