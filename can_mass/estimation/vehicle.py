@@ -973,7 +973,11 @@ class VehicleEstimator(BatchEstimator):
         sensor reading 5 % high gives ``gamma`` 0.03-0.04 at its corner on the hmmwv."""
         gain = np.abs(self._resid_model / np.maximum(self._model_power, 1e-12))
         self.misfit_gain = float(np.max(gain)) if enough else 0.0
-        self._misfit_run = self._misfit_run + 1 if self.misfit_gain > self.config.misfit_gain else 0
+        # A corner the sensor check named is reported already (SensorInconsistent, that corner
+        # DEGRADED), and its error spreads through the fit to the others: no misfit on top.
+        named = bool(self.sensor_inconsistent.any())
+        over = self.misfit_gain > self.config.misfit_gain and not named
+        self._misfit_run = self._misfit_run + 1 if over else 0
         misfit = self._misfit_run >= SENSOR_CONFIRM
         self.model_misfit_count += int(misfit and not self.model_misfit)
         self.model_misfit = misfit
