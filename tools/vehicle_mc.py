@@ -35,7 +35,7 @@ import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
+from dataclasses import dataclass, replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -131,7 +131,12 @@ def _per_axle(make: Any, zu: np.ndarray, zs: np.ndarray) -> tuple[np.ndarray, np
 def measure(run: Run) -> dict[str, Any]:
     """Simulate one run and score the three estimators on it."""
     t0 = time.process_time()
-    prof = VehicleProfile.named(run.vehicle)
+    # The simulated vehicle's springs and gains are exactly the profile's: the estimators are
+    # told so (tolerances 0, issue 20), and their 1-sigma is the fit's own, as this Monte
+    # Carlo's coverage bands (55-85 % at 1 sigma) mean. tools/calibration_mc.py draws springs
+    # off the profile and scores the std with the tolerances.
+    prof = replace(VehicleProfile.named(run.vehicle), spring_tolerance=0.0,
+                   sensor_gain_tolerance=0.0)  # fmt: skip
     drive = simulate(run.scenario())
     zu, zs = drive.zu_dd, drive.zs_dd
     truth_total = drive.total_mass
