@@ -12,12 +12,14 @@ from pathlib import Path
 import pytest
 
 from can_mass import VehicleProfile
-from can_mass.cli import main
+from can_mass.cli import build_parser, main
+from can_mass.commands._options import pipeline_config_from_args, vehicle_from_args
 from can_mass.estimation.calibration import (
     CalibrationRefused,
     WeighedEstimate,
     spring_factors,
 )
+from can_mass.vehicles import Calibration
 
 HMMWV = VehicleProfile.named("hmmwv")
 #: The real vehicle's springs against the profile's: front 8 % stiffer, rear 6 % softer.
@@ -147,3 +149,29 @@ def test_a_smooth_road_is_refused_by_the_command(tmp_path, capsys):
     assert main(argv) == 1
     err = capsys.readouterr().err
     assert "calibrating needs" in err and "rougher road" in err, err
+
+
+@pytest.mark.parametrize("command", ["estimate", "replay", "demo"])
+def test_estimate_replay_and_demo_take_a_calibrated_profile_with_its_factors(tmp_path, command):
+    cal = Calibration((1.07, 0.95), (0.004, 0.005), "weighed.log", "ab" * 32, "2026-12-20",
+                      total_mass=5000.0)  # fmt: skip
+    path = tmp_path / "truck-042.toml"
+    path.write_text(HMMWV.calibrated(cal).to_toml())
+    positional = ["drive.log"] if command == "replay" else []
+    argv = [command, *positional, "--vehicle", str(path)]
+    args = build_parser(command).parse_args(argv)
+    profile = vehicle_from_args(args)
+    assert profile.calibration == cal
+    assert profile.front.spring_stiffness == pytest.approx(1.07 * HMMWV.front.spring_stiffness)
+    if command == "demo":
+        return  # the demo simulates and estimates this same profile (its --vehicle)
+    estimator = pipeline_config_from_args(args).estimator
+    assert estimator.profile.rear.spring_stiffness == pytest.approx(
+        0.95 * HMMWV.rear.spring_stiffness
+    )
+    assert estimator.profile.mass_scale_tolerance(1) == 0.005
+    corner = pipeline_config_from_args(
+        build_parser(command).parse_args([*argv, "--model", "corner"])
+    ).estimator
+    assert corner.spring_stiffness == pytest.approx(1.07 * HMMWV.front.spring_stiffness)
+    assert corner.mass_scale_tolerance == 0.004
