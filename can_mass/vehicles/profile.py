@@ -283,14 +283,16 @@ class VehicleProfile:
         inputs = None
         if "inputs" in data:
             inputs = VehicleInputs.from_dict(data["inputs"], where, base)
-        tolerances = {
-            key: _tolerance(where, key, data[key], cls.MAX_TOLERANCE)
-            for key in ("spring_tolerance", "sensor_gain_tolerance")
-            if key in data
-        }
+        tolerance = {
+            key: _tolerance(where, key, data.get(key, default), cls.MAX_TOLERANCE)
+            for key, default in (("spring_tolerance", DEFAULT_SPRING_TOLERANCE),
+                                 ("sensor_gain_tolerance", DEFAULT_SENSOR_GAIN_TOLERANCE))
+        }  # fmt: skip
         profile = cls(
-            name.strip(), wheelbase, track, front, rear, prior, inputs, source, **tolerances
-        )
+            name.strip(), wheelbase, track, front, rear, prior, inputs, source,
+            spring_tolerance=tolerance["spring_tolerance"],
+            sensor_gain_tolerance=tolerance["sensor_gain_tolerance"],
+        )  # fmt: skip
         if "calibration" in data:
             return profile.calibrated(Calibration.from_dict(data["calibration"], where))
         return profile

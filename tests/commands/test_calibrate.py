@@ -14,6 +14,7 @@ import pytest
 from can_mass import VehicleProfile
 from can_mass.cli import build_parser, main
 from can_mass.commands._options import pipeline_config_from_args, vehicle_from_args
+from can_mass.estimation import PceMlConfig, VehicleConfig
 from can_mass.estimation.calibration import (
     CalibrationRefused,
     WeighedEstimate,
@@ -166,6 +167,7 @@ def test_estimate_replay_and_demo_take_a_calibrated_profile_with_its_factors(tmp
     if command == "demo":
         return  # the demo simulates and estimates this same profile (its --vehicle)
     estimator = pipeline_config_from_args(args).estimator
+    assert isinstance(estimator, VehicleConfig)
     assert estimator.profile.rear.spring_stiffness == pytest.approx(
         0.95 * HMMWV.rear.spring_stiffness
     )
@@ -173,5 +175,6 @@ def test_estimate_replay_and_demo_take_a_calibrated_profile_with_its_factors(tmp
     corner = pipeline_config_from_args(
         build_parser(command).parse_args([*argv, "--model", "corner"])
     ).estimator
+    assert isinstance(corner, PceMlConfig)
     assert corner.spring_stiffness == pytest.approx(1.07 * HMMWV.front.spring_stiffness)
     assert corner.mass_scale_tolerance == 0.004
