@@ -25,7 +25,8 @@ from can_mass.vehicles import Calibration
 HMMWV = VehicleProfile.named("hmmwv")
 #: The real vehicle's springs against the profile's: front 8 % stiffer, rear 6 % softer.
 TRUE_FACTORS = (1.08, 0.94)
-WEIGHED = {"total_mass": 5000.0, "cg": (1.5, 0.0)}
+#: The weighed drive's load: total sprung mass [kg] and CG (behind the front axle, left) [m].
+WEIGHED_MASS, WEIGHED_CG = 5000.0, (1.5, 0.0)
 
 
 def _true_vehicle(tmp: Path) -> Path:
@@ -51,9 +52,9 @@ def _simulate(vehicle: Path, log: Path, mass: float, cg: tuple[float, float], se
 def weighed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """A 90 s weighed drive of the true vehicle and the profile calibrated on it."""
     tmp = tmp_path_factory.mktemp("calibrate")
-    log = _simulate(_true_vehicle(tmp), tmp / "weighed.log", WEIGHED["total_mass"],
-                    WEIGHED["cg"], seed=1, duration=90.0)  # type: ignore[arg-type]  # fmt: skip
-    front, rear = HMMWV.static_axle_loads(5000.0, 1.5)
+    log = _simulate(_true_vehicle(tmp), tmp / "weighed.log", WEIGHED_MASS, WEIGHED_CG, seed=1,
+                    duration=90.0)  # fmt: skip
+    front, rear = HMMWV.static_axle_loads(WEIGHED_MASS, WEIGHED_CG[0])
     out = tmp / "truck-042.toml"
     argv = ["calibrate", str(log), "--vehicle", "hmmwv", "--axle-loads", str(front), str(rear),
             "--out", str(out)]  # fmt: skip
