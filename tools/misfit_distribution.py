@@ -1,0 +1,109 @@
+"""The residual-misfit statistic on correct-model and wrong-gain drives (issue 20):
+``python -m tools.misfit_distribution``.
+
+Per drive (200 s of the full-vehicle simulator, a load drawn over the prior, the hmmwv and the
+truck at 3, 8 and 12 m/s, two seeds) the vehicle estimator runs four times: on the correct
+sensors, with FL's body sensor reading 5 % high, with RR's 5 % low, and with all four body
+sensors 5 % high. Printed per run: the statistic (``VehicleRun.misfit_gain``, the largest
+corner's regression of residual on model output) on the correct model, its largest value and
+median from 20 s on, the share of samples flagged (the false-flag rate), and on the wrong
+gains its median and the first flag. This set the threshold ``VehicleConfig.misfit_gain``
+(docs/ml_design.md, "The residual-misfit test"). Run it nice'd: ``nice -n 10 python -m
+tools.misfit_distribution``.
+"""
+
+from __future__ import annotations
+
+from can_mass._blas import limit_blas_threads
+
+limit_blas_threads()
+
+import argparse  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from can_mass import VehicleProfile  # noqa: E402
+from can_mass.estimation import VehicleConfig, VehicleEstimator  # noqa: E402
+from can_mass.sim import Scenario, simulate  # noqa: E402
+
+TS = 0.005
+GAINS = {
+    "ok": (1.0, 1.0, 1.0, 1.0),
+    "FL +5 %": (1.05, 1.0, 1.0, 1.0),
+    "RR -5 %": (1.0, 1.0, 1.0, 0.95),
+    "all four +5 %": (1.05, 1.05, 1.05, 1.05),
+}
+
+
+def one(run: tuple[str, float, int, float]) -> dict[str, Any]:
+    """One drive, the estimator on its four sets of sensor gains."""
+    vehicle, speed, seed, duration = run
+    prof = VehicleProfile.named(vehicle)
+    rng = np.random.default_rng(seed)
+    d = simulate(Scenario(
+        duration=duration, speed=speed, vehicle=prof,
+        total_mass=float(rng.uniform(*prof.prior.total_mass)),
+        cg_from_front=float(rng.uniform(*prof.prior.cg_from_front)),
+        cg_lateral=float(rng.uniform(-0.1, 0.1)), pitch_index=float(rng.uniform(0.8, 1.2)),
+        roll_index=float(rng.uniform(0.8, 1.2)), track_coherence=float(rng.uniform(0, 1)),
+        seed=seed,
+    ))  # fmt: skip
+    t = np.arange(1, d.zu_dd.shape[0] + 1) * TS
+    out: dict[str, Any] = {"vehicle": vehicle, "speed": speed, "seed": seed}
+    for label, gain in GAINS.items():
+        r = VehicleEstimator(VehicleConfig(profile=prof)).run(d.zu_dd, d.zs_dd * np.array(gain))
+        flagged = np.flatnonzero(r.model_misfit)
+        out[label] = {
+            "max": float(r.misfit_gain.max()),
+            "median": float(np.median(r.misfit_gain[t > 20.0])),
+            "first_s": float(t[flagged[0]]) if flagged.size else None,
+            "share": float(np.mean(r.model_misfit[t > 20.0])),
+        }
+    return out
+
+
+def table(results: list[dict[str, Any]]) -> str:
+    """The markdown table."""
+    lines = [
+        (
+            "| vehicle | speed [m/s] | seed | correct: max / median, flagged | FL +5 %: median, "
+            "first flag [s] | RR -5 %: median, first flag | all four +5 %: median, first flag |"
+        ),
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        ok = r["ok"]
+
+        def wrong(label: str, r: dict[str, Any] = r) -> str:
+            v = r[label]
+            first = "never" if v["first_s"] is None else f"{v['first_s']:.0f}"
+            return f"{v['median']:.3f}, {first}"
+
+        lines.append(
+            f"| {r['vehicle']} | {r['speed']:g} | {r['seed']} | {ok['max']:.3f} / "
+            f"{ok['median']:.3f}, {100 * ok['share']:.0f} % of samples | {wrong('FL +5 %')} | "
+            f"{wrong('RR -5 %')} | {wrong('all four +5 %')} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m tools.misfit_distribution",
+                                     description=__doc__)  # fmt: skip
+    parser.add_argument("--duration", type=float, default=200.0)
+    parser.add_argument("--speeds", type=float, nargs="+", default=[3.0, 8.0, 12.0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[11, 12])
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args(argv)
+    runs = [(v, s, seed, args.duration) for v in ("hmmwv", "truck") for s in args.speeds
+            for seed in args.seeds]  # fmt: skip
+    with ProcessPoolExecutor(args.jobs) as pool:
+        results = list(pool.map(one, runs))
+    print(table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
