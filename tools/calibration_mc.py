@@ -36,7 +36,6 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from dataclasses import dataclass, replace  # noqa: E402
-from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -46,10 +45,10 @@ from can_mass.errors import InputError  # noqa: E402
 from can_mass.estimation import VehicleConfig, VehicleEstimator  # noqa: E402
 from can_mass.estimation.calibration import WeighedEstimate, calibrate  # noqa: E402
 from can_mass.sim import Scenario, SimResult, simulate  # noqa: E402
+from tools.results_md import write_section  # noqa: E402
 
 TS = 0.005
 COVER_FROM = 60.0
-RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results.md"
 BEGIN, END = "<!-- calibration:begin -->", "<!-- calibration:end -->"
 SPEEDS_A = (4.0, 8.0)
 SPEEDS_B = (3.0, 6.0, 10.0)
@@ -244,13 +243,7 @@ def write_results(text: str, command: str) -> None:
         "estimator uncalibrated, then `calibrate` on one 300 s weighed drive (A), then on "
         "another road, speed and load (B). Made by"
     )
-    section = f"{BEGIN}\n## Calibration\n\n{intro}\n\n    {command}\n\n{text}\n{END}"
-    page = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
-    if BEGIN in page and END in page:
-        page = page[: page.index(BEGIN)] + section + page[page.index(END) + len(END) :]
-    else:
-        page = page.rstrip("\n") + "\n\n" + section + "\n"
-    RESULTS.write_text(page, encoding="utf-8")
+    write_section((BEGIN, END), "Calibration", intro, command, text)
 
 
 def main(argv: list[str] | None = None) -> int:
