@@ -34,6 +34,8 @@ replayed run and :meth:`PceMlEstimator.run` give identical numbers.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -55,6 +57,7 @@ from .base import (
     as_mask,
     check_positive,
     check_range,
+    config_dict,
     state_field,
 )
 from .collocation import Axis, NodeBank, ParameterMap
@@ -179,6 +182,19 @@ class PceMlConfig(CornerModelConfig):
     whitening_ratio: float = 1.5
     crossing_correction: bool = False
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as plain JSON values, without ``mass_scale_tolerance``: it widens
+        the published std and changes nothing learnt, so a state saved under another
+        tolerance (or before it existed, issue 20) keeps its fingerprint and still fits."""
+        out = config_dict(self)
+        del out["mass_scale_tolerance"]
+        return out
+
+    def fingerprint(self) -> str:
+        """A short hash of :meth:`to_dict` (for saved states)."""
+        text = json.dumps(self.to_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def __post_init__(self) -> None:
         self.check_corner_model()

@@ -236,10 +236,12 @@ class VehicleConfig(EstimatorConfig):
         return max(1, round(REFRESH_S / self.sample_time))
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON values; the profile as its TOML tables (not where it was read from)."""
+        """JSON values; the profile as its TOML tables (not where it was read from). Without
+        ``misfit_gain``: it judges the fit and changes nothing learnt, so a state saved under
+        another threshold (or before it existed, issue 20) keeps its fingerprint."""
         out: dict[str, Any] = {}
         for name in self.__dataclass_fields__:
-            if name.startswith("_"):
+            if name.startswith("_") or name == "misfit_gain":
                 continue
             value = getattr(self, name)
             if name == "profile":

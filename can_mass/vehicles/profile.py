@@ -393,12 +393,22 @@ class VehicleProfile:
         calibration = (
             {} if self.calibration is None else {"calibration": self.calibration.to_dict()}
         )
+        # The tolerances only where they differ from the defaults: a profile that leaves them
+        # keeps the tables (and the estimators' state fingerprints) it had before issue 20.
+        tolerances = {
+            key: value
+            for key, value, default in (
+                ("spring_tolerance", self.spring_tolerance, DEFAULT_SPRING_TOLERANCE),
+                ("sensor_gain_tolerance", self.sensor_gain_tolerance,
+                 DEFAULT_SENSOR_GAIN_TOLERANCE),
+            )
+            if value != default
+        }  # fmt: skip
         return {
             "name": self.name,
             "wheelbase": self.wheelbase,
             "track": self.track,
-            "spring_tolerance": self.spring_tolerance,
-            "sensor_gain_tolerance": self.sensor_gain_tolerance,
+            **tolerances,
             "front": self.nominal_axle(0).to_dict(),
             "rear": self.nominal_axle(1).to_dict(),
             "prior": {
@@ -417,7 +427,7 @@ class VehicleProfile:
         data = self.to_dict()
         lines = [f"name = {_toml_value(data['name'])}"]
         top = ("wheelbase", "track", "spring_tolerance", "sensor_gain_tolerance")
-        lines += [f"{k} = {_toml_value(data[k])}" for k in top]
+        lines += [f"{k} = {_toml_value(data[k])}" for k in top if k in data]
         tables = ("front", "rear", "prior") + (("calibration",) if "calibration" in data else ())
         for table in tables:
             lines += ["", f"[{table}]"]

@@ -29,8 +29,12 @@ def test_the_truck_gets_each_axles_spring_rate_and_the_hmmwv_one_batch_as_before
     assert truck.rear_estimator is not None and truck.rear_estimator.spring_stiffness == 210000.0
     assert isinstance(corner_estimators(truck), AxlePair)
     hmmwv = pipeline_config_from_args(_args("--model", "corner"))
-    # The configuration (and state fingerprint) of the per-corner PCE-ML before issue 19.
-    assert hmmwv == PipelineConfig(estimator=PceMlConfig())
+    # The configuration (and state fingerprint) of the per-corner PCE-ML before issue 19, but
+    # for the profile's tolerance in its published std (issue 20), which leaves the
+    # fingerprint as it was.
+    tolerance = VehicleProfile.named("hmmwv").mass_scale_tolerance(0)
+    assert hmmwv == PipelineConfig(estimator=PceMlConfig(mass_scale_tolerance=tolerance))
+    assert hmmwv.fingerprint() == PipelineConfig(estimator=PceMlConfig()).fingerprint()
     assert isinstance(corner_estimators(hmmwv), PceMlEstimator)
     # An option given wins over the profile, on both axles.
     given = pipeline_config_from_args(
