@@ -7,8 +7,10 @@ json``: statuses by name, values to their DBC resolution), or CSV rows of the co
 estimates with the same columns as ``can-mass replay --out`` (``--format csv``).
 The bus delivers only those frames (kernel filters on SocketCAN; ``--filter`` narrows).
 
-A CONVERGED estimate whose 1-sigma is above the converged bound of the ICD (2 %;
-``--converged-max-std 0.05`` for a ``--method paper`` daemon) is refused and counted.
+A CONVERGED estimate whose 1-sigma is above the converged bound of the ICD (6 %: the fit's
+2 % and an uncalibrated profile's 5 % model tolerance, ICD v1.4; ``--converged-max-std`` for a
+profile with wider tolerances, or 0.02 where every vehicle is calibrated) is refused and
+counted.
 With ``--verify-key-file`` (the daemon's ``--sign-key-file``) an estimate is shown only
 when its cycle's EstimateAuth MAC is right (ICD v1.3); a wrong one is counted as forged,
 a replayed one as stale. Without it the table says the estimates are unauthenticated.
@@ -115,7 +117,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         default=CONVERGED_MAX_STD,
         metavar="RATIO",
         help="refuse a CONVERGED frame whose MassStd / SprungMass is above this "
-        "(default %(default)g, the ICD's bound for PCE-ML; 0.05 for --method paper)",
+        "(default %(default)g, the ICD v1.4 bound: the fit's 2 %% and an uncalibrated "
+        "profile's model tolerance; 0.02 where every vehicle is calibrated)",
     )
     add_j1939_options(p, sending=False)
     add_bus_options(p)

@@ -13,8 +13,9 @@ cantools from ``dbc/j1939_weight.dbc``.
 **Trust (ICD v1.3, issue 21).** E2E catches damage, not a forger: of 14 000 random
 valid-CRC frames main showed 2 996. So the view refuses, and counts, a CONVERGED frame
 whose MassStd / SprungMass (TotalMassStd / TotalMass) is above the converged bound the
-ICD gives (:data:`CONVERGED_MAX_STD`, 2 %; ``--converged-max-std`` for a ``--method
-paper`` daemon's 5 %). Given the signing key (``--verify-key-file``) it holds each
+ICD gives (:data:`CONVERGED_MAX_STD`, 6 % since ICD v1.4: the fit's 2 % and an uncalibrated
+profile's model tolerance; ``--converged-max-std`` for a profile with wider tolerances).
+Given the signing key (``--verify-key-file``) it holds each
 cycle's MassEst and VehicleMass frames until the cycle's EstimateAuth arrives and takes
 them in only when its MAC is right (else "forged", or "stale" for a replay, counted);
 without a key it shows every estimate as "unauthenticated".
@@ -72,8 +73,9 @@ assert _MASS_EST_CYCLE is not None  # MassEst_* are cyclic in ICD v1
 #: Estimate frames are sent once per MassEst cycle (100 ms) of sample time.
 ESTIMATE_PERIOD_S: float = _MASS_EST_CYCLE
 #: The largest 1-sigma / mass of a CONVERGED estimate (docs/icd.md, "What EstStatus
-#: means": 2 % for PCE-ML, the default method).
-CONVERGED_MAX_STD = 0.02
+#: means"): the fit's own 2 % with, since ICD v1.4, the profile's model tolerance added in
+#: quadrature (5.1 % for an uncalibrated default profile: 5.5 % in all; issue 20).
+CONVERGED_MAX_STD = 0.06
 #: What a std and a mass may be off by on the wire [kg] (0.1 kg steps, rounded).
 _WIRE_SLACK_KG = 0.1
 #: The frames an EstimateAuth signs, and the mass and std signals of each that a CONVERGED

@@ -49,11 +49,11 @@ def test_no_converged_frame_whose_std_contradicts_it_is_shown():
             shown.append(got[1])
     converged = [v for v in shown if v["EstStatus"] == EstStatus.CONVERGED]
     assert shown, "random frames within the DBC's limits are still shown, unauthenticated"
-    assert all(v["MassStd"] <= 0.02 * v["SprungMass"] + 0.1 for v in converged)
+    assert all(v["MassStd"] <= 0.06 * v["SprungMass"] + 0.1 for v in converged)  # ICD v1.4
     assert view.refused["contradiction"] > 0
     text = view.render()
     assert "estimates unauthenticated (no --verify-key-file)" in text
-    assert "refused estimate frames: contradiction" in text and "above the 2 %" in text
+    assert "refused estimate frames: contradiction" in text and "above the 6 %" in text
 
 
 def _signed_drive(frames, clock):
