@@ -40,3 +40,27 @@ def test_a_sensor_mounted_upside_down_is_degraded_and_counted():
             masks.append(values["CornerMask"])
     assert diag["SensorInconsistent"] == node.pipeline.counters.sensor_inconsistent
     assert masks[-1] == 0b1110
+
+
+def test_a_body_sensor_5_percent_off_makes_every_corner_degraded_and_is_counted():
+    """Issue 20: the residual-misfit test through the node: a gain 5 % off (below the sensor
+    check's 15 %) is no corner's fault but the model's; every corner DEGRADED, page 7."""
+    res = simulate(DRIVE)
+    zs = res.zs_dd.copy()
+    zs[:, 0] *= 1.05
+    node, encoder = EstimatorNode(), Encoder()
+    sent = []
+    for k in range(res.time.size):
+        for frame in sample_frames(encoder, k, zs[k], res.zu_dd[k], res.sensor_status[k],
+                                   res.present[k]):  # fmt: skip
+            sent += node.receive(frame, k * 0.005)
+        if k % 200 == 199:
+            sent += node.diag_frames(k * 0.005)
+    last = node.take_published()[-1].batch
+    assert all(ce.status is EstStatus.DEGRADED for ce in last.corners)
+    assert node.pipeline.counters.model_misfit == 1
+    assert node.pipeline.counters.sensor_inconsistent == 0
+    checker = FrameChecker()
+    misfit = [v["ModelMisfit"] for f in sent if f.arbitration_id == ESTIMATOR_DIAG_ID
+              and (v := checker.check(f).values) is not None and v["DiagPage"] == 7]  # fmt: skip
+    assert misfit and misfit[-1] == 1 and misfit[0] == 0
