@@ -32,9 +32,12 @@ def _figures(page: Any) -> list[dict[str, Any]]:
 
 @pytest.fixture(scope="module")
 def fleet(tmp_path_factory):
-    """Two drives' logs (60 s and 20 s) and a file that is not a log, in one directory."""
+    """Two drives' logs (60 s and 20 s) and a file that is not a log, in one directory. The
+    first is one body (the full-vehicle world) for the default vehicle estimator: four
+    independent quarter cars are no rigid body, and its residual-misfit test (issue 20)
+    rightly makes them DEGRADED."""
     folder = tmp_path_factory.mktemp("fleet")
-    write_log(folder / "a.log", drive(duration=60.0, seed=1))
+    write_log(folder / "a.log", drive(duration=60.0, seed=1, model="full"))
     write_log(folder / "b.log", drive(duration=20.0, seed=2))
     shutil.copy(folder / "b.log", folder / "notes.txt")  # not a log: skipped
     return folder
