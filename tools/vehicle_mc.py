@@ -35,7 +35,7 @@ import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
+from dataclasses import dataclass, replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -52,6 +52,7 @@ from can_mass.estimation import (  # noqa: E402
 )
 from can_mass.sim import Scenario, simulate  # noqa: E402
 from can_mass.sim.scenario import Payload  # noqa: E402
+from tools.results_md import write_section  # noqa: E402
 
 TS = 0.005
 CHECKS = (30.0, 60.0, 120.0, 300.0)
@@ -132,7 +133,12 @@ def measure(run: Run, cached: dict[str, Any] | None = None) -> dict[str, Any]:
     """Simulate one run and score the three estimators on it; given a ``cached`` result of the
     same run, only the vehicle estimator (the others' figures are taken from it)."""
     t0 = time.process_time()
-    prof = VehicleProfile.named(run.vehicle)
+    # The simulated vehicle's springs and gains are exactly the profile's: the estimators are
+    # told so (tolerances 0, issue 20), and their 1-sigma is the fit's own, as this Monte
+    # Carlo's coverage bands (55-85 % at 1 sigma) mean. tools/calibration_mc.py draws springs
+    # off the profile and scores the std with the tolerances.
+    prof = replace(VehicleProfile.named(run.vehicle), spring_tolerance=0.0,
+                   sensor_gain_tolerance=0.0)  # fmt: skip
     drive = simulate(run.scenario())
     zu, zs = drive.zu_dd, drive.zs_dd
     truth_total = drive.total_mass
@@ -317,13 +323,7 @@ def write_results(text: str, command: str) -> None:
         "per-corner estimators on a full vehicle and issue 19's vehicle estimator, on the same "
         "runs. Made by"
     )
-    section = f"{BEGIN}\n## Full vehicle\n\n{intro}\n\n    {command}\n\n{text}\n{END}"
-    page = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
-    if BEGIN in page and END in page:
-        page = page[: page.index(BEGIN)] + section + page[page.index(END) + len(END) :]
-    else:
-        page = page.rstrip("\n") + "\n\n" + section + "\n"
-    RESULTS.write_text(page, encoding="utf-8")
+    write_section((BEGIN, END), "Full vehicle", intro, command, text, RESULTS)
 
 
 def _cache_path(folder: Path, run: dict[str, Any]) -> Path:

@@ -34,6 +34,8 @@ replayed run and :meth:`PceMlEstimator.run` give identical numbers.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -55,6 +57,7 @@ from .base import (
     as_mask,
     check_positive,
     check_range,
+    config_dict,
     state_field,
 )
 from .collocation import Axis, NodeBank, ParameterMap
@@ -130,7 +133,15 @@ class PceMlConfig(CornerModelConfig):
         59 %, 2 sigma 99.2 %; 0.0015 gave 42 % and 90 % with (7, 4, 4) nodes) and keeps 3.2 m/s
         in them (78 %, 99.3 %).
     converged_rel_std : float
-        ``mass_std / mass`` at or below which an estimate counts as converged.
+        ``mass_std / mass`` at or below which an estimate counts as converged (the fit's own
+        spread: without ``mass_scale_tolerance``).
+    mass_scale_tolerance : float
+        Relative 1-sigma the model's tolerances put on the mass, added in quadrature to the
+        published ``mass_std`` (issue 20): accelerations fix only ``k_s / m``, so a spring rate
+        or a gain ratio off by a fraction moves the mass by it. ``for_vehicle`` takes it from
+        the profile (``VehicleProfile.mass_scale_tolerance``: about 5 % uncalibrated, the
+        calibration's own 1-sigma after ``can-mass calibrate``); 0, the default, is a vehicle
+        known exactly (Table I's simulated quarter car).
     min_samples_s : float
         Accumulated sample time [s] before an estimate counts as ready.
     damper_group : int
@@ -165,11 +176,25 @@ class PceMlConfig(CornerModelConfig):
     score_lags_s: float = 3.0
     model_floor: float = 0.002
     converged_rel_std: float = 0.02
+    mass_scale_tolerance: float = 0.0
     min_samples_s: float = 5.0
     damper_group: int = 4
     whitening_ratio: float = 1.5
     crossing_correction: bool = False
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as plain JSON values, without ``mass_scale_tolerance``: it widens
+        the published std and changes nothing learnt, so a state saved under another
+        tolerance (or before it existed, issue 20) keeps its fingerprint and still fits."""
+        out = config_dict(self)
+        del out["mass_scale_tolerance"]
+        return out
+
+    def fingerprint(self) -> str:
+        """A short hash of :meth:`to_dict` (for saved states)."""
+        text = json.dumps(self.to_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def __post_init__(self) -> None:
         self.check_corner_model()
@@ -185,6 +210,7 @@ class PceMlConfig(CornerModelConfig):
             "min_excitation",
             "model_floor",
             "whitening_ratio",
+            "mass_scale_tolerance",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
@@ -431,8 +457,12 @@ class PceMlEstimator(BatchEstimator):
 
     @property
     def mass_std(self) -> FloatArray:
-        """1-sigma of :attr:`mass` [kg], shape (count,)."""
-        return self._mass_std
+        """1-sigma of :attr:`mass` [kg], shape (count,): the fit's and the model's tolerance
+        (``mass_scale_tolerance``), added as variances."""
+        tolerance = self.config.mass_scale_tolerance
+        if tolerance == 0.0:
+            return self._mass_std
+        return np.asarray(np.hypot(self._mass_std, tolerance * self._mass))
 
     @property
     def damping(self) -> FloatArray:
@@ -605,7 +635,7 @@ class PceMlEstimator(BatchEstimator):
 
     def _snapshot(self) -> FloatArray:
         return np.stack(
-            (self._mass, self.damping, self._mass_std, self.damping_ext, self.damping_cmp)
+            (self._mass, self.damping, self.mass_std, self.damping_ext, self.damping_cmp)
         )
 
     def _estimates(self, history: FloatArray) -> EstimateRun:
