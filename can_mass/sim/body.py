@@ -297,6 +297,11 @@ class FullVehicleBank:
             self.c_cmp = np.array(vehicle.corner_values("damper_compression"))
         self.switching = bool(np.any(self.c_ext != self.c_cmp))
         self.ks = np.array(vehicle.corner_values("spring_stiffness"))
+        # A spring law (a table or stops) on any axle: the linear system is taken at each run's
+        # local rates about its reference equilibrium and the rest of the law's force is a
+        # force held over each step (:meth:`_law_residual`); linear springs skip all of it.
+        self.nonlinear = not all(axle.linear_spring for axle in vehicle.corner_axles)
+        self.laws = [axle.spring_law for axle in vehicle.corner_axles]
         self.mu = np.array(vehicle.corner_values("unsprung_mass"))
         self.ku = np.array(vehicle.corner_values("tyre_stiffness"))
         self.bu = np.array(vehicle.corner_values("tyre_damping"))
@@ -306,6 +311,9 @@ class FullVehicleBank:
         self.loads = list(loads)
         self.ref = list(loads)
         self.origins = [(-ld.cg_from_front, ld.cg_lateral) for ld in loads]
+        self.rates = [self.ks] * self.r  # each run's linear spring rates (4,) [N/m]
+        if self.nonlinear:
+            self._static_deflections()
         self.w = np.zeros((self.r, 2 * self.n + 9))
         self.w[:, -1] = 1.0
         self.v = np.zeros((self.r, 4))
@@ -315,7 +323,9 @@ class FullVehicleBank:
         n2 = 2 * self.n
         self._mats = np.zeros((self.r, 16, n2 + 4, n2 + 9))
         self._impulse = np.zeros((self.r, n2 + 4, 4))
+        self._held = np.zeros((self.r, 16, n2 + 4, 4)) if self.nonlinear else self._impulse[:, :0]
         self._out = [self._run_matrices(r, ld) for r, ld in enumerate(loads)]
+        self._d_stack = np.stack([out["d"] for out in self._out])  # D per run (R, 4, n)
         for r in range(self.r):
             self._install(r)
 
@@ -340,7 +350,7 @@ class FullVehicleBank:
         mass[:nb, :nb] = body_mass_matrix(self.vehicle, load, self.origins[r], self.frame)
         mass[nb:, nb:] = np.diag(self.mu)
         minv = np.asarray(np.linalg.inv(mass), dtype=np.float64)
-        spring = np.diag(self.ks)
+        spring = np.diag(self.rates[r])
         for axle in (0, 1):
             left, right = (0, 1) if axle == 0 else (2, 3)
             k = self.k_arb[axle]
@@ -360,6 +370,7 @@ class FullVehicleBank:
         )
         n2 = 2 * n
         mats = np.zeros((16, n2 + 4, n2 + 9))
+        held = np.zeros((16, n2 + 4, 4))
         for branch, ext in enumerate(product((False, True), repeat=4)):
             ext_bits = np.array(ext[::-1])  # product() varies the last fastest: bit 0 = FL
             c = np.where(ext_bits, self.c_ext, self.c_cmp)
@@ -368,6 +379,8 @@ class FullVehicleBank:
             step = self._step_matrix(minv, stiff, damp, grav)
             mats[branch, :n2] = step
             mats[branch, n2:] = d @ step[n:n2]  # the suspension velocities after the step
+            if self.nonlinear:
+                held[branch] = self._held_force_matrix(minv, stiff, damp, d)
         impulse = np.zeros((n2 + 4, 4))
         push = -minv @ d.T  # velocity change per unit damper impulse (force resisting extension)
         impulse[n:n2] = push
@@ -391,6 +404,7 @@ class FullVehicleBank:
             "body_f": -gm @ d[:, :nb].T,
             "body_c": gm @ grav[:nb],
             "wheel_q": (spring @ d - tyre) / self.mu[:, None],
+            "held": held,
         }
         self._cache[key] = out
         return out
@@ -425,11 +439,84 @@ class FullVehicleBank:
         m[:, n2 + 8] = gu[:, 4]
         return m
 
+    def _held_force_matrix(
+        self, minv: FloatArray, stiff: FloatArray, damp: FloatArray, d: FloatArray
+    ) -> FloatArray:
+        """(2n + 4, 4): the state and suspension velocities after a step per unit force held
+        over it on each corner's suspension (pushing the body up and the wheel down)."""
+        n, n2 = self.n, 2 * self.n
+        big = np.zeros((n2 + 4, n2 + 4))
+        big[:n, n:n2] = np.eye(n)
+        big[n:n2, :n] = -minv @ stiff
+        big[n:n2, n:n2] = -minv @ damp
+        big[n:n2, n2:] = minv @ d.T
+        e = expm(big * self.h)[:n2, n2:]
+        return np.vstack([e, d @ e[n:n2]])
+
+    def _static_deflections(self) -> None:
+        """Each run's reference equilibrium on the spring laws (with gravity, from the springs'
+        free lengths): its static deflections ``s0`` (R, 4) [m], the laws' forces there ``f0``
+        and local rates, the rates of the run's linear system."""
+        self.s0 = np.zeros((self.r, 4))
+        self.f0 = np.zeros((self.r, 4))
+        for r, load in enumerate(self.ref):
+            d = self._geometry(r)
+            weight = np.zeros(self.n)
+            weight[: self.nb] = body_gravity(self.vehicle, load, self.origins[r], self.frame)
+            weight[self.nb :] = -self.mu * G
+            q = np.zeros(self.n)
+            for _ in range(50):  # Newton on the absolute coordinates (the laws piecewise smooth)
+                s = -(d @ q)
+                rates = np.array([law.stiffness(s[c]) for c, law in enumerate(self.laws)])
+                up = np.array([law.force(s[c]) for c, law in enumerate(self.laws)])
+                stiff = self._absolute_stiffness(d, rates)
+                arb = stiff - d.T @ np.diag(rates) @ d
+                arb[self.nb :, self.nb :] -= np.diag(self.ku)  # the bars and frame alone
+                residual = d.T @ up - arb @ q - np.r_[np.zeros(self.nb), self.ku * q[self.nb :]]
+                step = np.linalg.solve(stiff, residual + weight)
+                q = q + step
+                if np.max(np.abs(d @ step)) < 1e-12:
+                    break
+            self.s0[r] = -(d @ q)
+            self.f0[r] = [law.force(self.s0[r, c]) for c, law in enumerate(self.laws)]
+            self.rates[r] = np.array(
+                [law.stiffness(self.s0[r, c]) for c, law in enumerate(self.laws)]
+            )
+
+    def _absolute_stiffness(self, d: FloatArray, rates: FloatArray) -> FloatArray:
+        """``D^T (diag rates + K_arb) D`` plus the frame and tyres: the tangent stiffness."""
+        spring = np.diag(rates)
+        for axle in (0, 1):
+            left, right = (0, 1) if axle == 0 else (2, 3)
+            k = self.k_arb[axle]
+            spring[left, left] += k
+            spring[right, right] += k
+            spring[left, right] -= k
+            spring[right, left] -= k
+        stiff = d.T @ spring @ d
+        if self.frame:
+            kt = float(self.frame_torsion)  # type: ignore[arg-type]
+            stiff[2:4, 2:4] += kt * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        stiff[self.nb :, self.nb :] += np.diag(self.ku)
+        return np.asarray(stiff)
+
+    def _law_residual(self, x: FloatArray) -> FloatArray:
+        """The laws' force beyond the linear system's, ``F(s0 - x) - F(s0) + k0 x`` (..., R, 4)
+        [N] at suspension extensions ``x`` (..., R, 4) from the reference equilibrium."""
+        rates = np.stack(self.rates)
+        out = np.empty_like(x)
+        for c, law in enumerate(self.laws):
+            s0 = self.s0[:, c]
+            out[..., c] = law.force(s0 - x[..., c]) - self.f0[:, c] + rates[:, c] * x[..., c]
+        return out
+
     def _install(self, r: int) -> None:
         mats = self._run_matrices(r, self.loads[r])
         self._out[r] = mats
         self._mats[r] = mats["mats"]
         self._impulse[r] = mats["impulse"]
+        if self.nonlinear:
+            self._held[r] = mats["held"]
 
     # -- state ---------------------------------------------------------------------------
     def set_initial(self, zg: FloatArray) -> None:
@@ -442,9 +529,19 @@ class FullVehicleBank:
             force[self.nb :] = self.ku * zg[r]
             force[: self.nb] += self._out[r]["grav"]
             self.w[r, :n] = np.linalg.solve(k, force)
+        if self.nonlinear:  # the laws' residual at that rest, to a fixed point
+            for _ in range(30):
+                x = np.einsum("rcj,rj->rc", self._d_stack, self.w[:, :n])
+                push = self._law_residual(x)
+                for r in range(self.r):
+                    k = self._out[r]["stiff"]
+                    force = np.zeros(n)
+                    force[self.nb :] = self.ku * zg[r]
+                    force += self._out[r]["d"].T @ push[r]
+                    force[: self.nb] += self._out[r]["grav"]
+                    self.w[r, :n] = np.linalg.solve(k, force)
         self.w[:, n : 2 * n] = 0.0
         self.v[:] = 0.0
-
     def set_load(self, index: int, load: BodyLoad) -> None:
         """Change run ``index``'s load, conserving the body's generalized momentum ``M_b q_b'``."""
         n, nb = self.n, self.nb
@@ -464,8 +561,13 @@ class FullVehicleBank:
         w[:, n2 : n2 + 4] = zg0
         w[:, n2 + 4 : n2 + 8] = zg1
         ext = self.v > 0.0
-        sel = self._mats[self._rows, ext @ _BITS]
+        branch = ext @ _BITS
+        sel = self._mats[self._rows, branch]
         y1 = np.matmul(sel, w[:, :, None])[:, :, 0]
+        if self.nonlinear:  # the laws' residual at the step's start, held over it
+            x = np.einsum("rcj,rj->rc", self._d_stack, w[:, : self.n])
+            push = self._law_residual(x)
+            y1 += np.matmul(self._held[self._rows, branch], push[:, :, None])[:, :, 0]
         v1 = y1[:, n2:]
         crossed = (v1 > 0.0) != ext
         if self.switching and crossed.any():
@@ -510,8 +612,11 @@ class FullVehicleBank:
         q, qd = y[..., :n], y[..., n : 2 * n]
         v = _lincomb(maps["d"], qd)
         force = np.where(v > 0.0, self.c_ext, self.c_cmp) * v
-        body = _lincomb(maps["body_q"], q) + _lincomb(maps["body_f"], force) + maps["body_c"]
-        wheel = _lincomb(maps["wheel_q"], q) + (force + self.ku * zg) / self.mu
+        push = force
+        if self.nonlinear:  # the laws' residual pushes the body up, as a damper force down
+            push = force - self._law_residual(_lincomb(maps["d"], q))
+        body = _lincomb(maps["body_q"], q) + _lincomb(maps["body_f"], push) + maps["body_c"]
+        wheel = _lincomb(maps["wheel_q"], q) + (push + self.ku * zg) / self.mu
         if self.tyre_damped:
             wheel = wheel + self.bu * (zg_dot - qd[..., nb:]) / self.mu
         return {

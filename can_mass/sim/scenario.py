@@ -392,6 +392,11 @@ class Scenario:
                 f"vehicle {self.vehicle.name!r} has two different axles: use model='full' "
                 "or give params"
             )
+        if self.params is None and not self.vehicle.front.linear_spring:
+            raise ConfigError(
+                f"the quarter-car model has a linear spring, and vehicle {self.vehicle.name!r} "
+                "has a spring law (spring_force or stops): use model='full' or give params"
+            )
 
     def _check_load(self, ev: LoadChange) -> None:
         self._check_stopped_event(ev, LoadChange, "load_changes", "load change")

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -31,6 +31,7 @@ from typing import Any
 from can_mass.errors import ConfigError
 from can_mass.vehicles._tables import _check_keys
 from can_mass.vehicles.inputs import VehicleInputs
+from can_mass.vehicles.springs import SpringLaw
 
 #: Corner order of every per-corner array (the wire's, ``can_mass.wire.dbc.CORNERS``).
 CORNER_NAMES = ("FL", "FR", "RL", "RR")
@@ -69,10 +70,16 @@ def _range(where: str, key: str, value: Any, *, positive: bool) -> tuple[float, 
 class AxleProfile:
     """One axle's suspension, per corner (both corners of an axle are alike), at the wheel.
 
+    The spring is one rate (``spring_stiffness``) or a force-deflection table (``spring_force``,
+    exactly one of the two in a profile), with optional bump and rebound stops
+    (:class:`~can_mass.vehicles.springs.SpringLaw`, docs/vehicle.md).
+
     Attributes
     ----------
     spring_stiffness : float
-        Suspension spring rate at the wheel [N/m].
+        Suspension spring rate at the wheel [N/m]. With ``spring_force``, the table's local rate
+        at the static deflection of the prior's middle load (set by :class:`VehicleProfile`):
+        the one rate an estimator that ignores the law would use.
     unsprung_mass : float
         Unsprung mass of one corner (wheel, tyre, hub, half the axle) [kg].
     tyre_stiffness : float
@@ -88,6 +95,13 @@ class AxleProfile:
         Tyre damping [N*s/m]; 0 by default (Table I).
     track : float or None
         This axle's track [m] where it differs from the vehicle's.
+    spring_force : tuple of (float, float) or None
+        ``(deflection [m], force [N])`` from full rebound to full bump, the deflection the
+        spring's compression from its free length; None: the linear ``spring_stiffness``.
+    bump_stop, rebound_stop : (float, float) or None
+        ``(deflection [m], stiffness [N/m])`` of a stop (``bump_stop = {deflection, stiffness}``
+        in TOML): it touches at that deflection from the spring's free length and adds its
+        stiffness beyond it (bump: compressed further; rebound: extended further).
     """
 
     spring_stiffness: float
@@ -98,12 +112,19 @@ class AxleProfile:
     anti_roll_stiffness: float = 0.0
     tyre_damping: float = 0.0
     track: float | None = None
+    spring_force: tuple[tuple[float, float], ...] | None = None
+    bump_stop: tuple[float, float] | None = None
+    rebound_stop: tuple[float, float] | None = None
 
     REQUIRED = frozenset(
-        {"spring_stiffness", "unsprung_mass", "tyre_stiffness", "damper_extension",
-         "damper_compression"}
+        {"unsprung_mass", "tyre_stiffness", "damper_extension", "damper_compression"}
     )  # fmt: skip
-    OPTIONAL = frozenset({"anti_roll_stiffness", "tyre_damping", "track"})
+    OPTIONAL = frozenset(
+        {"anti_roll_stiffness", "tyre_damping", "track", "spring_stiffness", "spring_force",
+         "bump_stop", "rebound_stop"}
+    )  # fmt: skip
+    #: Fewest points of a ``spring_force`` table (two make one rate).
+    MIN_SPRING_POINTS = 2
 
     @classmethod
     def from_dict(cls, table: Any, where: str) -> AxleProfile:
@@ -112,8 +133,29 @@ class AxleProfile:
             raise ConfigError(f"{where}must be a table, not {type(table).__name__}")
         _check_keys(where, table, set(cls.REQUIRED), set(cls.OPTIONAL))
         values: dict[str, Any] = {}
+        given = [key for key in ("spring_stiffness", "spring_force") if key in table]
+        if len(given) != 1:
+            raise ConfigError(
+                f"{where}needs exactly one of 'spring_stiffness' (one rate) and 'spring_force' "
+                f"(a force-deflection table), not {' and '.join(given) or 'neither'}"
+            )
+        if "spring_force" in table:
+            values["spring_force"] = _spring_table(where, table["spring_force"])
+            law = SpringLaw(values["spring_force"])
+            values["spring_stiffness"] = float(law.stiffness(law.points[0][0]))  # until the prior
         for key in ("spring_stiffness", "unsprung_mass", "tyre_stiffness"):
-            values[key] = _number(where, key, table[key], lower=0.0, strict=True)
+            if key in table:
+                values[key] = _number(where, key, table[key], lower=0.0, strict=True)
+        for key in ("bump_stop", "rebound_stop"):
+            if key in table:
+                values[key] = _stop(where, key, table[key])
+        if "bump_stop" in values and "rebound_stop" in values:
+            bump, rebound = values["bump_stop"][0], values["rebound_stop"][0]
+            if not rebound < bump:
+                raise ConfigError(
+                    f"{where}rebound_stop deflection {rebound!r} must be below bump_stop "
+                    f"deflection {bump!r} m"
+                )
         for key in ("damper_extension", "damper_compression"):
             values[key] = _number(where, key, table[key], lower=0.0, strict=True)
         for key in ("anti_roll_stiffness", "tyre_damping"):
@@ -123,12 +165,34 @@ class AxleProfile:
             values["track"] = _number(where, "track", table["track"], lower=0.0, strict=True)
         return cls(**values)
 
-    def to_dict(self) -> dict[str, float]:
+    def to_dict(self) -> dict[str, Any]:
         """The table as TOML would hold it (optional keys only where set)."""
-        out = {f.name: getattr(self, f.name) for f in fields(self)}
-        if out["track"] is None:
-            del out["track"]
+        out: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self)}
+        for key in ("track", "spring_force", "bump_stop", "rebound_stop"):
+            if out[key] is None:
+                del out[key]
+        if self.spring_force is not None:
+            del out["spring_stiffness"]  # derived from the table
+            out["spring_force"] = [list(p) for p in self.spring_force]
+        for key in ("bump_stop", "rebound_stop"):
+            if key in out:
+                out[key] = {"deflection": out[key][0], "stiffness": out[key][1]}
         return out
+
+    @property
+    def spring_law(self) -> SpringLaw:
+        """The spring's force against deflection (the one rate through the origin if no table)."""
+        if self.spring_force is None:
+            return SpringLaw.linear(self.spring_stiffness, self.bump_stop, self.rebound_stop)
+        return SpringLaw(self.spring_force, self.bump_stop, self.rebound_stop)
+
+    @property
+    def linear_spring(self) -> bool:
+        """True for one rate through the free length and no stops (a one-rate ``spring_force``
+        table too): the models' linear spring, ``spring_stiffness``, exactly."""
+        if self.spring_force is None:
+            return self.bump_stop is None and self.rebound_stop is None
+        return self.spring_law.is_linear
 
 
 @dataclass(frozen=True)
@@ -250,6 +314,7 @@ class VehicleProfile:
         front = AxleProfile.from_dict(data["front"], f"{where}[front] ")
         rear = AxleProfile.from_dict(data["rear"], f"{where}[rear] ")
         prior = cls._prior(data["prior"], f"{where}[prior] ", wheelbase, (front, rear), track)
+        front, rear = _nominal_rates(wheelbase, (front, rear), prior)
         inputs = None
         if "inputs" in data:
             inputs = VehicleInputs.from_dict(data["inputs"], where, base)
@@ -415,7 +480,66 @@ def _corner_load_range(
     return total[0] * min(shares), total[1] * max(shares)
 
 
+def _spring_table(where: str, value: Any) -> tuple[tuple[float, float], ...]:
+    """A ``spring_force`` table: >= 2 ``[deflection m, force N]`` pairs, both increasing."""
+    key = "spring_force"
+    if not isinstance(value, list | tuple) or len(value) < AxleProfile.MIN_SPRING_POINTS:
+        raise ConfigError(
+            f"{where}{key} {value!r} must be a list of >= {AxleProfile.MIN_SPRING_POINTS} "
+            "[deflection_m, force_N] pairs"
+        )
+    points = []
+    for i, pair in enumerate(value):
+        if not isinstance(pair, list | tuple) or len(pair) != 2:
+            raise ConfigError(f"{where}{key}[{i}] {pair!r} must be a [deflection_m, force_N] pair")
+        s = _number(where, f"{key}[{i}][0]", pair[0], lower=-math.inf, strict=True)
+        f = _number(where, f"{key}[{i}][1]", pair[1], lower=-math.inf, strict=True)
+        if points and not s > points[-1][0]:
+            raise ConfigError(
+                f"{where}{key}[{i}] deflection {s!r} m must be above the previous point's "
+                f"{points[-1][0]!r} (the table goes from full rebound to full bump)"
+            )
+        if points and not f > points[-1][1]:
+            raise ConfigError(
+                f"{where}{key}[{i}] force {f!r} N must be above the previous point's "
+                f"{points[-1][1]!r} (a spring's force increases with its deflection)"
+            )
+        points.append((s, f))
+    return tuple(points)
+
+
+def _stop(where: str, key: str, value: Any) -> tuple[float, float]:
+    """A stop ``{deflection = m (>= 0), stiffness = N/m (> 0)}``."""
+    if not isinstance(value, Mapping):
+        raise ConfigError(
+            f"{where}{key} {value!r} must be a table {{deflection = m, stiffness = N/m}}"
+        )
+    _check_keys(f"{where}{key}: ", value, {"deflection", "stiffness"}, set())
+    at = _number(where, f"{key}.deflection", value["deflection"], lower=0.0, strict=False)
+    k = _number(where, f"{key}.stiffness", value["stiffness"], lower=0.0, strict=True)
+    return at, k
+
+
+def _nominal_rates(
+    wheelbase: float, axles: tuple[AxleProfile, AxleProfile], prior: PriorRanges
+) -> tuple[AxleProfile, AxleProfile]:
+    """Each table-spring axle with its ``spring_stiffness`` the law's local rate at the static
+    deflection of the prior's middle load (middle total mass and CG, on the centre line)."""
+    mass = 0.5 * sum(prior.total_mass)
+    a = 0.5 * sum(prior.cg_from_front)
+    loads = (mass * (wheelbase - a) / wheelbase / 2.0, mass * a / wheelbase / 2.0)
+    out = []
+    for axle, load in zip(axles, loads, strict=True):
+        if axle.spring_force is not None:
+            rate = float(axle.spring_law.stiffness_at_load(load)[0])
+            axle = replace(axle, spring_stiffness=rate)
+        out.append(axle)
+    return out[0], out[1]
+
+
 def _toml_value(value: Any) -> str:
+    if isinstance(value, Mapping):
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, int) and not isinstance(value, bool):
