@@ -32,9 +32,10 @@ import math
 import numpy as np
 
 from can_mass.vehicles import VehicleProfile
+from can_mass.vehicles.springs import GRAVITY, SpringLaw
 from can_mass.vehicles.profile import CORNER_AXLE, CORNER_SIDE
 
-from .base import FloatArray
+from .base import BoolArray, FloatArray
 
 #: Parameters of the body, in the order of the estimator's parameter vector.
 BODY_PARAMETERS = ("total_mass", "cg_from_front", "cg_lateral", "pitch_inertia", "roll_inertia",
@@ -56,13 +57,18 @@ def warp_vector(profile: VehicleProfile) -> FloatArray:
     return np.asarray(w / np.linalg.norm(w))
 
 
-def stiffness_matrix(profile: VehicleProfile) -> FloatArray:
+def stiffness_matrix(
+    profile: VehicleProfile, theta: FloatArray | None = None, rates: FloatArray | None = None
+) -> FloatArray:
     """``K`` (4, 4): the spring and anti-roll forces on the body are ``-K x``, ``x = zs - zu``.
 
     An axle's bar pushes its left corner with ``-k_arb (x_L - x_R)`` and its right with
-    ``+k_arb (x_L - x_R)`` (can_mass.vehicles.profile.AxleProfile).
+    ``+k_arb (x_L - x_R)`` (can_mass.vehicles.profile.AxleProfile). A spring law (a table or
+    stops) gives each corner its local rate at the static deflection of the corner load that
+    ``theta`` (the body's ``M, a, e``) puts on it (:func:`spring_rates`); one rate is that rate.
+    ``rates`` (4,): the springs' rates as given (:func:`spring_rates` already evaluated).
     """
-    k = np.diag(profile.corner_values("spring_stiffness"))
+    k = np.diag(spring_rates(profile, theta)[0] if rates is None else rates)
     for axle, (left, right) in enumerate(((0, 1), (2, 3))):
         bar = profile.axle(axle).anti_roll_stiffness
         k[left, left] += bar
@@ -70,6 +76,76 @@ def stiffness_matrix(profile: VehicleProfile) -> FloatArray:
         k[left, right] -= bar
         k[right, left] -= bar
     return np.asarray(k)
+
+
+def spring_rates(
+    profile: VehicleProfile,
+    theta: FloatArray | None = None,
+    history: tuple[FloatArray, FloatArray] | None = None,
+    stops: bool = False,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Each corner's spring rate (4,) [N/m] and its derivatives (4, 10) by ``theta``.
+
+    The one place the estimator's springs come from. With linear springs (one rate, no stops)
+    it is ``spring_stiffness``, derivatives 0. With a spring law, the static equilibrium
+    ``m_c g = F(s_c)`` of the corner loads ``m_c`` that ``theta``'s ``(M, a, e)`` put on the
+    corners (:func:`corner_load_jacobian`) sets each static deflection ``s_c``: a heavier
+    corner sits deeper and, on a progressive spring, stiffer. That dependence is in the
+    derivatives, so the load's own information in the rate is used.
+
+    ``history``: the model's recent suspension extensions ``x`` (n, 4) [m] and the rates (4,)
+    it ran with. Driving, a suspension does not work about its static deflection: the
+    piecewise damper's mean force jacks the body up (``mean F_d = -k x_mean``, some 3 cm on
+    the hmmwv at 8 m/s) and the law's curvature moves it again. The rate is then the law's
+    rate averaged over the deflections the model went through, ``E k(s_c - d - xi)`` (the
+    statistical linearization of the law, by Stein's lemma for Gaussian motion), ``xi`` the
+    model's fluctuations about its mean and ``d`` the mean shift with which the law's mean
+    force equals the one the model's springs carried (docs/ml_design.md, "Spring laws"). The
+    stops are left out of that average unless ``stops`` (their travel is not learnt from:
+    :meth:`SensitivityModel.on_stops`).
+
+    The third array (4,) is each corner's deflection [m] on the law's axis at the model's zero
+    extension (``s = centre - x``); NaN for linear springs.
+    """
+    rates = np.array(profile.corner_values("spring_stiffness"))
+    slopes = np.zeros((4, 10))
+    centre = np.full(4, np.nan)
+    if theta is None or all(axle.linear_spring for axle in profile.corner_axles):
+        return rates, slopes, centre
+    loads, jac = corner_load_jacobian(profile, float(theta[0]), float(theta[1]), float(theta[2]))
+    for c, axle in enumerate(profile.corner_axles):
+        if axle.linear_spring:
+            continue
+        law = axle.spring_law
+        k, dk = law.stiffness_at_load(loads[c])
+        centre[c] = float(law.static_deflection(loads[c] * GRAVITY))
+        if history is not None and len(history[0]):
+            static = centre[c]
+            law = law if stops else law.without_stops()
+            x = history[0][:, c]
+            shift = _mean_shift(law, static, x - x.mean(), -float(history[1][c]) * x.mean())
+            s = static - shift - (x - x.mean())
+            centre[c] = static - shift + x.mean()
+            dk = np.mean(law.stiffness_slope(s)) * GRAVITY / k
+            k = np.mean(law.stiffness(s))
+        rates[c] = float(k)
+        slopes[c, :3] = float(dk) * jac[c]
+    return rates, slopes, centre
+
+
+def _mean_shift(law: SpringLaw, static: float, xi: FloatArray, mean_force: float) -> float:
+    """The mean compression ``d`` [m] from ``static`` at which the law's mean force over the
+    fluctuations ``xi`` (extensions about the mean, m) is ``mean_force`` [N] above the static
+    one: ``mean F(static - d - xi) = F(static) + mean_force``."""
+    target = float(law.force(static)) + mean_force
+    lo, hi = -0.5, 0.5  # m: F decreases in d
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if float(np.mean(law.force(static - mid - xi))) > target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def damper_masks(profile: VehicleProfile) -> FloatArray:
@@ -142,16 +218,22 @@ __all__ = [
     "damper_masks",
     "mass_matrix",
     "mass_matrix_derivatives",
+    "spring_rates",
     "stiffness_matrix",
     "warp_vector",
 ]
 
 
 def _continuous(
-    profile: VehicleProfile, theta: FloatArray, warp_hz: float, warp_zeta: float = 0.7
+    profile: VehicleProfile,
+    theta: FloatArray,
+    warp_hz: float,
+    warp_zeta: float = 0.7,
+    springs: tuple[FloatArray, FloatArray] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """The deflection dynamics ``A_b`` (16, 8, 8) of every damper branch combination, and the
-    derivatives ``dA_b / dtheta`` (16, 10, 8, 8) (see :class:`SensitivityModel`)."""
+    derivatives ``dA_b / dtheta`` (16, 10, 8, 8) (see :class:`SensitivityModel`); ``springs``
+    the rates and their derivatives (:func:`spring_rates`, default at ``theta``)."""
     jac = corner_jacobian(profile)
     w = warp_vector(profile)
     w0 = np.linalg.inv(mass_matrix(theta))
@@ -159,7 +241,8 @@ def _continuous(
     dm = mass_matrix_derivatives(theta)
     dg = np.zeros((10, 4, 4))
     dg[:6] = -np.einsum("ab,jbc,cd,ed->jae", jac @ w0, dm, w0, jac)
-    k = stiffness_matrix(profile)
+    rates, dk = spring_rates(profile, theta)[:2] if springs is None else springs
+    k = stiffness_matrix(profile, theta, rates)  # dk (4, 10): K's derivative is diagonal
     om = 2.0 * math.pi * warp_hz
     warp = np.outer(w, w)
     axle = np.array(CORNER_AXLE)
@@ -172,6 +255,8 @@ def _continuous(
     a[:, 4:, 4:] = -g[None] * c[:, None, :] - 2.0 * warp_zeta * om * warp
     da = np.zeros((16, 10, 8, 8))
     da[:, :, 4:, :4] = -(dg @ k)[None]
+    if np.any(dk):  # a spring law: the rates follow the corner loads
+        da[:, :, 4:, :4] -= (g[None] * dk.T[:, None, :])[None]
     da[:, :, 4:, 4:] = -dg[None] * c[:, None, None, :]
     for j in range(4):
         da[:, 6 + j, 4:, 4:] -= g[None] * (branch == j)[:, None, :]
@@ -199,12 +284,41 @@ class SensitivityModel:
     accelerations ``G F`` and their sensitivities.
     """
 
+    #: Deflection history kept for a spring law's rate (:func:`spring_rates`): every 5th
+    #: sample of the last 20 s at 5 ms.
+    HISTORY_EVERY, HISTORY_LEN = 5, 800
+    #: A spring law's stops: ``"gate"`` (the samples the model puts on a stop, and the next
+    #: ``STOP_HOLD_S``, are not learnt from: :meth:`on_stops`; the rate leaves the stops out),
+    #: ``"ignore"`` (the rate leaves them out, every sample learnt) or ``"model"`` (the rate
+    #: averages them in). "gate" is what the numbers chose (docs/ml_design.md, "Spring laws");
+    #: the others stay for ``python -m tools.spring_mc --stops``.
+    STOPS = "gate"
+    STOP_HOLD_S = 0.25
+
     def __init__(
-        self, profile: VehicleProfile, theta: FloatArray, sample_time: float, warp_hz: float
+        self,
+        profile: VehicleProfile,
+        theta: FloatArray,
+        sample_time: float,
+        warp_hz: float,
+        history: tuple[FloatArray, FloatArray] | None = None,
     ) -> None:
         self.profile, self.sample_time, self.warp_hz = profile, sample_time, warp_hz
         self.theta = np.asarray(theta, dtype=np.float64).copy()
-        a, da = _continuous(profile, self.theta, warp_hz)
+        self.rates, self.stiffness_slopes, self.centre = spring_rates(
+            profile, self.theta, history, stops=self.STOPS == "model"
+        )
+        self._law = not all(axle.linear_spring for axle in profile.corner_axles)
+        self._stops = [
+            (axle.spring_law.bump_stop, axle.spring_law.rebound_stop)
+            for axle in profile.corner_axles
+        ]
+        self._gating = self._law and self.STOPS == "gate" and any(
+            b is not None or r is not None for b, r in self._stops
+        )
+        self._hold = 0  # samples still not learnt after the model was on a stop
+        self.history = np.zeros((0, 4)) if history is None else history[0]
+        a, da = _continuous(profile, self.theta, warp_hz, springs=(self.rates, self.stiffness_slopes))
         h = 0.5 * sample_time
         n_inv = np.linalg.inv(np.eye(8)[None] - h * a)
         self.phi = n_inv @ (np.eye(8)[None] + h * a)  # (16, 8, 8)
@@ -217,7 +331,7 @@ class SensitivityModel:
         dm = mass_matrix_derivatives(self.theta)
         self.dgain = np.zeros((10, 4, 4))
         self.dgain[:6] = -np.einsum("ab,jbc,cd,ed->jae", jac @ w0, dm, w0, jac)
-        self.stiffness = stiffness_matrix(profile)
+        self.stiffness = stiffness_matrix(profile, self.theta, self.rates)
         self._ext_of = 2 * np.array(CORNER_AXLE)  # each corner's extension branch in theta[6:]
         self.state = np.zeros(8)
         self.u_prev = np.zeros(4)
@@ -226,11 +340,13 @@ class SensitivityModel:
 
     def retarget(self, theta: FloatArray) -> SensitivityModel:
         """The same model at another ``theta``, carrying the state and sensitivities on."""
-        out = SensitivityModel(self.profile, theta, self.sample_time, self.warp_hz)
+        history = (self.history, self.rates) if self._law else None
+        out = SensitivityModel(self.profile, theta, self.sample_time, self.warp_hz, history)
         out.state[:] = self.state
         out.u_prev[:] = self.u_prev
         out.sens[:] = self.sens
         out.fresh = self.fresh
+        out._hold = self._hold
         return out
 
     def restart(self) -> None:
@@ -260,7 +376,33 @@ class SensitivityModel:
             sens_out[k] = sens
         self.state, self.sens = s, sens
         self.u_prev = np.array(u_prev, dtype=np.float64)
+        if self._law:
+            kept = np.concatenate((self.history, states[:: self.HISTORY_EVERY, :4]))
+            self.history = kept[-self.HISTORY_LEN :]
         return states, sens_out
+
+    def on_stops(self, states: FloatArray) -> BoolArray | None:
+        """Which samples of ``states`` (n, 8) not to learn from: where the model puts a corner
+        on a bump or rebound stop, and the ``STOP_HOLD_S`` after (the body still rings with the
+        stop's impulse, which the model's linear rate does not have). None: no stops gated."""
+        if not self._gating:
+            return None
+        n = states.shape[0]
+        s = self.centre[None, :] - states[:, :4]
+        touch = np.zeros(n, dtype=bool)
+        for c, (bump, rebound) in enumerate(self._stops):
+            if bump is not None:
+                touch |= s[:, c] > bump[0]
+            if rebound is not None:
+                touch |= s[:, c] < rebound[0]
+        hold = round(self.STOP_HOLD_S / self.sample_time)
+        last = np.maximum.accumulate(np.where(touch, np.arange(n), -(10**9)))
+        out = (np.arange(n) - last <= hold) | (np.arange(n) < self._hold)
+        if last[-1] >= 0:
+            self._hold = max(hold - (n - 1 - int(last[-1])), 0)
+        else:
+            self._hold = max(self._hold - n, 0)
+        return np.asarray(out)
 
     def outputs(self, states: FloatArray, sens: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Body accelerations ``G F`` (n, 4) and their sensitivities (n, 4, 10)."""
@@ -272,6 +414,8 @@ class SensitivityModel:
         force = -x @ self.stiffness.T - c * v  # (n, 4)
         y = force @ self.gain.T
         dforce = -np.einsum("ab,nbj->naj", self.stiffness, sx) - c[:, :, None] * sv
+        if self._law:  # the rates' own dependence on theta: d(-k_c x_c) = -x_c dk_c
+            dforce -= x[:, :, None] * self.stiffness_slopes[None]
         # A damper branch's own parameter: -v where the corner is in that branch.
         for k in range(4):
             axle, is_ext = divmod(k, 2)

@@ -690,6 +690,9 @@ class VehicleEstimator(BatchEstimator):
             self._warm = max(0, self._warm - n)
         if not self.excited:
             weight[:] = 0.0
+        on_stops = model.on_stops(states)  # a spring law's stops: that travel is not learnt
+        if on_stops is not None:
+            weight[on_stops] = 0.0
         clipped = np.max(np.abs(self._buf[:, :n]), axis=(0, 2)) >= self.config.saturation
         if clipped.any() or self._clip_hold:
             # A clipped reading is no suspension's motion, and the model driven by a clipped

@@ -60,6 +60,10 @@ class SpringLaw:
         """``F = k s`` (the two points ``(0, 0)`` and ``(1 m, k)``), with optional stops."""
         return cls(((0.0, 0.0), (1.0, float(stiffness))), bump_stop, rebound_stop)
 
+    def without_stops(self) -> SpringLaw:
+        """The same table with no stops."""
+        return SpringLaw(self.points)
+
     @cached_property
     def _s(self) -> FloatArray:
         return np.array([p[0] for p in self.points], dtype=np.float64)
