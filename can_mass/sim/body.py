@@ -482,6 +482,11 @@ class FullVehicleBank:
             self.rates[r] = np.array(
                 [law.stiffness(self.s0[r, c]) for c, law in enumerate(self.laws)]
             )
+        self._rates_stack = np.stack(self.rates)
+        distinct = list(dict.fromkeys(self.laws))
+        self._law_columns = [
+            (law, [c for c in range(4) if self.laws[c] == law]) for law in distinct
+        ]
 
     def _absolute_stiffness(self, d: FloatArray, rates: FloatArray) -> FloatArray:
         """``D^T (diag rates + K_arb) D`` plus the frame and tyres: the tangent stiffness."""
@@ -503,11 +508,9 @@ class FullVehicleBank:
     def _law_residual(self, x: FloatArray) -> FloatArray:
         """The laws' force beyond the linear system's, ``F(s0 - x) - F(s0) + k0 x`` (..., R, 4)
         [N] at suspension extensions ``x`` (..., R, 4) from the reference equilibrium."""
-        rates = np.stack(self.rates)
-        out = np.empty_like(x)
-        for c, law in enumerate(self.laws):
-            s0 = self.s0[:, c]
-            out[..., c] = law.force(s0 - x[..., c]) - self.f0[:, c] + rates[:, c] * x[..., c]
+        out = self._rates_stack * x - self.f0
+        for law, cols in self._law_columns:  # one evaluation per distinct law
+            out[..., cols] += law.force(self.s0[:, cols] - x[..., cols])
         return out
 
     def _install(self, r: int) -> None:

@@ -85,8 +85,25 @@ class SpringLaw:
             and through_origin
         )
 
+    #: How far beyond the table the knots of :meth:`force` reach [m] (clamped beyond).
+    REACH = 10.0
+
+    @cached_property
+    def _knots(self) -> tuple[FloatArray, FloatArray]:
+        """The whole law as one piecewise-linear table: the points, the stops' corners and two
+        far knots on the end rates (one ``np.interp`` per call, the simulator's every step)."""
+        s = list(self._s) + [self._s[0] - self.REACH, self._s[-1] + self.REACH]
+        s += [stop[0] for stop in (self.bump_stop, self.rebound_stop) if stop is not None]
+        knots = np.unique(np.array(s, dtype=np.float64))
+        return knots, self._force_exact(knots)
+
     def force(self, deflection: ArrayLike) -> FloatArray:
         """``F(s)`` [N], any shape (elementwise)."""
+        knots, values = self._knots
+        return np.asarray(np.interp(deflection, knots, values))
+
+    def _force_exact(self, deflection: ArrayLike) -> FloatArray:
+        """``F(s)`` from its definition (the table, its end rates, the stops)."""
         s = np.asarray(deflection, dtype=np.float64)
         pts, fs = self._s, self._f
         lo_rate = (fs[1] - fs[0]) / (pts[1] - pts[0])

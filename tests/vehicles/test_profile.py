@@ -2,9 +2,11 @@
 
 import copy
 import tomllib
+from pathlib import Path
 
 import pytest
 
+import can_mass
 from can_mass import ConfigError, VehicleProfile
 from can_mass.estimation import PceConfig, PceMlConfig
 from can_mass.estimation.ekf import EkfConfig
@@ -72,7 +74,10 @@ def _broken(change):
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (lambda t: t["front"].pop("spring_stiffness"), r"\[front\] missing key 'spring_stiffness'"),
+        (
+            lambda t: t["front"].pop("spring_stiffness"),
+            r"\[front\] needs exactly one of 'spring_stiffness' .* and 'spring_force' .*neither",
+        ),
         (lambda t: t.pop("prior"), r"missing key 'prior'"),
         (
             lambda t: t["rear"].__setitem__("spring_stiffnes", 1.0),
@@ -150,3 +155,79 @@ def test_the_tables_are_not_shared_between_profiles():
     VehicleProfile.from_dict(tables)
     assert tables == keep
     assert tomllib.loads(VehicleProfile.named("hmmwv").to_toml()) == keep
+
+
+EXAMPLE = Path(can_mass.__file__).parent / "vehicles" / "examples" / "hmmwv_progressive.toml"
+PROGRESSIVE = [[0.0, 0.0], [0.1, 5000.0], [0.2, 11000.0], [0.3, 18000.0]]
+
+
+def _with_law(**front):
+    tables = _hmmwv_tables()
+    del tables["front"]["spring_stiffness"]
+    tables["front"].update({"spring_force": PROGRESSIVE, **front})
+    return tables
+
+
+def test_a_spring_law_goes_through_toml_and_back_unchanged(tmp_path):
+    stops = {"bump_stop": {"deflection": 0.25, "stiffness": 4e5},
+             "rebound_stop": {"deflection": 0.05, "stiffness": 3e5}}  # fmt: skip
+    profile = VehicleProfile.from_dict(_with_law(**stops))
+    assert profile.front.spring_force == tuple(tuple(p) for p in PROGRESSIVE)
+    assert profile.front.bump_stop == (0.25, 4e5)
+    assert not profile.front.linear_spring and profile.rear.linear_spring
+    path = tmp_path / "law.toml"
+    path.write_text(profile.to_toml())
+    assert VehicleProfile.from_toml(path) == profile
+    assert "spring_stiffness" not in tomllib.loads(path.read_text())["front"]
+    # The one rate of a law: its local rate at the prior's middle load (1250 kg a corner).
+    law = profile.front.spring_law
+    sag = law.static_deflection(1250.0 * 9.80665)
+    assert profile.front.spring_stiffness == pytest.approx(float(law.stiffness(sag)))
+    assert 6e4 < profile.front.spring_stiffness < 7e4  # between 0.2 m (60 kN/m) and 0.3 m
+
+
+def test_the_example_profile_has_a_progressive_spring_and_stops():
+    profile = VehicleProfile.from_toml(EXAMPLE)
+    law = profile.front.spring_law
+    rates, _ = law.stiffness_at_load([700.0, 1250.0, 1800.0])
+    assert rates[0] < rates[1] < rates[2]  # progressive
+    assert rates[2] / rates[0] > 1.5
+    assert profile.front.bump_stop is not None and profile.front.rebound_stop is not None
+    heavy = float(law.static_deflection(1800.0 * 9.80665))
+    assert profile.front.bump_stop[0] - heavy == pytest.approx(0.05, abs=0.002)
+
+
+def test_a_one_rate_table_is_the_linear_spring():
+    tables = _with_law()
+    tables["front"]["spring_force"] = [[0.0, 0.0], [1.0, 63528.0]]
+    profile = VehicleProfile.from_dict(tables)
+    assert profile.front.linear_spring
+    assert profile.front.spring_stiffness == 63528.0
+
+
+@pytest.mark.parametrize(
+    ("front", "message"),
+    [
+        ({"spring_stiffness": 63528.0},
+         r"needs exactly one of .* not spring_stiffness and spring_force"),
+        ({"spring_force": [[0.0, 0.0]]}, r"spring_force \[\[0.0, 0.0\]\] must be a list of >= 2"),
+        ({"spring_force": [[0.0, 0.0], [0.1]]}, r"spring_force\[1\] \[0.1\] must be a \["),
+        ({"spring_force": [[0.0, 0.0], [0.2, 9.0], [0.1, 10.0]]},
+         r"spring_force\[2\] deflection 0.1 m must be above the previous point's 0.2"),
+        ({"spring_force": [[0.0, 0.0], [0.1, 900.0], [0.2, 800.0]]},
+         r"spring_force\[2\] force 800.0 N must be above the previous point's 900.0"),
+        ({"spring_force": [[0.0, "a"], [0.1, 900.0]]}, r"spring_force\[0\]\[1\] 'a' must be"),
+        ({"bump_stop": {"deflection": -0.1, "stiffness": 4e5}},
+         r"bump_stop.deflection -0.1 must be a finite number >= 0"),
+        ({"rebound_stop": {"deflection": 0.05, "stiffness": 0.0}},
+         r"rebound_stop.stiffness 0.0 must be a finite number > 0"),
+        ({"bump_stop": {"deflection": 0.3}}, r"bump_stop: missing key 'stiffness'"),
+        ({"bump_stop": [0.3, 4e5]}, r"bump_stop \[0.3, 400000.0\] must be a table"),
+        ({"bump_stop": {"deflection": 0.1, "stiffness": 1.0},
+          "rebound_stop": {"deflection": 0.2, "stiffness": 1.0}},
+         r"rebound_stop deflection 0.2 must be below bump_stop deflection 0.1"),
+    ],
+)  # fmt: skip
+def test_a_bad_spring_law_gets_one_error_naming_the_key_the_value_and_the_bound(front, message):
+    with pytest.raises(ConfigError, match=r"'bad.toml': \[front\] " + message):
+        VehicleProfile.from_dict(_with_law(**front), source="bad.toml")
