@@ -10,9 +10,10 @@ drive, two vehicle estimators (:class:`~can_mass.estimation.VehicleEstimator`):
   prior's middle load (``AxleProfile.spring_stiffness``): what an estimator that assumes a
   linear spring does;
 * ``law``: the profile as it is: the rates follow the estimated corner loads and the model's
-  own deflections (:func:`can_mass.estimation.rigid_body.spring_rates`), the travel on a stop
-  not learnt from (``--stops gate``, the default; ``ignore`` and ``model`` are the variants the
-  choice was measured against, docs/ml_design.md "Spring laws").
+  own deflections (:func:`can_mass.estimation.rigid_body.spring_rates`), the stops averaged
+  into the rate (``--stops model``, the default; ``gate``, the travel on a stop not learnt from,
+  and ``ignore`` are the variants the choice was measured against, docs/ml_design.md "Spring
+  laws").
 
 Per run the total-mass error at 60/120/300 s, the published 1-sigma at 300 s and the share of
 samples from 60 s on whose error lies within 2 sigma. The acceptance line of issue 20 is
@@ -140,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--speeds", type=float, nargs="+", default=[4.0, 8.0])
     parser.add_argument("--duration", type=float, default=300.0)
-    parser.add_argument("--stops", choices=("gate", "ignore", "model"), default="gate")
+    parser.add_argument("--stops", choices=("model", "gate", "ignore"), default="model")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
     args = parser.parse_args(argv)

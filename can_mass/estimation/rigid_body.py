@@ -126,7 +126,11 @@ def spring_rates(
             shift = _mean_shift(law, static, x - x.mean(), -float(history[1][c]) * x.mean())
             s = static - shift - (x - x.mean())
             centre[c] = static - shift + x.mean()
-            dk = np.mean(law.stiffness_slope(s)) * GRAVITY / k
+            # d E k / d s by a central difference: the stops' steps, smoothed by the motion,
+            # are part of it
+            step = 2e-3
+            rise = np.mean(law.stiffness(s + step)) - np.mean(law.stiffness(s - step))
+            dk = rise / (2.0 * step) * law.sag_rate(loads[c])
             k = np.mean(law.stiffness(s))
         rates[c] = float(k)
         slopes[c, :3] = float(dk) * jac[c]
@@ -287,12 +291,13 @@ class SensitivityModel:
     #: Deflection history kept for a spring law's rate (:func:`spring_rates`): every 5th
     #: sample of the last 20 s at 5 ms.
     HISTORY_EVERY, HISTORY_LEN = 5, 800
-    #: A spring law's stops: ``"gate"`` (the samples the model puts on a stop, and the next
-    #: ``STOP_HOLD_S``, are not learnt from: :meth:`on_stops`; the rate leaves the stops out),
-    #: ``"ignore"`` (the rate leaves them out, every sample learnt) or ``"model"`` (the rate
-    #: averages them in). "gate" is what the numbers chose (docs/ml_design.md, "Spring laws");
-    #: the others stay for ``python -m tools.spring_mc --stops``.
-    STOPS = "gate"
+    #: A spring law's stops: ``"model"`` (the rate averages them in with the rest of the law),
+    #: ``"gate"`` (the samples the model puts on a stop, and the next ``STOP_HOLD_S``, are not
+    #: learnt from: :meth:`on_stops`; the rate leaves the stops out) or ``"ignore"`` (the rate
+    #: leaves them out, every sample learnt). "model" is what the numbers chose
+    #: (docs/ml_design.md, "Spring laws"); the others stay for ``python -m tools.spring_mc
+    #: --stops``.
+    STOPS = "model"
     STOP_HOLD_S = 0.25
 
     def __init__(
@@ -317,6 +322,7 @@ class SensitivityModel:
             b is not None or r is not None for b, r in self._stops
         )
         self._hold = 0  # samples still not learnt after the model was on a stop
+        self._warp = warp_vector(profile)
         self.history = np.zeros((0, 4)) if history is None else history[0]
         a, da = _continuous(profile, self.theta, warp_hz, springs=(self.rates, self.stiffness_slopes))
         h = 0.5 * sample_time
@@ -377,9 +383,17 @@ class SensitivityModel:
         self.state, self.sens = s, sens
         self.u_prev = np.array(u_prev, dtype=np.float64)
         if self._law:
-            kept = np.concatenate((self.history, states[:: self.HISTORY_EVERY, :4]))
+            kept = np.concatenate((self.history, self._body_deflection(states[:: self.HISTORY_EVERY])))
             self.history = kept[-self.HISTORY_LEN :]
         return states, sens_out
+
+    def _body_deflection(self, states: FloatArray) -> FloatArray:
+        """The deflections (n, 4) of states (n, 8) without their warp: the body's heave, pitch
+        and roll, which the model follows; its warp is a leaky double integral of the road's
+        twist (no spring holds it), tens of cm off at low speed, and would be taken for
+        travel onto a stop."""
+        x = states[:, :4]
+        return np.asarray(x - np.outer(x @ self._warp, self._warp))
 
     def on_stops(self, states: FloatArray) -> BoolArray | None:
         """Which samples of ``states`` (n, 8) not to learn from: where the model puts a corner
@@ -388,7 +402,7 @@ class SensitivityModel:
         if not self._gating:
             return None
         n = states.shape[0]
-        s = self.centre[None, :] - states[:, :4]
+        s = self.centre[None, :] - self._body_deflection(states)
         touch = np.zeros(n, dtype=bool)
         for c, (bump, rebound) in enumerate(self._stops):
             if bump is not None:

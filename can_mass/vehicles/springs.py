@@ -166,13 +166,21 @@ class SpringLaw:
             hi = np.where(below, hi, mid)
         return np.asarray(0.5 * (lo + hi))
 
+    def sag_rate(self, load_kg: ArrayLike) -> FloatArray:
+        """``ds/dm`` [m/kg] of the static deflection: ``g / F'(s)``, ``F'`` the slope of the
+        segment the static deflection lies on (the table's own, not the smoothed rate)."""
+        s = self.static_deflection(np.asarray(load_kg, dtype=np.float64) * GRAVITY)
+        knots, values = self._knots
+        seg = np.clip(np.searchsorted(knots, s) - 1, 0, knots.size - 2)
+        slope = (values[seg + 1] - values[seg]) / (knots[seg + 1] - knots[seg])
+        return np.asarray(GRAVITY / slope)
+
     def stiffness_at_load(self, load_kg: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """The local rate at the static deflection of a sprung load, and its derivative by the
-        load: ``k(s)`` with ``F(s) = m g``, and ``dk/dm = k'(s) g / k(s)`` [N/m, N/m/kg]."""
+        load: ``k(s)`` with ``F(s) = m g``, and ``dk/dm = k'(s) ds/dm`` [N/m, N/m/kg]."""
         mass = np.asarray(load_kg, dtype=np.float64)
         s = self.static_deflection(mass * GRAVITY)
-        k = self.stiffness(s)
-        return k, self.stiffness_slope(s) * GRAVITY / k
+        return self.stiffness(s), self.stiffness_slope(s) * self.sag_rate(mass)
 
 
 __all__ = ["GRAVITY", "SpringLaw"]

@@ -89,7 +89,7 @@ def test_the_law_interpolates_its_table_and_adds_its_stops():
     # The local rate: continuous, the segments' rates between their midpoints.
     np.testing.assert_allclose(law.stiffness([0.05, 0.1, 0.15]), [50000.0, 60000.0, 70000.0])
     assert law.static_deflection(8500.0) == pytest.approx(0.15, abs=1e-12)
-    k, dk = law.stiffness_at_load(8500.0 / GRAVITY)
+    k, dk = law.stiffness_at_load(6400.0 / GRAVITY)  # at 0.12 m, between the midpoints
     step = 1e-3
-    k1, _ = law.stiffness_at_load(8500.0 / GRAVITY + step)
+    k1, _ = law.stiffness_at_load(6400.0 / GRAVITY + step)
     assert dk == pytest.approx((k1 - k) / step, rel=1e-3)
