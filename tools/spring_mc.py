@@ -63,12 +63,23 @@ def linear_profile(profile: VehicleProfile) -> VehicleProfile:
     return dataclasses.replace(profile, front=strip(profile.front), rear=strip(profile.rear))
 
 
-def measure(job: tuple[str, float, float, float, int, float, str]) -> dict[str, Any]:
+def without_stops(profile: VehicleProfile) -> VehicleProfile:
+    """The profile with its laws' tables kept and their stops taken off."""
+
+    def strip(axle: Any) -> Any:
+        return dataclasses.replace(axle, bump_stop=None, rebound_stop=None)
+
+    return dataclasses.replace(profile, front=strip(profile.front), rear=strip(profile.rear))
+
+
+def measure(job: tuple[str, float, float, float, int, float, str, bool]) -> dict[str, Any]:
     """One drive and the two estimators on it."""
-    path, mass, a, speed, seed, duration, stops = job
+    path, mass, a, speed, seed, duration, stops, no_stops = job
     t0 = time.process_time()
     SensitivityModel.STOPS = stops  # this process's variant (a measurement knob, see above)
     profile = VehicleProfile.load(path)
+    if no_stops:
+        profile = without_stops(profile)
     drive = simulate(Scenario(vehicle=profile, total_mass=mass, cg_from_front=a, cg_lateral=0.0,
                               speed=speed, seed=seed, duration=duration))  # fmt: skip
     truth = drive.total_mass
@@ -114,8 +125,9 @@ def tables(results: list[dict[str, Any]], duration: float) -> str:
         lines.append(f"| {name} | {len(errs)} | {100 * max(errs):.2f} | "
                      f"{100 * float(np.mean(errs)):.2f} |")  # fmt: skip
     verdict = "PASS" if worst["law"] <= ACCEPT else "FAIL"
-    lines += ["", f"Acceptance (the total within {100 * ACCEPT:.1f} % at {last:g} s across the "
-              f"loads): **{verdict}**, worst {100 * worst['law']:.2f} %."]  # fmt: skip
+    accept = (f"Acceptance (the total within {100 * ACCEPT:.1f} % at {last:g} s across the "
+              f"loads): **{verdict}**, worst {100 * worst['law']:.2f} %.")  # fmt: skip
+    lines += ["", accept]
     return "\n".join(lines)
 
 
@@ -142,10 +154,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speeds", type=float, nargs="+", default=[4.0, 8.0])
     parser.add_argument("--duration", type=float, default=300.0)
     parser.add_argument("--stops", choices=("model", "gate", "ignore"), default="model")
+    parser.add_argument("--no-stops", action="store_true", help="the profile's laws without "
+                        "their stops (the progressive spring alone)")  # fmt: skip
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
     args = parser.parse_args(argv)
-    jobs = [(args.vehicle, m, a, v, s, args.duration, args.stops)
+    jobs = [(args.vehicle, m, a, v, s, args.duration, args.stops, args.no_stops)
             for s in range(args.seeds) for v in args.speeds for m, a in LOADS]  # fmt: skip
     t0 = time.time()
     results = []

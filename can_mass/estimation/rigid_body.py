@@ -32,8 +32,8 @@ import math
 import numpy as np
 
 from can_mass.vehicles import VehicleProfile
-from can_mass.vehicles.springs import GRAVITY, SpringLaw
 from can_mass.vehicles.profile import CORNER_AXLE, CORNER_SIDE
+from can_mass.vehicles.springs import GRAVITY, SpringLaw
 
 from .base import BoolArray, FloatArray
 
@@ -131,7 +131,7 @@ def spring_rates(
             step = 2e-3
             rise = np.mean(law.stiffness(s + step)) - np.mean(law.stiffness(s - step))
             dk = rise / (2.0 * step) * law.sag_rate(loads[c])
-            k = np.mean(law.stiffness(s))
+            k = np.asarray(np.mean(law.stiffness(s)))
         rates[c] = float(k)
         slopes[c, :3] = float(dk) * jac[c]
     return rates, slopes, centre
@@ -318,13 +318,16 @@ class SensitivityModel:
             (axle.spring_law.bump_stop, axle.spring_law.rebound_stop)
             for axle in profile.corner_axles
         ]
-        self._gating = self._law and self.STOPS == "gate" and any(
-            b is not None or r is not None for b, r in self._stops
+        self._gating = (
+            self._law
+            and self.STOPS == "gate"
+            and any(b is not None or r is not None for b, r in self._stops)
         )
         self._hold = 0  # samples still not learnt after the model was on a stop
         self._warp = warp_vector(profile)
         self.history = np.zeros((0, 4)) if history is None else history[0]
-        a, da = _continuous(profile, self.theta, warp_hz, springs=(self.rates, self.stiffness_slopes))
+        springs = (self.rates, self.stiffness_slopes)
+        a, da = _continuous(profile, self.theta, warp_hz, springs=springs)
         h = 0.5 * sample_time
         n_inv = np.linalg.inv(np.eye(8)[None] - h * a)
         self.phi = n_inv @ (np.eye(8)[None] + h * a)  # (16, 8, 8)
@@ -383,7 +386,8 @@ class SensitivityModel:
         self.state, self.sens = s, sens
         self.u_prev = np.array(u_prev, dtype=np.float64)
         if self._law:
-            kept = np.concatenate((self.history, self._body_deflection(states[:: self.HISTORY_EVERY])))
+            recent = self._body_deflection(states[:: self.HISTORY_EVERY])
+            kept = np.concatenate((self.history, recent))
             self.history = kept[-self.HISTORY_LEN :]
         return states, sens_out
 
@@ -395,13 +399,13 @@ class SensitivityModel:
         x = states[:, :4]
         return np.asarray(x - np.outer(x @ self._warp, self._warp))
 
-    def on_stops(self, states: FloatArray) -> BoolArray | None:
-        """Which samples of ``states`` (n, 8) not to learn from: where the model puts a corner
-        on a bump or rebound stop, and the ``STOP_HOLD_S`` after (the body still rings with the
-        stop's impulse, which the model's linear rate does not have). None: no stops gated."""
-        if not self._gating:
-            return None
+    def on_stops(self, states: FloatArray) -> BoolArray:
+        """Which samples of ``states`` (n, 8) not to learn from (``STOPS = "gate"``): where the
+        model puts a corner on a bump or rebound stop, and the ``STOP_HOLD_S`` after (the body
+        still rings with the stop's impulse, which the model's linear rate does not have)."""
         n = states.shape[0]
+        if not self._gating:
+            return np.zeros(n, dtype=bool)
         s = self.centre[None, :] - self._body_deflection(states)
         touch = np.zeros(n, dtype=bool)
         for c, (bump, rebound) in enumerate(self._stops):

@@ -684,15 +684,12 @@ class VehicleEstimator(BatchEstimator):
         resid, sens_high = high[:, :4], high[:, 4:-4].reshape(n, 4, N_THETA)
         noise_var = self._update_noise(zs)
         self.excited = self._update_excitation(zu, noise_var)
-        weight = self._gate_buf[:n].copy()
+        weight = self._gate_buf[:n] * ~model.on_stops(states)  # a spring law's stops (gate)
         if self._warm > 0:
             weight[: min(n, self._warm)] = 0.0
             self._warm = max(0, self._warm - n)
         if not self.excited:
             weight[:] = 0.0
-        on_stops = model.on_stops(states)  # a spring law's stops: that travel is not learnt
-        if on_stops is not None:
-            weight[on_stops] = 0.0
         clipped = np.max(np.abs(self._buf[:, :n]), axis=(0, 2)) >= self.config.saturation
         if clipped.any() or self._clip_hold:
             # A clipped reading is no suspension's motion, and the model driven by a clipped

@@ -511,7 +511,7 @@ class FullVehicleBank:
         out = self._rates_stack * x - self.f0
         for law, cols in self._law_columns:  # one evaluation per distinct law
             out[..., cols] += law.force(self.s0[:, cols] - x[..., cols])
-        return out
+        return np.asarray(out)
 
     def _install(self, r: int) -> None:
         mats = self._run_matrices(r, self.loads[r])
@@ -545,6 +545,7 @@ class FullVehicleBank:
                     self.w[r, :n] = np.linalg.solve(k, force)
         self.w[:, n : 2 * n] = 0.0
         self.v[:] = 0.0
+
     def set_load(self, index: int, load: BodyLoad) -> None:
         """Change run ``index``'s load, conserving the body's generalized momentum ``M_b q_b'``."""
         n, nb = self.n, self.nb

@@ -132,30 +132,9 @@ class AxleProfile:
         if not isinstance(table, Mapping):
             raise ConfigError(f"{where}must be a table, not {type(table).__name__}")
         _check_keys(where, table, set(cls.REQUIRED), set(cls.OPTIONAL))
-        values: dict[str, Any] = {}
-        given = [key for key in ("spring_stiffness", "spring_force") if key in table]
-        if len(given) != 1:
-            raise ConfigError(
-                f"{where}needs exactly one of 'spring_stiffness' (one rate) and 'spring_force' "
-                f"(a force-deflection table), not {' and '.join(given) or 'neither'}"
-            )
-        if "spring_force" in table:
-            values["spring_force"] = _spring_table(where, table["spring_force"])
-            law = SpringLaw(values["spring_force"])
-            values["spring_stiffness"] = float(law.stiffness(law.points[0][0]))  # until the prior
-        for key in ("spring_stiffness", "unsprung_mass", "tyre_stiffness"):
-            if key in table:
-                values[key] = _number(where, key, table[key], lower=0.0, strict=True)
-        for key in ("bump_stop", "rebound_stop"):
-            if key in table:
-                values[key] = _stop(where, key, table[key])
-        if "bump_stop" in values and "rebound_stop" in values:
-            bump, rebound = values["bump_stop"][0], values["rebound_stop"][0]
-            if not rebound < bump:
-                raise ConfigError(
-                    f"{where}rebound_stop deflection {rebound!r} must be below bump_stop "
-                    f"deflection {bump!r} m"
-                )
+        values: dict[str, Any] = _spring_values(where, table)
+        for key in ("unsprung_mass", "tyre_stiffness"):
+            values[key] = _number(where, key, table[key], lower=0.0, strict=True)
         for key in ("damper_extension", "damper_compression"):
             values[key] = _number(where, key, table[key], lower=0.0, strict=True)
         for key in ("anti_roll_stiffness", "tyre_damping"):
@@ -480,6 +459,36 @@ def _corner_load_range(
     return total[0] * min(shares), total[1] * max(shares)
 
 
+def _spring_values(where: str, table: Mapping[str, Any]) -> dict[str, Any]:
+    """An axle's spring keys: exactly one of the rate and the table, and the stops."""
+    given = [key for key in ("spring_stiffness", "spring_force") if key in table]
+    if len(given) != 1:
+        raise ConfigError(
+            f"{where}needs exactly one of 'spring_stiffness' (one rate) and 'spring_force' "
+            f"(a force-deflection table), not {' and '.join(given) or 'neither'}"
+        )
+    values: dict[str, Any] = {}
+    if "spring_force" in table:
+        values["spring_force"] = _spring_table(where, table["spring_force"])
+        law = SpringLaw(values["spring_force"])
+        values["spring_stiffness"] = float(law.stiffness(law.points[0][0]))  # until the prior
+    else:
+        values["spring_stiffness"] = _number(
+            where, "spring_stiffness", table["spring_stiffness"], lower=0.0, strict=True
+        )
+    for key in ("bump_stop", "rebound_stop"):
+        if key in table:
+            values[key] = _stop(where, key, table[key])
+    if "bump_stop" in values and "rebound_stop" in values:
+        bump, rebound = values["bump_stop"][0], values["rebound_stop"][0]
+        if not rebound < bump:
+            raise ConfigError(
+                f"{where}rebound_stop deflection {rebound!r} must be below bump_stop "
+                f"deflection {bump!r} m"
+            )
+    return values
+
+
 def _spring_table(where: str, value: Any) -> tuple[tuple[float, float], ...]:
     """A ``spring_force`` table: >= 2 ``[deflection m, force N]`` pairs, both increasing."""
     key = "spring_force"
@@ -488,7 +497,7 @@ def _spring_table(where: str, value: Any) -> tuple[tuple[float, float], ...]:
             f"{where}{key} {value!r} must be a list of >= {AxleProfile.MIN_SPRING_POINTS} "
             "[deflection_m, force_N] pairs"
         )
-    points = []
+    points: list[tuple[float, float]] = []
     for i, pair in enumerate(value):
         if not isinstance(pair, list | tuple) or len(pair) != 2:
             raise ConfigError(f"{where}{key}[{i}] {pair!r} must be a [deflection_m, force_N] pair")
@@ -530,10 +539,11 @@ def _nominal_rates(
     loads = (mass * (wheelbase - a) / wheelbase / 2.0, mass * a / wheelbase / 2.0)
     out = []
     for axle, load in zip(axles, loads, strict=True):
-        if axle.spring_force is not None:
+        if axle.spring_force is None:
+            out.append(axle)
+        else:
             rate = float(axle.spring_law.stiffness_at_load(load)[0])
-            axle = replace(axle, spring_stiffness=rate)
-        out.append(axle)
+            out.append(replace(axle, spring_stiffness=rate))
     return out[0], out[1]
 
 

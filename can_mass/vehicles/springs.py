@@ -92,7 +92,7 @@ class SpringLaw:
     def _knots(self) -> tuple[FloatArray, FloatArray]:
         """The whole law as one piecewise-linear table: the points, the stops' corners and two
         far knots on the end rates (one ``np.interp`` per call, the simulator's every step)."""
-        s = list(self._s) + [self._s[0] - self.REACH, self._s[-1] + self.REACH]
+        s = [*self._s, self._s[0] - self.REACH, self._s[-1] + self.REACH]
         s += [stop[0] for stop in (self.bump_stop, self.rebound_stop) if stop is not None]
         knots = np.unique(np.array(s, dtype=np.float64))
         return knots, self._force_exact(knots)
@@ -100,7 +100,7 @@ class SpringLaw:
     def force(self, deflection: ArrayLike) -> FloatArray:
         """``F(s)`` [N], any shape (elementwise)."""
         knots, values = self._knots
-        return np.asarray(np.interp(deflection, knots, values))
+        return np.asarray(np.interp(np.asarray(deflection, dtype=np.float64), knots, values))
 
     def _force_exact(self, deflection: ArrayLike) -> FloatArray:
         """``F(s)`` from its definition (the table, its end rates, the stops)."""
@@ -151,7 +151,7 @@ class SpringLaw:
     def static_deflection(self, force: ArrayLike) -> FloatArray:
         """The deflection ``s`` with ``F(s) = force`` [m] (F is strictly increasing), any shape."""
         target = np.asarray(force, dtype=np.float64)
-        pts, fs = self._s, self._f
+        pts = self._s
         span = float(pts[-1] - pts[0])
         lo = np.full(target.shape, pts[0] - span)
         hi = np.full(target.shape, pts[-1] + span)
