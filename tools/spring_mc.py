@@ -42,6 +42,7 @@ from can_mass import VehicleProfile  # noqa: E402
 from can_mass.estimation import VehicleConfig, VehicleEstimator  # noqa: E402
 from can_mass.estimation.rigid_body import SensitivityModel  # noqa: E402
 from can_mass.sim import Scenario, simulate  # noqa: E402
+from tools.results_page import write_section  # noqa: E402
 
 TS = 0.005
 CHECKS = (60.0, 120.0, 300.0)
@@ -52,6 +53,11 @@ BEGIN, END = "<!-- spring-laws:begin -->", "<!-- spring-laws:end -->"
 #: (total mass [kg], CG behind the front axle [m]) from the prior's low to its high end.
 LOADS = ((3000.0, 1.65), (4000.0, 1.2), (5000.0, 1.65), (6000.0, 2.1), (7000.0, 1.65))
 ACCEPT = 0.015
+INTRO = (
+    "Issue 20's spring laws (`tools/spring_mc.py`): the full-vehicle simulator on the example "
+    "profile's progressive spring and stops, the vehicle estimator that assumes one rate "
+    "(`before`) and the one that uses the law (`law`), on the same drives. Made by"
+)
 
 
 def linear_profile(profile: VehicleProfile) -> VehicleProfile:
@@ -131,22 +137,6 @@ def tables(results: list[dict[str, Any]], duration: float) -> str:
     return "\n".join(lines)
 
 
-def write_results(text: str, command: str) -> None:
-    """Put the section into docs/results.md (replacing an earlier one)."""
-    intro = (
-        "Issue 20's spring laws (`tools/spring_mc.py`): the full-vehicle simulator on the "
-        "example profile's progressive spring and stops, the vehicle estimator that assumes "
-        "one rate (`before`) and the one that uses the law (`law`), on the same drives. Made by"
-    )
-    section = f"{BEGIN}\n## Spring laws\n\n{intro}\n\n    {command}\n\n{text}\n{END}"
-    page = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
-    if BEGIN in page and END in page:
-        page = page[: page.index(BEGIN)] + section + page[page.index(END) + len(END) :]
-    else:
-        page = page.rstrip("\n") + "\n\n" + section + "\n"
-    RESULTS.write_text(page, encoding="utf-8")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.spring_mc", description=__doc__)
     parser.add_argument("--vehicle", default=str(EXAMPLE), help="a profile with a spring law")
@@ -175,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m tools.spring_mc " + " ".join(argv if argv is not None else sys.argv[1:])
     print(text)
     if args.write:
-        write_results(text, command.strip())
+        write_section(RESULTS, (BEGIN, END), "Spring laws", INTRO, command.strip(), text)
     return 0
 
 

@@ -52,6 +52,7 @@ from can_mass.estimation import (  # noqa: E402
 )
 from can_mass.sim import Scenario, simulate  # noqa: E402
 from can_mass.sim.scenario import Payload  # noqa: E402
+from tools.results_page import write_section  # noqa: E402
 
 TS = 0.005
 CHECKS = (30.0, 60.0, 120.0, 300.0)
@@ -273,13 +274,7 @@ def write_results(text: str, command: str) -> None:
         "per-corner estimators on a full vehicle and issue 19's vehicle estimator, on the same "
         "runs. Made by"
     )
-    section = f"{BEGIN}\n## Full vehicle\n\n{intro}\n\n    {command}\n\n{text}\n{END}"
-    page = RESULTS.read_text(encoding="utf-8") if RESULTS.exists() else ""
-    if BEGIN in page and END in page:
-        page = page[: page.index(BEGIN)] + section + page[page.index(END) + len(END) :]
-    else:
-        page = page.rstrip("\n") + "\n\n" + section + "\n"
-    RESULTS.write_text(page, encoding="utf-8")
+    write_section(RESULTS, (BEGIN, END), "Full vehicle", intro, command, text)
 
 
 def _cache_path(folder: Path, run: dict[str, Any]) -> Path:

@@ -350,14 +350,7 @@ class FullVehicleBank:
         mass[:nb, :nb] = body_mass_matrix(self.vehicle, load, self.origins[r], self.frame)
         mass[nb:, nb:] = np.diag(self.mu)
         minv = np.asarray(np.linalg.inv(mass), dtype=np.float64)
-        spring = np.diag(self.rates[r])
-        for axle in (0, 1):
-            left, right = (0, 1) if axle == 0 else (2, 3)
-            k = self.k_arb[axle]
-            spring[left, left] += k
-            spring[right, right] += k
-            spring[left, right] -= k
-            spring[right, left] -= k
+        spring = self._spring_matrix(self.rates[r])
         frame = np.zeros((n, n))  # the frame's torsion between the halves' rolls
         if self.frame:
             kt = float(self.frame_torsion)  # type: ignore[arg-type]
@@ -488,8 +481,8 @@ class FullVehicleBank:
             (law, [c for c in range(4) if self.laws[c] == law]) for law in distinct
         ]
 
-    def _absolute_stiffness(self, d: FloatArray, rates: FloatArray) -> FloatArray:
-        """``D^T (diag rates + K_arb) D`` plus the frame and tyres: the tangent stiffness."""
+    def _spring_matrix(self, rates: FloatArray) -> FloatArray:
+        """``diag rates + K_arb`` (4, 4): the springs and the anti-roll bars on the deflections."""
         spring = np.diag(rates)
         for axle in (0, 1):
             left, right = (0, 1) if axle == 0 else (2, 3)
@@ -498,6 +491,11 @@ class FullVehicleBank:
             spring[right, right] += k
             spring[left, right] -= k
             spring[right, left] -= k
+        return np.asarray(spring)
+
+    def _absolute_stiffness(self, d: FloatArray, rates: FloatArray) -> FloatArray:
+        """``D^T (diag rates + K_arb) D`` plus the frame and tyres: the tangent stiffness."""
+        spring = self._spring_matrix(rates)
         stiff = d.T @ spring @ d
         if self.frame:
             kt = float(self.frame_torsion)  # type: ignore[arg-type]
