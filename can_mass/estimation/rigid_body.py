@@ -101,8 +101,9 @@ def spring_rates(
     statistical linearization of the law, by Stein's lemma for Gaussian motion), ``xi`` the
     model's fluctuations about its mean and ``d`` the mean shift with which the law's mean
     force equals the one the model's springs carried (docs/ml_design.md, "Spring laws"). The
-    stops are left out of that average unless ``stops`` (their travel is not learnt from:
-    :meth:`SensitivityModel.on_stops`).
+    stops are in that average where ``stops`` (``SensitivityModel.STOPS = "model"``, the
+    default), else left out (``"gate"``: their travel is not learnt from,
+    :meth:`SensitivityModel.on_stops`; ``"ignore"``).
 
     The third array (4,) is each corner's deflection [m] on the law's axis at the model's zero
     extension (``s = centre - x``); NaN for linear springs.
