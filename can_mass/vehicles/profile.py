@@ -26,12 +26,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from can_mass.errors import ConfigError
 from can_mass.vehicles._tables import _check_keys
 from can_mass.vehicles.inputs import VehicleInputs
-from can_mass.vehicles.springs import SpringLaw
+
+if TYPE_CHECKING:  # numpy only where a spring law is used: `can-mass command` loads no numpy
+    from can_mass.vehicles.springs import SpringLaw
 
 #: Corner order of every per-corner array (the wire's, ``can_mass.wire.dbc.CORNERS``).
 CORNER_NAMES = ("FL", "FR", "RL", "RR")
@@ -161,6 +163,8 @@ class AxleProfile:
     @property
     def spring_law(self) -> SpringLaw:
         """The spring's force against deflection (the one rate through the origin if no table)."""
+        from can_mass.vehicles.springs import SpringLaw  # noqa: PLC0415  (numpy, lazily)
+
         if self.spring_force is None:
             return SpringLaw.linear(self.spring_stiffness, self.bump_stop, self.rebound_stop)
         return SpringLaw(self.spring_force, self.bump_stop, self.rebound_stop)
@@ -470,6 +474,8 @@ def _spring_values(where: str, table: Mapping[str, Any]) -> dict[str, Any]:
     values: dict[str, Any] = {}
     if "spring_force" in table:
         values["spring_force"] = _spring_table(where, table["spring_force"])
+        from can_mass.vehicles.springs import SpringLaw  # noqa: PLC0415  (numpy, lazily)
+
         law = SpringLaw(values["spring_force"])
         values["spring_stiffness"] = float(law.stiffness(law.points[0][0]))  # until the prior
     else:
