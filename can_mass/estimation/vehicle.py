@@ -723,7 +723,7 @@ class VehicleEstimator(BatchEstimator):
         resid, sens_high = high[:, :4], high[:, 4:-4].reshape(n, 4, N_THETA)
         noise_var = self._update_noise(zs)
         self.excited = self._update_excitation(zu, noise_var)
-        weight = self._gate_buf[:n].copy()
+        weight = self._gate_buf[:n] * ~model.on_stops(states)  # a spring law's stops (gate)
         if self._warm > 0:
             weight[: min(n, self._warm)] = 0.0
             self._warm = max(0, self._warm - n)
