@@ -10,6 +10,12 @@ median from 20 s on, the share of samples flagged (the false-flag rate), and on 
 gains its median and the first flag. This set the threshold ``VehicleConfig.misfit_gain``
 (docs/ml_design.md, "The residual-misfit test"). Run it nice'd: ``nice -n 10 python -m
 tools.misfit_distribution``.
+
+``--law-missing``: issue 20's other wrong profile. The drive is the example hmmwv with a
+progressive spring and bump stops (``vehicles/examples/hmmwv_progressive.toml``), a load drawn
+over the prior; the estimator runs once on the plain hmmwv profile (one rate: the law missing)
+and once on the progressive one (the law given). Printed: the first flag and the share of
+samples flagged from 20 s on, each way.
 """
 
 from __future__ import annotations
@@ -64,6 +70,59 @@ def one(run: tuple[str, float, int, float]) -> dict[str, Any]:
     return out
 
 
+PROGRESSIVE = "hmmwv_progressive.toml"
+
+
+def law_missing(run: tuple[float, int, float]) -> dict[str, Any]:
+    """One progressive-spring drive, the estimator without and with the spring's law."""
+    from pathlib import Path  # noqa: PLC0415
+
+    import can_mass.vehicles  # noqa: PLC0415
+
+    speed, seed, duration = run
+    truth = VehicleProfile.from_toml(
+        Path(can_mass.vehicles.__file__).parent / "examples" / PROGRESSIVE
+    )
+    rng = np.random.default_rng(seed)
+    mass = float(rng.uniform(*truth.prior.total_mass))
+    d = simulate(Scenario(
+        duration=duration, speed=speed, vehicle=truth, total_mass=mass,
+        cg_from_front=float(rng.uniform(*truth.prior.cg_from_front)), seed=seed,
+    ))  # fmt: skip
+    t = np.arange(1, d.zu_dd.shape[0] + 1) * TS
+    out: dict[str, Any] = {"speed": speed, "seed": seed, "mass": mass}
+    for label, prof in (("missing", VehicleProfile.named("hmmwv")), ("given", truth)):
+        r = VehicleEstimator(VehicleConfig(profile=prof)).run(d.zu_dd, d.zs_dd)
+        flagged = np.flatnonzero(r.model_misfit)
+        out[label] = {
+            "first_s": float(t[flagged[0]]) if flagged.size else None,
+            "share": float(np.mean(r.model_misfit[t > 20.0])),
+            "error": float(r.total_mass[-1] / mass - 1.0),
+        }
+    return out
+
+
+def law_table(results: list[dict[str, Any]]) -> str:
+    """The markdown table of ``--law-missing``."""
+    lines = [
+        (
+            "| speed [m/s] | seed | total mass [kg] | law missing: first flag [s], flagged, error "
+            "at the end | law given: first flag, flagged, error |"
+        ),
+        "|---|---|---|---|---|",
+    ]
+    for r in results:
+        cells = []
+        for label in ("missing", "given"):
+            v = r[label]
+            first = "never" if v["first_s"] is None else f"{v['first_s']:.0f}"
+            cells.append(f"{first}, {100 * v['share']:.0f} %, {100 * v['error']:+.1f} %")
+        lines.append(
+            f"| {r['speed']:g} | {r['seed']} | {r['mass']:.0f} | {cells[0]} | {cells[1]} |"
+        )
+    return "\n".join(lines)
+
+
 def table(results: list[dict[str, Any]]) -> str:
     """The markdown table."""
     lines = [
@@ -96,7 +155,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speeds", type=float, nargs="+", default=[3.0, 8.0, 12.0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[11, 12])
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument(
+        "--law-missing",
+        action="store_true",
+        help="a progressive-spring drive, estimated without and with its law",
+    )
     args = parser.parse_args(argv)
+    if args.law_missing:
+        with ProcessPoolExecutor(args.jobs) as pool:
+            laws = list(pool.map(law_missing, [(s, seed, args.duration) for s in args.speeds
+                                               for seed in args.seeds]))  # fmt: skip
+        print(law_table(laws))
+        return 0
     runs = [(v, s, seed, args.duration) for v in ("hmmwv", "truck") for s in args.speeds
             for seed in args.seeds]  # fmt: skip
     with ProcessPoolExecutor(args.jobs) as pool:
