@@ -102,6 +102,10 @@ def law_missing(run: tuple[float, int, float]) -> dict[str, Any]:
     return out
 
 
+def _first_flag(v: dict[str, Any]) -> str:
+    return "never" if v["first_s"] is None else f"{v['first_s']:.0f}"
+
+
 def law_table(results: list[dict[str, Any]]) -> str:
     """The markdown table of ``--law-missing``."""
     lines = [
@@ -112,11 +116,10 @@ def law_table(results: list[dict[str, Any]]) -> str:
         "|---|---|---|---|---|",
     ]
     for r in results:
-        cells = []
-        for label in ("missing", "given"):
-            v = r[label]
-            first = "never" if v["first_s"] is None else f"{v['first_s']:.0f}"
-            cells.append(f"{first}, {100 * v['share']:.0f} %, {100 * v['error']:+.1f} %")
+        cells = [
+            f"{_first_flag(v)}, {100 * v['share']:.0f} %, {100 * v['error']:+.1f} %"
+            for v in (r["missing"], r["given"])
+        ]
         lines.append(
             f"| {r['speed']:g} | {r['seed']} | {r['mass']:.0f} | {cells[0]} | {cells[1]} |"
         )
@@ -137,8 +140,7 @@ def table(results: list[dict[str, Any]]) -> str:
 
         def wrong(label: str, r: dict[str, Any] = r) -> str:
             v = r[label]
-            first = "never" if v["first_s"] is None else f"{v['first_s']:.0f}"
-            return f"{v['median']:.3f}, {first}"
+            return f"{v['median']:.3f}, {_first_flag(v)}"
 
         lines.append(
             f"| {r['vehicle']} | {r['speed']:g} | {r['seed']} | {ok['max']:.3f} / "

@@ -12,16 +12,25 @@ from can_mass.wire.dbc import ESTIMATOR_DIAG_ID, VEHICLE_MASS_ID, EstStatus
 DRIVE = Scenario(duration=60.0, total_mass=4600.0, cg_from_front=1.9, cg_lateral=0.06, seed=5)
 
 
-def test_a_sensor_mounted_upside_down_is_degraded_and_counted():
-    res = simulate(DRIVE)
-    zs = res.zs_dd.copy()
-    zs[:, 0] *= -1.0  # FL's body accelerometer mounted upside down
+def _through_a_node(res, zs, diag_every=None):
+    """The drive ``res`` with body accelerations ``zs`` through a fresh node, frame by frame
+    (and its EstimatorDiag pages every ``diag_every`` samples); (node, frames it sent)."""
     node, encoder = EstimatorNode(), Encoder()
     sent = []
     for k in range(res.time.size):
         for frame in sample_frames(encoder, k, zs[k], res.zu_dd[k], res.sensor_status[k],
                                    res.present[k]):  # fmt: skip
             sent += node.receive(frame, k * 0.005)
+        if diag_every is not None and k % diag_every == diag_every - 1:
+            sent += node.diag_frames(k * 0.005)
+    return node, sent
+
+
+def test_a_sensor_mounted_upside_down_is_degraded_and_counted():
+    res = simulate(DRIVE)
+    zs = res.zs_dd.copy()
+    zs[:, 0] *= -1.0  # FL's body accelerometer mounted upside down
+    node, sent = _through_a_node(res, zs)
     last = node.take_published()[-1].batch
     assert last.corners[0].status is EstStatus.DEGRADED
     assert all(ce.status is not EstStatus.DEGRADED for ce in last.corners[1:])
@@ -48,14 +57,7 @@ def test_a_body_sensor_5_percent_off_makes_every_corner_degraded_and_is_counted(
     res = simulate(DRIVE)
     zs = res.zs_dd.copy()
     zs[:, 0] *= 1.05
-    node, encoder = EstimatorNode(), Encoder()
-    sent = []
-    for k in range(res.time.size):
-        for frame in sample_frames(encoder, k, zs[k], res.zu_dd[k], res.sensor_status[k],
-                                   res.present[k]):  # fmt: skip
-            sent += node.receive(frame, k * 0.005)
-        if k % 200 == 199:
-            sent += node.diag_frames(k * 0.005)
+    node, sent = _through_a_node(res, zs, diag_every=200)
     last = node.take_published()[-1].batch
     assert all(ce.status is EstStatus.DEGRADED for ce in last.corners)
     assert node.pipeline.counters.model_misfit == 1
