@@ -78,6 +78,7 @@ class Run:
     frame_torsion: float | None
     duration: float
     payload: tuple[float, float, float] | None = None  # (kg, x, y) at the stop
+    antialias_hz: float | None = None  # the sensors' anti-alias low-pass (None: off, the default)
 
     def scenario(self) -> Scenario:
         prof = VehicleProfile.named(self.vehicle)
@@ -92,7 +93,7 @@ class Run:
             cg_from_front=self.cg_from_front, cg_lateral=self.cg_lateral,
             pitch_index=self.pitch_index, roll_index=self.roll_index,
             track_coherence=self.coherence, frame_torsion=self.frame_torsion, seed=self.seed,
-            **kw,
+            antialias_hz=self.antialias_hz, **kw,
         )  # fmt: skip
 
 
@@ -328,7 +329,9 @@ def write_results(text: str, command: str) -> None:
 
 def _cache_path(folder: Path, run: dict[str, Any]) -> Path:
     tag = "p" if run["payload"] is not None else "r"
-    return folder / f"{tag}{run['seed']}_{run['speed']:g}_{run['duration']:g}.json"
+    aa = run.get("antialias_hz")
+    tail = "" if aa is None else f"_aa{aa:g}"  # another simulated drive: its own file
+    return folder / f"{tag}{run['seed']}_{run['speed']:g}_{run['duration']:g}{tail}.json"
 
 
 def _cached(folder: Path | None, run: Run) -> dict[str, Any] | None:
@@ -365,12 +368,17 @@ def main(argv: list[str] | None = None) -> int:
                         "change with it) and update the cache")  # fmt: skip
     parser.add_argument("--vehicle", choices=["hmmwv", "truck"], help="only this vehicle's runs "
                         "(of the same draws)")  # fmt: skip
+    parser.add_argument("--antialias", type=float, metavar="HZ", help="the simulated sensors' "
+                        "anti-alias low-pass on both channels (default off, as the world's "
+                        "default sensor; docs/ml_design.md 11)")  # fmt: skip
     args = parser.parse_args(argv)
     # Seed by seed, every speed of a seed in turn: a run cut short still covers every speed.
     runs = [draw(s, v, args.duration) for s in range(args.seeds) for v in args.speeds]
     runs += [draw(100 + s, v, max(args.duration, 215.0), payload=True)
              for s in range(args.payload_seeds) for v in args.payload_speeds]  # fmt: skip
-    runs = [r for r in runs if args.vehicle in (None, r.vehicle)]
+    runs = [
+        replace(r, antialias_hz=args.antialias) for r in runs if args.vehicle in (None, r.vehicle)
+    ]
     t0 = time.time()
     results: list[dict[str, Any]] = []
     todo: list[tuple[Run, dict[str, Any] | None]] = []
