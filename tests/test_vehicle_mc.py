@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -30,3 +31,14 @@ def test_recompute_vehicle_keeps_the_baselines(tmp_path: Path) -> None:
     # The vehicle estimator was run again: its own figure, the same as the first time.
     assert again["methods"]["vehicle"]["corner_300"] != SENTINEL
     assert again["methods"]["vehicle"]["total"] == first["methods"]["vehicle"]["total"] != {}
+
+
+def test_antialias_runs_are_their_own_drives_in_the_cache(tmp_path: Path) -> None:
+    """``--antialias`` simulates another drive: its scenario filters, its cache file differs."""
+    plain = vehicle_mc.draw(1, 4.0, 30.0)
+    filtered = replace(plain, antialias_hz=50.0)
+    assert plain.scenario().antialias_hz is None
+    assert filtered.scenario().antialias_hz == 50.0
+    assert vehicle_mc._cache_path(tmp_path, plain.__dict__) != vehicle_mc._cache_path(tmp_path, filtered.__dict__)
+    legacy = {k: v for k, v in plain.__dict__.items() if k != "antialias_hz"}  # older caches
+    assert vehicle_mc._cache_path(tmp_path, legacy) == vehicle_mc._cache_path(tmp_path, plain.__dict__)
