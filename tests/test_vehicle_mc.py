@@ -39,6 +39,10 @@ def test_antialias_runs_are_their_own_drives_in_the_cache(tmp_path: Path) -> Non
     filtered = replace(plain, antialias_hz=50.0)
     assert plain.scenario().antialias_hz is None
     assert filtered.scenario().antialias_hz == 50.0
-    assert vehicle_mc._cache_path(tmp_path, plain.__dict__) != vehicle_mc._cache_path(tmp_path, filtered.__dict__)
+    assert vehicle_mc._cache_path(tmp_path, plain.__dict__) != vehicle_mc._cache_path(
+        tmp_path, filtered.__dict__
+    )
     legacy = {k: v for k, v in plain.__dict__.items() if k != "antialias_hz"}  # older caches
-    assert vehicle_mc._cache_path(tmp_path, legacy) == vehicle_mc._cache_path(tmp_path, plain.__dict__)
+    assert vehicle_mc._cache_path(tmp_path, legacy) == vehicle_mc._cache_path(
+        tmp_path, plain.__dict__
+    )
