@@ -45,7 +45,7 @@ from can_mass.errors import InputError  # noqa: E402
 from can_mass.estimation import VehicleConfig, VehicleEstimator  # noqa: E402
 from can_mass.estimation.calibration import WeighedEstimate, calibrate  # noqa: E402
 from can_mass.sim import Scenario, SimResult, simulate  # noqa: E402
-from tools.results_md import write_section  # noqa: E402
+from tools.results_md import printed_tables, write_section  # noqa: E402
 
 TS = 0.005
 COVER_FROM = 60.0
@@ -264,14 +264,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[{i}/{len(runs)}] seed {res['run']['seed']}: uncalibrated "
                   f"{100 * res['uncalibrated']['total_300']:+.2f} %, calibrated {100 * cal:+.2f} %"
                   f" ({res['cpu_s']:.0f} s CPU)", file=sys.stderr, flush=True)  # fmt: skip
-    text = tables(results)
-    command = "python -m tools.calibration_mc " + " ".join(
-        argv if argv is not None else sys.argv[1:]
-    )
-    text += f"\n\n{len(results)} runs in {time.time() - t0:.0f} s wall clock."
-    print(text)
+    text, command = printed_tables("tools.calibration_mc", argv, tables(results), len(results), t0)
     if args.write:
-        write_results(text, command.strip())
+        write_results(text, command)
     return 0
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+import time
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results.md"
@@ -20,3 +22,15 @@ def write_section(
     else:
         page = page.rstrip("\n") + "\n\n" + section + "\n"
     path.write_text(page, encoding="utf-8")
+
+
+def printed_tables(
+    prog: str, argv: list[str] | None, text: str, runs: int, started: float
+) -> tuple[str, str]:
+    """A Monte Carlo's tables ``text`` with its run count and wall clock (since ``started``,
+    ``time.time()``), printed; returns them and the command that made them (``python -m
+    prog`` and its arguments)."""
+    command = f"python -m {prog} " + " ".join(argv if argv is not None else sys.argv[1:])
+    text += f"\n\n{runs} runs in {time.time() - started:.0f} s wall clock."
+    print(text)
+    return text, command.strip()

@@ -52,7 +52,7 @@ from can_mass.estimation import (  # noqa: E402
 )
 from can_mass.sim import Scenario, simulate  # noqa: E402
 from can_mass.sim.scenario import Payload  # noqa: E402
-from tools.results_md import write_section  # noqa: E402
+from tools.results_md import printed_tables, write_section  # noqa: E402
 
 TS = 0.005
 CHECKS = (30.0, 60.0, 120.0, 300.0)
@@ -401,12 +401,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[{i}/{len(todo)}] seed {r['seed']} {r['vehicle']} {r['speed']} m/s: vehicle "
                   f"total {', '.join(_pct(x) for x in v.values())} % ({res['cpu_s']:.0f} s CPU)",
                   file=sys.stderr, flush=True)  # fmt: skip
-    text = tables(results)
-    command = "python -m tools.vehicle_mc " + " ".join(argv if argv is not None else sys.argv[1:])
-    text += f"\n\n{len(results)} runs in {time.time() - t0:.0f} s wall clock."
-    print(text)
+    text, command = printed_tables("tools.vehicle_mc", argv, tables(results), len(results), t0)
     if args.write:
-        write_results(text, command.strip())
+        write_results(text, command)
     return 0
 
 
