@@ -2,7 +2,6 @@
 
 import csv
 import signal
-import time
 
 import numpy as np
 import pytest
@@ -188,8 +187,10 @@ def test_sigterm_stops_every_service_with_exit_0(command, tmp_path):
         }[command]
         bus_args = [] if command == "bus" else _remote(bus.url)
         proc = can_mass(command, *args, *bus_args)
-        # Up and running (imports and start-up take seconds on a loaded machine, and a
-        # SIGTERM before the stop flag is installed is Python's default: death by signal).
+        # Up and running: imports and start-up take seconds on a loaded machine. From the
+        # first line of can_mass.cli.main a SIGTERM ends the command with exit 0 (as a
+        # KeyboardInterrupt until the service's own stop flag takes over), so no wait on
+        # the wall clock is needed past the line that says it runs.
         started = {
             "estimate": "estimator:",
             "gateway": "reading estimates from",
@@ -199,7 +200,6 @@ def test_sigterm_stops_every_service_with_exit_0(command, tmp_path):
             assert "serving" in proc.stdout.readline()
         else:
             _wait_for(proc, started[command])
-        time.sleep(0.5)  # past the few statements between that line and the stop flag
         assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
         code, _, err = stop(proc)
