@@ -88,7 +88,8 @@ def calibrate_drive(
 
     drive = Path(path)
     try:
-        digest = hashlib.sha256(drive.read_bytes()).hexdigest()
+        with drive.open("rb") as f:  # in chunks: a drive's log may be gigabytes
+            digest = hashlib.file_digest(f, "sha256").hexdigest()
     except OSError as err:
         raise ConfigError(f"cannot read the drive {path}: {err.strerror}") from err
     date = datetime.now(UTC).isoformat(timespec="seconds")

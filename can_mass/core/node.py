@@ -385,6 +385,9 @@ class EstimatorNode:
         budget, or with a bad E2E, gets the full check.
         """
         data = msg.data
+        # The E2E checks of FrameChecker.check_frame that need no history, written out here:
+        # this path is the flood's per-frame cost (tools/fuzz_node.py --live-flood, issue 21's
+        # 5 % of a core measured with it); keep the two in step.
         e2e_good = (
             len(data) == FRAME_LENGTH
             and data[0] == crc_from_register(self._cmd_crc_register, data)

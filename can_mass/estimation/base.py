@@ -465,8 +465,9 @@ class EstimatorConfig:
         return config_dict(self)
 
     def fingerprint(self) -> str:
-        """A short hash that changes whenever the configuration does (for saved states)."""
-        return config_fingerprint(self)
+        """A short hash of :meth:`to_dict` (for saved states): it changes whenever the
+        configuration does, except in what a config's ``to_dict`` leaves out."""
+        return dict_fingerprint(self.to_dict())
 
 
 def config_dict(config: Any) -> dict[str, Any]:
@@ -475,10 +476,15 @@ def config_dict(config: Any) -> dict[str, Any]:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
 
 
+def dict_fingerprint(values: Mapping[str, Any]) -> str:
+    """A short hash of JSON ``values`` (16 hex digits of the SHA-256 of their sorted JSON)."""
+    text = json.dumps(values, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 def config_fingerprint(config: Any) -> str:
     """A short hash that changes whenever the configuration does (for saved states)."""
-    text = json.dumps(config_dict(config), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    return dict_fingerprint(config_dict(config))
 
 
 @dataclass(frozen=True)

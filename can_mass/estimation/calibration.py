@@ -25,14 +25,16 @@ from typing import Any
 
 from can_mass.errors import InputError
 from can_mass.vehicles import Calibration, VehicleProfile
+from can_mass.vehicles.profile import DEFAULT_SPRING_TOLERANCE
 
 #: A drive shorter than this [s] is refused: the vehicle estimator needs about a minute of
 #: driving to separate the mass from the centre of gravity and the inertias.
 MIN_DRIVE_S = 60.0
 #: The estimate calibrated from must be this precise (relative 1-sigma of each load used):
 #: three times better than an uncalibrated profile's 5 %. Measured on the hmmwv at 8 m/s on
-#: class F: 1.0 % after 75 s, 0.85 % after 90 s, about 0.45 % after 300 s.
-MAX_FACTOR_STD = 0.015
+#: class F: 1.0 % after 75 s, 0.85 % after 90 s, about 0.45 % after 300 s. (The schema's
+#: own bound on a written factor's 1-sigma is ``vehicles.calibration.MAX_FACTOR_STD``.)
+MAX_ESTIMATE_STD = 0.015
 
 
 class CalibrationRefused(InputError):
@@ -99,8 +101,8 @@ def spring_factors(
     total_mass: float | None = None,
     axle_loads: tuple[float, float] | None = None,
     min_drive_s: float = MIN_DRIVE_S,
-    max_std: float = MAX_FACTOR_STD,
-    spring_tolerance: float = 0.05,
+    max_std: float = MAX_ESTIMATE_STD,
+    spring_tolerance: float = DEFAULT_SPRING_TOLERANCE,
 ) -> SpringFactors:
     """The spring factors (known / estimated load) of one run, or CalibrationRefused.
 
@@ -195,7 +197,7 @@ def calibrate(
 
 
 __all__ = [
-    "MAX_FACTOR_STD",
+    "MAX_ESTIMATE_STD",
     "MIN_DRIVE_S",
     "CalibrationRefused",
     "SpringFactors",

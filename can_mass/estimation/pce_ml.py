@@ -34,8 +34,6 @@ replayed run and :meth:`PceMlEstimator.run` give identical numbers.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -190,11 +188,6 @@ class PceMlConfig(CornerModelConfig):
         out = config_dict(self)
         del out["mass_scale_tolerance"]
         return out
-
-    def fingerprint(self) -> str:
-        """A short hash of :meth:`to_dict` (for saved states)."""
-        text = json.dumps(self.to_dict(), sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def __post_init__(self) -> None:
         self.check_corner_model()

@@ -76,7 +76,7 @@ from .base import (
     as_mask,
     check_positive,
     check_range,
-    config_fingerprint,
+    dict_fingerprint,
     state_field,
 )
 from .rigid_body import SensitivityModel, corner_load_jacobian, warp_vector
@@ -172,18 +172,17 @@ class VehicleConfig(EstimatorConfig):
         1-sigma [m] added in quadrature to the centre of gravity.
     converged_rel_std : float
         ``mass_std / mass`` of a corner at or below which it counts as converged.
-    sensor_gain : float
+    sensor_gain, sensor_warp : float
         A corner is named inconsistent when, while the warp residual's power exceeds
         ``sensor_warp`` times the sensor noise's, its residual regressed on the model's output
         there gives a gain error beyond this (and three times any other corner's): see
         :meth:`VehicleEstimator._judge_sensors` and docs/ml_design.md for what was measured.
-    sensor_warp : float
     misfit_gain : float
         The model is flagged as not fitting the data (``model_misfit``, EstimatorDiag
         ModelMisfit, the status DEGRADED) when some corner's residual, regressed on the model's
         output there (the sensor check's gain ``gamma``: a gain error, a spring law or rate
         the model lacks), exceeds this in magnitude for ``SENSOR_CONFIRM`` consecutive checks
-        (6 s). Set from data: see :meth:`VehicleEstimator._judge_sensors`.
+        (6 s). Set from data: see :meth:`VehicleEstimator._judge_misfit`.
     """
 
     profile: VehicleProfile = DEFAULT_VEHICLE
@@ -268,8 +267,9 @@ class VehicleConfig(EstimatorConfig):
         return out
 
     def fingerprint(self) -> str:
-        """A short hash of :meth:`to_dict` (for saved states)."""
-        return config_fingerprint(_Plain(self.to_dict()))
+        """A short hash of :meth:`to_dict` (for saved states), under a ``"values"`` key as
+        states saved since issue 19 have it."""
+        return dict_fingerprint({"values": self.to_dict()})
 
     def for_vehicle(self, profile: VehicleProfile) -> VehicleConfig:
         """This configuration on another vehicle."""
@@ -311,13 +311,6 @@ class VehicleConfig(EstimatorConfig):
         w = 2.0 * math.pi * self.highpass_hz
         b, a = bilinear([1.0, 0.0, 0.0, 0.0], np.poly([-w, -w, -w]), 1.0 / self.sample_time)
         return np.asarray(b), np.asarray(a)
-
-
-@dataclass(frozen=True)
-class _Plain:
-    """A dict behind the ``asdict`` the fingerprint uses (the profile is already plain)."""
-
-    values: dict[str, Any]
 
 
 @dataclass(frozen=True)

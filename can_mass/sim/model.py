@@ -31,11 +31,12 @@ from scipy.linalg import expm
 
 from can_mass.errors import ConfigError
 from can_mass.vehicles import AxleProfile, VehicleProfile
+from can_mass.vehicles.springs import GRAVITY
 
 FloatArray = NDArray[np.float64]
 
-#: Standard gravity [m/s^2].
-G = 9.80665
+#: Standard gravity [m/s^2]: the one the spring laws' static deflections use.
+G = GRAVITY
 
 #: The paper's sprung mass of one corner [kg] (Table I; the damping ratios 0.24 and 0.74 are
 #: quoted at it): the default load of a simulated corner, not a property of the vehicle.

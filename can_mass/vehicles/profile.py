@@ -593,6 +593,7 @@ def _tolerance(where: str, key: str, value: Any, bound: float) -> float:
         raise ConfigError(f"{where}{key} {value!r} must be below {bound:g} (a 1-sigma fraction)")
     return number
 
+
 def _spring_values(where: str, table: Mapping[str, Any]) -> dict[str, Any]:
     """An axle's spring keys: exactly one of the rate and the table, and the stops."""
     given = [key for key in ("spring_stiffness", "spring_force") if key in table]

@@ -26,7 +26,8 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-#: Standard gravity [m/s^2] (the simulator's ``can_mass.sim.model.G``, the same number).
+#: Standard gravity [m/s^2]: the one definition (the simulator's ``can_mass.sim.model.G``
+#: is this), so that a spring law's static deflection is the simulator's.
 GRAVITY = 9.80665
 
 FloatArray = NDArray[np.float64]

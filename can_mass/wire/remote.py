@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import random
 import struct
+from functools import cache
 from typing import Any
 
 import can
@@ -38,9 +39,11 @@ _BINARY_OPCODE = 0x2
 _EXTENDED, _REMOTE, _ERROR, _FD, _BRS, _ESI = 0x1, 0x2, 0x4, 0x8, 0x10, 0x20
 
 
-def _websocket_class() -> type:  # noqa: C901  (one class of five small methods)
-    """The library's WebSocket with buffered reads and one-XOR masking (a function: the
-    library is an optional extra, imported when a remote bus is used)."""
+@cache
+def buffered_websocket_class() -> Any:  # noqa: C901  (one class of five small methods)
+    """:class:`BufferedWebSocket`: the library's WebSocket with buffered reads and one-XOR
+    masking (made once, by a function: the library is an optional extra, imported when a
+    remote bus is used)."""
     from can_remote.websocket import WebSocket, WebsocketClosed  # noqa: PLC0415
 
     class BufferedWebSocket(WebSocket):
@@ -200,9 +203,10 @@ def server_frames(msgs: list[can.Message]) -> bytes:
     return bytes(out)
 
 
+@cache
 def _bus_class() -> type:
     """python-can-remote's bus, taking a binary CAN message already in the buffer before
-    any call into its protocol and websocket (a function, as :func:`_websocket_class`)."""
+    any call into its protocol and websocket (made once, as :func:`buffered_websocket_class`)."""
     from can_remote.client import RemoteBus  # noqa: PLC0415
 
     class BufferedRemoteBus(RemoteBus):
@@ -217,29 +221,14 @@ def _bus_class() -> type:
     return BufferedRemoteBus
 
 
-_BUFFERED: Any = None
-_BUS: type | None = None
-
-
-def buffered_websocket_class() -> Any:
-    """:class:`BufferedWebSocket` (made once; needs python-can-remote)."""
-    global _BUFFERED  # noqa: PLW0603  (the class is made at the first use of the extra)
-    if _BUFFERED is None:
-        _BUFFERED = _websocket_class()
-    return _BUFFERED
-
-
 def buffer_remote_bus(bus: can.BusABC) -> can.BusABC:
     """A python-can ``remote`` bus with its websocket buffered (see the module docstring);
     any other bus as it is."""
     protocol = getattr(bus, "remote_protocol", None)
     websocket = getattr(protocol, "_ws", None)
     if websocket is not None and not hasattr(websocket, "_buffer"):
-        global _BUS  # noqa: PLW0603  (made at the first remote bus, as _BUFFERED)
         buffered_websocket_class().adopt(websocket)
-        if _BUS is None:
-            _BUS = _bus_class()
-        bus.__class__ = _BUS
+        bus.__class__ = _bus_class()
         bus._frames = websocket._buffer  # type: ignore[attr-defined]
     return bus
 
