@@ -42,6 +42,55 @@ BODY_PARAMETERS = ("total_mass", "cg_from_front", "cg_lateral", "pitch_inertia",
                    "product_inertia")  # fmt: skip
 #: The damper branches, per axle (left and right pooled).
 DAMPER_PARAMETERS = ("front_extension", "front_compression", "rear_extension", "rear_compression")
+#: The eleventh parameter of a vehicle whose frame twists: ``ln k_t`` (k_t in N*m/rad).
+FRAME_PARAMETER = "log_frame_torsion"
+#: Parameters of a rigid body: six of the body, four damper branches.
+RIGID_THETA = 10
+
+
+def twists(profile: VehicleProfile) -> bool:
+    """Does the profile's frame twist (``[prior] frame_torsion`` given)?"""
+    return profile.prior.frame_torsion is not None
+
+
+def parameter_count(profile: VehicleProfile) -> int:
+    """Length of ``theta``: 10 for a rigid body, 11 with the frame's torsion."""
+    return RIGID_THETA + int(twists(profile))
+
+
+def frame_twist(
+    profile: VehicleProfile, theta: FloatArray
+) -> tuple[FloatArray, FloatArray, float, FloatArray]:
+    """The twist mode of a frame: ``j`` (4,), ``dj / dtheta`` (n, 4), ``I_w``, ``dI_w / dtheta``.
+
+    The frame's front and rear halves roll by ``phi_f`` and ``phi_r`` about the line through
+    the centre of gravity (``y = e``), and its load, inertias included, is shared between them
+    in proportion to the axle loads (``w_f = (L - a) / L``, ``w_r = a / L``): the simulator's
+    frame (can_mass.sim.body). With the rigid roll ``phi = w_f phi_f + w_r phi_r`` and the twist
+    ``tau = phi_f - phi_r`` the kinetic energy separates: ``tau`` has the inertia
+    ``I_w = Ixx w_f w_r`` and no coupling to heave, pitch or roll. The corners move by
+    ``z = J q + j tau``, ``j = (Y - e) (w_r, w_r, -w_f, -w_f)`` (``Y`` to the left), and
+    ``w^T j = 1 / |w|`` for the warp vector ``w``: the twist is what a rigid body's warp check
+    sees. (Twisting about the centre line instead, the twist couples to the roll wherever
+    ``e`` is not 0; fitted to the simulator's frame that left -1 to +4 % in total mass on two
+    drives, so the axis is where the simulator has it.)
+    """
+    n = len(theta)
+    length = profile.wheelbase
+    a, e, ixx = float(theta[1]), float(theta[2]), float(theta[4])
+    wf, wr = (length - a) / length, a / length
+    pattern = np.array([wr, wr, -wf, -wf])
+    arms = np.array([y for _, y in profile.corner_positions()]) - e
+    j = arms * pattern
+    dj = np.zeros((n, 4))
+    dj[1] = arms / length
+    dj[2] = -pattern
+    share = wf * wr
+    iw = ixx * share
+    diw = np.zeros(n)
+    diw[1] = ixx * (length - 2.0 * a) / length**2
+    diw[4] = share
+    return j, dj, iw, diw
 
 
 def corner_jacobian(profile: VehicleProfile) -> FloatArray:
@@ -216,15 +265,20 @@ def corner_load_jacobian(
 __all__ = [
     "BODY_PARAMETERS",
     "DAMPER_PARAMETERS",
+    "FRAME_PARAMETER",
+    "RIGID_THETA",
     "SensitivityModel",
     "body_of_mass_matrix",
     "corner_jacobian",
     "corner_load_jacobian",
     "damper_masks",
+    "frame_twist",
     "mass_matrix",
     "mass_matrix_derivatives",
+    "parameter_count",
     "spring_rates",
     "stiffness_matrix",
+    "twists",
     "warp_vector",
 ]
 
@@ -235,37 +289,107 @@ def _continuous(
     warp_hz: float,
     warp_zeta: float = 0.7,
     springs: tuple[FloatArray, FloatArray] | None = None,
-) -> tuple[FloatArray, FloatArray]:
-    """The deflection dynamics ``A_b`` (16, 8, 8) of every damper branch combination, and the
-    derivatives ``dA_b / dtheta`` (16, 10, 8, 8) (see :class:`SensitivityModel`); ``springs``
-    the rates and their derivatives (:func:`spring_rates`, default at ``theta``)."""
+) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
+    """The deflection dynamics ``A_b`` (16, S, S) of every damper branch combination, the
+    derivatives ``dA_b / dtheta`` (16, n, S, S) and the output maps (see
+    :class:`SensitivityModel`; ``S`` 8, or 10 with a frame's twist; ``n`` the parameters);
+    ``springs`` the rates and their derivatives (4,), (4, n) (:func:`spring_rates`, default
+    at ``theta``)."""
+    n = len(theta)
+    frame = n > RIGID_THETA
+    size = 10 if frame else 8
     jac = corner_jacobian(profile)
     w = warp_vector(profile)
     w0 = np.linalg.inv(mass_matrix(theta))
     g = jac @ w0 @ jac.T
     dm = mass_matrix_derivatives(theta)
-    dg = np.zeros((10, 4, 4))
+    dg = np.zeros((n, 4, 4))
     dg[:6] = -np.einsum("ab,jbc,cd,ed->jae", jac @ w0, dm, w0, jac)
-    rates, dk = spring_rates(profile, theta)[:2] if springs is None else springs
-    k = stiffness_matrix(profile, theta, rates)  # dk (4, 10): K's derivative is diagonal
+    if springs is None:
+        rates, dk = spring_rates(profile, theta)[:2]
+        dk = _padded(dk, n)
+    else:
+        rates, dk = springs
+    k = stiffness_matrix(profile, theta, rates)  # dk (4, n): K's derivative is diagonal
+    # The twist (a frame): z'' = G F + j tau'', I_w tau'' = j^T F - k_t tau, so the corners
+    # see H = G + j j^T / I_w and the frame's spring through g_t = j / I_w.
+    twist = np.zeros(4)
+    dtwist = np.zeros((n, 4))
+    kt, dkt = 0.0, np.zeros(n)
+    iw, diw = 1.0, np.zeros(n)
+    if frame:
+        j, dj, iw, diw = frame_twist(profile, theta)
+        twist = j / iw
+        dtwist = dj / iw - np.outer(diw, j) / iw**2
+        kt = math.exp(float(theta[RIGID_THETA]))
+        dkt[RIGID_THETA] = kt
+        g = g + np.outer(j, twist)
+        dg = dg + np.einsum("ja,b->jab", dj, twist) + np.einsum("a,jb->jab", j, dtwist)
     om = 2.0 * math.pi * warp_hz
     warp = np.outer(w, w)
     axle = np.array(CORNER_AXLE)
     bits = ((np.arange(16)[:, None] >> np.arange(4)[None, :]) & 1).astype(bool)  # 1: extension
     branch = np.where(bits, 2 * axle, 2 * axle + 1)  # (16, 4): index into the dampers
-    c = theta[6:][branch]  # (16, 4)
-    a = np.zeros((16, 8, 8))
-    a[:, :4, 4:] = np.eye(4)
-    a[:, 4:, :4] = -g @ k - om * om * warp
-    a[:, 4:, 4:] = -g[None] * c[:, None, :] - 2.0 * warp_zeta * om * warp
-    da = np.zeros((16, 10, 8, 8))
-    da[:, :, 4:, :4] = -(dg @ k)[None]
+    c = theta[6:RIGID_THETA][branch]  # (16, 4)
+    a = np.zeros((16, size, size))
+    a[:, :4, 4:8] = np.eye(4)
+    a[:, 4:8, :4] = -g @ k - om * om * warp
+    a[:, 4:8, 4:8] = -g[None] * c[:, None, :] - 2.0 * warp_zeta * om * warp
+    da = np.zeros((16, n, size, size))
+    da[:, :, 4:8, :4] = -(dg @ k)[None]
     if np.any(dk):  # a spring law: the rates follow the corner loads
-        da[:, :, 4:, :4] -= (g[None] * dk.T[:, None, :])[None]
-    da[:, :, 4:, 4:] = -dg[None] * c[:, None, None, :]
-    for j in range(4):
-        da[:, 6 + j, 4:, 4:] -= g[None] * (branch == j)[:, None, :]
-    return a, da
+        da[:, :, 4:8, :4] -= (g[None] * dk.T[:, None, :])[None]
+    da[:, :, 4:8, 4:8] = -dg[None] * c[:, None, None, :]
+    for b in range(4):
+        da[:, 6 + b, 4:8, 4:8] -= g[None] * (branch == b)[:, None, :]
+    if frame:
+        _add_twist(a, da, (twist, dtwist, kt, dkt, iw, diw), k, dk, c, branch, w,
+                   (om, warp_zeta, float(w @ j)))  # fmt: skip
+    dframe = dtwist * kt + np.outer(dkt, twist)
+    maps = {"gain": g, "dgain": dg, "twist": twist * kt, "dtwist": dframe}
+    return a, da, maps
+
+
+def _add_twist(
+    a: FloatArray,
+    da: FloatArray,
+    mode: tuple[FloatArray, FloatArray, float, FloatArray, float, FloatArray],
+    k: FloatArray,
+    dk: FloatArray,
+    c: FloatArray,
+    branch: FloatArray,
+    w: FloatArray,
+    leak: tuple[float, float, float],
+) -> None:
+    """The frame's rows and columns of ``A_b`` and ``dA_b`` (:func:`_continuous`, in place):
+    ``mode`` is ``(j / I_w, its derivatives, k_t, dk_t, I_w, dI_w)``, ``leak`` the warp
+    leak's ``(omega, zeta)`` and ``beta = w^T j``."""
+    twist, dtwist, kt, dkt, iw, diw = mode
+    om, warp_zeta, beta = leak
+    # The leak holds the road's twist only, ``w^T x - beta tau`` (beta a constant): leaking
+    # the frame's share of the warp too cost 0.2-0.3 points of total mass (measured on a
+    # twisting truck, noise-free).
+    a[:, 4:8, 8] = -twist * kt + om * om * beta * w
+    a[:, 4:8, 9] = 2.0 * warp_zeta * om * beta * w
+    a[:, 8, 9] = 1.0
+    a[:, 9, :4] = -twist @ k
+    a[:, 9, 4:8] = -twist[None] * c
+    a[:, 9, 8] = -kt / iw
+    da[:, :, 4:8, 8] = -(dtwist * kt + np.outer(dkt, twist))[None]
+    da[:, :, 9, :4] = -(dtwist @ k)[None]
+    if np.any(dk):
+        da[:, :, 9, :4] -= (twist[None, :] * dk.T)[None]
+    da[:, :, 9, 4:8] = -dtwist[None] * c[:, None, :]
+    for b in range(4):
+        da[:, 6 + b, 9, 4:8] -= twist[None] * (branch == b)
+    da[:, :, 9, 8] = -(dkt / iw - kt * diw / iw**2)[None]
+
+
+def _padded(slopes: FloatArray, n: int) -> FloatArray:
+    """:func:`spring_rates`' derivatives (4, 10) with zero columns to ``n`` parameters."""
+    out = np.zeros((slopes.shape[0], n))
+    out[:, : slopes.shape[1]] = slopes
+    return out
 
 
 class SensitivityModel:
@@ -285,8 +409,18 @@ class SensitivityModel:
     rate, where its frequency error is 1e-4. The sensitivities ``sigma = ds / dtheta`` (8, 10)
     follow exactly: ``N sigma' = P sigma + h dA_b (s + s')``.
 
+    **A frame that twists** (``[prior] frame_torsion``, :func:`frame_twist`): two more states,
+    the twist ``tau`` and its rate, ``s = (x, v, tau, tau')`` (10,), and an eleventh parameter
+    ``ln k_t``. The corners move by ``J q + j tau``, so with ``H = G + j j^T / I_w``:
+
+        v' = H F - (k_t / I_w) j tau - zu'' - (the leak),   I_w tau'' = j^T F - k_t tau.
+
+    The road's twist now loads the frame through the springs' warp deflection, and the
+    frame's twist takes part of it; a stiff frame (``k_t`` at the prior's high end) is the
+    rigid body but for a fast, weakly excited twist mode.
+
     :meth:`advance` runs a block of samples; :meth:`outputs` turns the states into the body
-    accelerations ``G F`` and their sensitivities.
+    accelerations (``G F``; ``H F - (k_t / I_w) j tau`` with a frame) and their sensitivities.
     """
 
     #: Deflection history kept for a spring law's rate (:func:`spring_rates`): every 5th
@@ -327,25 +461,24 @@ class SensitivityModel:
         self._hold = 0  # samples still not learnt after the model was on a stop
         self._warp = warp_vector(profile)
         self.history = np.zeros((0, 4)) if history is None else history[0]
+        self.count = len(self.theta)  # 10, or 11 with a frame's twist
+        self.stiffness_slopes = _padded(self.stiffness_slopes, self.count)
         springs = (self.rates, self.stiffness_slopes)
-        a, da = _continuous(profile, self.theta, warp_hz, springs=springs)
+        a, da, maps = _continuous(profile, self.theta, warp_hz, springs=springs)
+        size = a.shape[1]
         h = 0.5 * sample_time
-        n_inv = np.linalg.inv(np.eye(8)[None] - h * a)
-        self.phi = n_inv @ (np.eye(8)[None] + h * a)  # (16, 8, 8)
-        self.gamma = -h * n_inv[:, :, 4:]  # (16, 8, 4): B = (0, -I)
-        self.dphi = h * np.einsum("bac,bjcd->bjad", n_inv, da)  # (16, 10, 8, 8)
+        n_inv = np.linalg.inv(np.eye(size)[None] - h * a)
+        self.phi = n_inv @ (np.eye(size)[None] + h * a)  # (16, S, S)
+        self.gamma = -h * n_inv[:, :, 4:8]  # (16, S, 4): B = (0, -I, 0)
+        self.dphi = h * np.einsum("bac,bjcd->bjad", n_inv, da)  # (16, n, S, S)
         self._weights = 1 << np.arange(4)
-        jac = corner_jacobian(profile)
-        w0 = np.linalg.inv(mass_matrix(self.theta))
-        self.gain = jac @ w0 @ jac.T  # G = J W J^T
-        dm = mass_matrix_derivatives(self.theta)
-        self.dgain = np.zeros((10, 4, 4))
-        self.dgain[:6] = -np.einsum("ab,jbc,cd,ed->jae", jac @ w0, dm, w0, jac)
+        self.gain, self.dgain = maps["gain"], maps["dgain"]  # H = J W J^T (+ j j^T / I_w)
+        self.frame_gain, self.dframe_gain = maps["twist"], maps["dtwist"]  # k_t j / I_w
         self.stiffness = stiffness_matrix(profile, self.theta, self.rates)
         self._ext_of = 2 * np.array(CORNER_AXLE)  # each corner's extension branch in theta[6:]
-        self.state = np.zeros(8)
+        self.state = np.zeros(size)
         self.u_prev = np.zeros(4)
-        self.sens = np.zeros((8, 10))
+        self.sens = np.zeros((size, self.count))
         self.fresh = True
 
     def retarget(self, theta: FloatArray) -> SensitivityModel:
@@ -366,10 +499,10 @@ class SensitivityModel:
         self.fresh = True
 
     def advance(self, zu: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Run ``zu`` (n, 4); returns the states (n, 8) and their sensitivities (n, 8, 10)."""
+        """Run ``zu`` (n, 4); returns the states (n, S) and their sensitivities (n, S, p)."""
         n = zu.shape[0]
-        states = np.empty((n, 8))
-        sens_out = np.empty((n, 8, 10))
+        states = np.empty((n, self.state.shape[0]))
+        sens_out = np.empty((n, *self.sens.shape))
         s, sens, u_prev = self.state, self.sens, self.u_prev
         if self.fresh:
             u_prev[:] = zu[0]
@@ -377,7 +510,7 @@ class SensitivityModel:
         phi, gamma, dphi, weights = self.phi, self.gamma, self.dphi, self._weights
         for k in range(n):
             u = zu[k]
-            combo = int(weights @ (s[4:] > 0.0))
+            combo = int(weights @ (s[4:8] > 0.0))
             new = phi[combo] @ s + gamma[combo] @ (u_prev + u)
             sens = phi[combo] @ sens + (dphi[combo] @ (s + new)).T
             s = new
@@ -424,10 +557,11 @@ class SensitivityModel:
         return np.asarray(out)
 
     def outputs(self, states: FloatArray, sens: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Body accelerations ``G F`` (n, 4) and their sensitivities (n, 4, 10)."""
-        x, v = states[:, :4], states[:, 4:]
-        sx, sv = sens[:, :4], sens[:, 4:]
-        dampers = self.theta[6:]
+        """Body accelerations ``H F - k_t tau j / I_w`` (n, 4) and their sensitivities
+        (n, 4, p)."""
+        x, v = states[:, :4], states[:, 4:8]
+        sx, sv = sens[:, :4], sens[:, 4:8]
+        dampers = self.theta[6:RIGID_THETA]
         ext = v > 0.0
         c = np.where(ext, dampers[self._ext_of], dampers[self._ext_of + 1])
         force = -x @ self.stiffness.T - c * v  # (n, 4)
@@ -443,4 +577,9 @@ class SensitivityModel:
             dforce[:, :, 6 + k] -= np.where(inside, v, 0.0)
         dy = np.einsum("ab,nbj->naj", self.gain, dforce)
         dy += np.einsum("jab,nb->naj", self.dgain, force)
+        if self.count > RIGID_THETA:  # the frame's spring on the twist
+            tau = states[:, 8]
+            y -= np.outer(tau, self.frame_gain)
+            dy -= tau[:, None, None] * self.dframe_gain.T[None]
+            dy -= np.einsum("a,nj->naj", self.frame_gain, sens[:, 8])
         return y, dy

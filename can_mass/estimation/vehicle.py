@@ -42,7 +42,13 @@ The design (measured in docs/ml_design.md, "The vehicle estimator"):
    with the whole one at every check; a confirmed change keeps only the post-stop data, with the
    dampers (which a payload does not change) carried over as a prior. Estimates are reported
    inside the prior, flagged ``out_of_prior`` beyond it.
-6. **Sensor check.** The warp combination ``w^T zs''`` of a rigid body is zero, and the model
+6. **A frame that twists** (``[prior] frame_torsion``, a ladder-frame truck): the body's
+   front and rear halves roll apart against the frame's torsional stiffness ``k_t``, an
+   eleventh unknown (``ln k_t``) with two more model states (:func:`.rigid_body.frame_twist`).
+   Its cost is far from quadratic in ``k_t``, so the fit runs from several stiffnesses and as
+   a rigid body side by side for the first ``SEARCH_S`` of learning, and the one that fits
+   best goes on (:meth:`VehicleEstimator._search`).
+7. **Sensor check.** The warp combination ``w^T zs''`` of a rigid body is zero, and the model
    never predicts any; the residual's warp power is compared with the sensor noise's, and each
    corner's residual without its warp part with the other corners', to name a corner whose
    sensor disagrees (``sensor_inconsistent``). A twisting frame puts the warp on all four
@@ -79,18 +85,31 @@ from .base import (
     dict_fingerprint,
     state_field,
 )
-from .rigid_body import SensitivityModel, corner_load_jacobian, warp_vector
+from .rigid_body import (
+    RIGID_THETA,
+    SensitivityModel,
+    corner_load_jacobian,
+    parameter_count,
+    warp_vector,
+)
 
 #: Samples per estimate refresh: 0.1 s at 200 Hz, the MassEst period.
 REFRESH_S = 0.1
 #: Seconds between the global solutions and the load-change checks (as PCE-ML's CHECK_S).
 CHECK_S = 2.0
-#: Parameters: six of the body, four damper branches.
-N_THETA = 10
+#: Parameters of a rigid body: six of the body, four damper branches (an eleventh, the
+#: frame's ``ln k_t``, where the profile's frame twists: :func:`.rigid_body.parameter_count`).
+N_THETA = RIGID_THETA
 #: A sample beyond this [m/s^2] (about 1000 g) is no suspension's: refused.
 ABSURD_ACCELERATION = 1.0e4
 #: Learnt time [s] before the sensor check's means start, and their length before it judges.
 SENSOR_AFTER_S = 10.0
+#: Where in the log range of ``[prior] frame_torsion`` the fits of a twisting frame start,
+#: and the learnt time [s] after which only the best goes on (VehicleEstimator._search).
+START_TORSIONS = (1.0 / 6.0, 0.5)
+SEARCH_S = 60.0
+#: Memory [s of learning] of the residual power the search compares.
+SEARCH_MEMORY_S = 3.0
 #: Consecutive checks (2 s each) a corner must stand out for before it is named.
 SENSOR_CONFIRM = 3
 #: The 4th difference of white noise has 70 times its variance (1 + 16 + 36 + 16 + 1).
@@ -290,15 +309,22 @@ class VehicleConfig(EstimatorConfig):
         roll_hi = self.roll_index_range[1] * m_hi * half_t**2
         ixy = 0.3 * math.sqrt(pitch_hi * roll_hi)
         c_lo, c_hi = p.damping
-        lower = np.array([m_lo, a_lo, e_lo, pitch_lo, roll_lo, -ixy] + [c_lo] * 4)
-        upper = np.array([m_hi, a_hi, e_hi, pitch_hi, roll_hi, ixy] + [c_hi] * 4)
+        # A frame's torsion is searched as ln k_t, down to a fifth of the prior's low end; not
+        # beyond its high end: a stiffer twist mode would approach the sample rate, where the
+        # model's trapezoidal steps are poor (the rigid body is a fit of its own, _search).
+        frame = [] if p.frame_torsion is None else [math.log(v) for v in p.frame_torsion]
+        frame_lo = [] if p.frame_torsion is None else [frame[0] - math.log(5.0)]
+        lower = np.array([m_lo, a_lo, e_lo, pitch_lo, roll_lo, -ixy] + [c_lo] * 4 + frame[:1])
+        upper = np.array([m_hi, a_hi, e_hi, pitch_hi, roll_hi, ixy] + [c_hi] * 4 + frame[1:])
         box_lo = np.array(
             [m_lo / 2.0, 0.02 * length, -0.9 * half_t, pitch_lo / 5.0, roll_lo / 5.0, -3 * ixy]
             + [c_lo / 5.0] * 4
+            + frame_lo
         )
         box_hi = np.array(
             [m_hi * 2.0, 0.98 * length, 0.9 * half_t, pitch_hi * 5.0, roll_hi * 5.0, 3 * ixy]
             + [c_hi * 3.0] * 4
+            + frame[1:]
         )
         return lower, upper, box_lo, box_hi
 
@@ -360,6 +386,11 @@ class VehicleRun(EstimateRun):
     model_misfit: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
     #: Its statistic: the largest corner's ``|gamma|`` at the last check, shape (T,).
     misfit_gain: FloatArray = field(default_factory=lambda: np.empty(0))
+    #: The frame's torsional stiffness and its 1-sigma [N*m/rad], shape (T,); NaN for a
+    #: rigid profile (no ``[prior] frame_torsion``), inf where the search found the frame
+    #: rigid (VehicleEstimator._search).
+    frame_torsion: FloatArray = field(default_factory=lambda: np.empty(0))
+    frame_torsion_std: FloatArray = field(default_factory=lambda: np.empty(0))
 
 
 class _Quadratic:
@@ -370,11 +401,12 @@ class _Quadratic:
 
     def __init__(self, theta: FloatArray, post_stop: bool = False) -> None:
         self.theta = np.asarray(theta, dtype=np.float64).copy()
-        self.sts = np.zeros((N_THETA, N_THETA))
-        self.str = np.zeros(N_THETA)
+        size = self.theta.shape[0]
+        self.sts = np.zeros((size, size))
+        self.str = np.zeros(size)
         self.rr = 0.0
         self.n = 0.0
-        self.score_var = np.zeros((N_THETA, N_THETA))
+        self.score_var = np.zeros((size, size))
         self.post_stop = post_stop
 
     def moved(self, theta: FloatArray) -> _Quadratic:
@@ -442,7 +474,13 @@ class VehicleEstimator(BatchEstimator):
     _KIND = "VehicleEstimator"
     _VERSION = 1
 
-    def __init__(self, config: VehicleConfig | None = None, count: int = 4) -> None:
+    def __init__(
+        self,
+        config: VehicleConfig | None = None,
+        count: int = 4,
+        *,
+        start_torsion: float | None = None,
+    ) -> None:
         cfg = config if config is not None else VehicleConfig()
         if count != 4:
             raise ConfigError(
@@ -458,11 +496,6 @@ class VehicleEstimator(BatchEstimator):
         from scipy.signal import lfilter, lfilter_zi  # noqa: PLC0415  (lazy: see highpass())
 
         self._lfilter, self._lfilter_zi = lfilter, lfilter_zi
-        self._lower, self._upper, self._box_lo, self._box_hi = cfg.prior_box()
-        self._centre = 0.5 * (self._lower + self._upper)
-        self._centre[6:] = math.sqrt(prof.prior.damping[0] * prof.prior.damping[1])
-        self._centre[5] = 0.0
-        self._prior_scale = 0.5 * (self._upper - self._lower)
         self._warmup = round(cfg.warmup_s / cfg.sample_time)
         self._settle = round(cfg.settle_s / cfg.sample_time)
         self._check_every = round(CHECK_S / REFRESH_S)
@@ -470,10 +503,44 @@ class VehicleEstimator(BatchEstimator):
         self._lags = max(1, round(cfg.score_lags_s / REFRESH_S))
         m_lo, m_hi = prof.prior.total_mass
         self._prior_std_total = (m_hi - m_lo) / math.sqrt(12.0)
+        # A twisting frame (``[prior] frame_torsion``): the fit starts from each of
+        # START_TORSIONS and from a rigid body (``start_torsion`` inf: ten parameters), and
+        # the best goes on (_search); ``start_torsion`` given, from there alone.
+        twisting = parameter_count(prof) > RIGID_THETA
+        self._rival_starts: list[float] = []
+        self._rivals: list[VehicleEstimator] = []
+        if twisting and start_torsion is None:
+            lo, hi = (math.log(v) for v in prof.prior.frame_torsion)  # type: ignore[union-attr]
+            starts = [math.exp(lo + f * (hi - lo)) for f in START_TORSIONS] + [math.inf]
+            start_torsion, self._rival_starts = starts[0], starts[1:]
+        if start_torsion is not None and not (
+            isinstance(start_torsion, int | float) and start_torsion > 0
+        ):
+            raise ConfigError(f"start_torsion {start_torsion!r} N*m/rad must be > 0 (inf: rigid)")
+        self._set_parameters(twisting and start_torsion != math.inf)
+        self._rigid_fit_of_a_frame = twisting and self._n == RIGID_THETA
+        self._start = self._centre.copy()
+        if self._n > RIGID_THETA:
+            assert start_torsion is not None
+            log_torsion = math.log(start_torsion)
+            self._start[RIGID_THETA] = float(np.clip(log_torsion, self._lower[-1], self._upper[-1]))
         self._allocate()
         self.reset()
 
     # ------------------------------------------------------------------ set-up
+    def _set_parameters(self, frame: bool) -> None:
+        """The parameter vector's prior and search box: ten parameters, or eleven with the
+        frame's ``ln k_t`` (the profile's frame twists and this fit is not the rigid one)."""
+        prof = self.config.profile
+        n = RIGID_THETA + int(frame)
+        lower, upper, box_lo, box_hi = (v[:n] for v in self.config.prior_box())
+        self._n = n
+        self._lower, self._upper, self._box_lo, self._box_hi = lower, upper, box_lo, box_hi
+        self._centre = 0.5 * (lower + upper)  # a frame's: the geometric mean
+        self._centre[6:RIGID_THETA] = math.sqrt(prof.prior.damping[0] * prof.prior.damping[1])
+        self._centre[5] = 0.0
+        self._prior_scale = 0.5 * (upper - lower)
+
     def _allocate(self) -> None:
         b = self._block
         self._buf = np.zeros((2, b, 4))  # zu'', zs''
@@ -485,7 +552,7 @@ class VehicleEstimator(BatchEstimator):
         self._k_reset = 0
         self._model = SensitivityModel(self.config.profile, self._centre, self.config.sample_time,
                                        self.config.warp_hz)  # fmt: skip
-        self._hp_state = np.zeros((3, 8 + 4 * N_THETA))
+        self._hp_state = np.zeros((3, 8 + 4 * self._n))
         self._hp_fresh = True
         self._warm = 0
         self._clip_hold = 0  # samples still not learnt after a clipped one
@@ -493,10 +560,10 @@ class VehicleEstimator(BatchEstimator):
         self._clipped_n = 0
         self._gens: list[_Quadratic] = []
         self._prior = _Quadratic(self._centre)  # the carried dampers after a load change
-        self._scores = np.zeros((self._lags, N_THETA))  # the last blocks' scores, newest last
+        self._scores = np.zeros((self._lags, self._n))  # the last blocks' scores, newest last
         self._nw = 1.0 - np.arange(1, self._lags + 1) / (self._lags + 1)  # Bartlett weights
         self._theta = self._centre.copy()
-        self._fit = _Fit(self._centre.copy(), np.eye(N_THETA), np.zeros((N_THETA,) * 2), False,
+        self._fit = _Fit(self._centre.copy(), np.eye(self._n), np.zeros((self._n,) * 2), False,
                          0.0)  # fmt: skip
         self._z_tail = np.zeros((4, 4))
         self._tail_n = 0
@@ -509,6 +576,8 @@ class VehicleEstimator(BatchEstimator):
         self._model_power = np.zeros(4)
         self._warp_power = 0.0
         self._learnt = 0.0  # samples learnt from since the reset
+        # residual power per learnt sample of the last blocks learnt from (newest last)
+        self._block_power = np.full(round(SEARCH_MEMORY_S / REFRESH_S), np.nan)
         self._sensor_blocks = 0  # blocks in the sensor check's means
         self._sensor_run = np.zeros(4, dtype=np.int64)  # consecutive checks a corner stood out
         self._misfit_run = 0  # consecutive checks the model did not fit
@@ -609,7 +678,8 @@ class VehicleEstimator(BatchEstimator):
 
     @property
     def theta(self) -> FloatArray:
-        """The parameter vector (10,): M, a, e, Iyy, Ixx, Ixy, the four damper branches."""
+        """The parameter vector (10,): M, a, e, Iyy, Ixx, Ixy, the four damper branches; (11,)
+        with a twisting frame's ``ln k_t``."""
         return self._theta.copy()
 
     @property
@@ -631,8 +701,9 @@ class VehicleEstimator(BatchEstimator):
         self._pos = 0
         self._gated = False
         self._gate_buf[:] = 1.0
-        self._theta = self._centre.copy()
+        self._theta = self._start.copy()
         self._retarget(self._theta)
+        self._rivals = [VehicleEstimator(self.config, start_torsion=t) for t in self._rival_starts]
         self.restart_filter()
         self._gens = [_Quadratic(self._theta)]
         self._prior = _Quadratic(self._centre)
@@ -647,6 +718,7 @@ class VehicleEstimator(BatchEstimator):
         self._model_power[:] = 0.0
         self._warp_power = 0.0
         self._learnt = 0.0
+        self._block_power[:] = np.nan
         self._excited_n = self._clipped_n = 0
         self._sensor_blocks = 0
         self._sensor_run[:] = 0
@@ -693,10 +765,57 @@ class VehicleEstimator(BatchEstimator):
         self._k += 1
         if self._pos == self._block:
             self._end_block()
+        if self._rivals:
+            for rival in self._rivals:
+                rival._step(zu, zs, gate)
+            if self._pos == 0 and self._blocks % self._check_every == 0:
+                self._search()
 
     def _flush(self) -> None:
         if self._pos:
             self._end_block()
+        for rival in self._rivals:
+            rival._flush()
+
+    def _search(self) -> None:
+        """A twisting frame's stiffness is found by a search, not a walk: the fit runs from
+        each of ``START_TORSIONS`` of the prior's (log) range and as a rigid body (ten
+        parameters) side by side, and at every check (2 s) the estimator carries on with the
+        one whose model leaves the least residual (:meth:`_cost_per_sample`); after
+        ``SEARCH_S`` of learning the others stop. Measured (docs/ml_design.md, "A frame that
+        twists"): from one start a soft frame's fit walked to a stiff one, +-20 % in total
+        mass; a rigid truck fitted as a stiff frame was 0.5 points further off than as a
+        rigid body (the trapezoidal steps of a twist mode near the sample rate); a soft
+        frame's fit took 50 s of a harsh drive to settle."""
+        cfg = self.config
+        if self._learnt < cfg.min_samples_s / cfg.sample_time:
+            return
+        field = [self, *self._rivals]
+        costs = [est._cost_per_sample() for est in field]
+        best = int(np.argmin(costs))
+        if best:
+            self._trade_places(self._rivals[best - 1])
+        if self._learnt >= SEARCH_S / cfg.sample_time:
+            self._rivals = []
+
+    def _cost_per_sample(self) -> float:
+        """The model's residual power per learnt sample, the median over the blocks of the
+        last ``SEARCH_MEMORY_S`` of learning (inf before any). Not the generations' sums: a
+        fit that just moved dropped them, and with them what its cost was; not a mean: the
+        blocks after a retarget carry the model's transient, hundreds of times the noise."""
+        if np.all(np.isnan(self._block_power)):
+            return math.inf
+        return float(np.nanmedian(self._block_power))
+
+    def _trade_places(self, rival: VehicleEstimator) -> None:
+        """Carry on with ``rival``'s fit and let it carry this one's: the two exchange all
+        they learnt (both are this class on the same configuration and data); the list of
+        rivals stays with this estimator."""
+        mine, theirs = dict(vars(self)), dict(vars(rival))
+        for state in (mine, theirs):
+            del state["_rivals"]
+        vars(self).update(theirs)
+        vars(rival).update(mine)
 
     def _end_block(self) -> None:
         """Advance the model over a block, fold its residuals into the current generation,
@@ -706,14 +825,14 @@ class VehicleEstimator(BatchEstimator):
         model = self._model
         states, sens = model.advance(zu)
         y, dy = model.outputs(states, sens)
-        both = np.concatenate((zs - y, dy.reshape(n, 4 * N_THETA), y), axis=1)
+        both = np.concatenate((zs - y, dy.reshape(n, 4 * self._n), y), axis=1)
         if self._hp_fresh:
             self._hp_state = self._lfilter_zi(self._hp_b, self._hp_a)[:, None] * both[0][None, :]
             self._hp_fresh = False
         high, self._hp_state = self._lfilter(
             self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state
         )
-        resid, sens_high = high[:, :4], high[:, 4:-4].reshape(n, 4, N_THETA)
+        resid, sens_high = high[:, :4], high[:, 4:-4].reshape(n, 4, self._n)
         noise_var = self._update_noise(zs)
         self.excited = self._update_excitation(zu, noise_var)
         weight = self._gate_buf[:n] * ~model.on_stops(states)  # a spring law's stops (gate)
@@ -747,13 +866,20 @@ class VehicleEstimator(BatchEstimator):
             gen.n += float(weight.sum())
             gen.score_var += self._score_variance(-2.0 * (str_ - sts @ (self._theta - gen.theta)))
             self._check_sensors(resid, high[:, -4:], weight)
-            self._learnt += float(weight.sum())
+            self._note_learnt(resid, weight)
         self._pos = 0
         self._blocks += 1
         if self._gated:
             self._gate_buf[:] = 1.0
             self._gated = False
         self._refresh(learnt)
+
+    def _note_learnt(self, resid: FloatArray, weight: FloatArray) -> None:
+        """Count the block's learnt samples, and keep its residual power per learnt sample,
+        what the search over a frame's starts compares (:meth:`_cost_per_sample`)."""
+        self._learnt += float(weight.sum())
+        self._block_power[:-1] = self._block_power[1:]
+        self._block_power[-1] = float(np.sum(weight[:, None] * resid * resid) / weight.sum())
 
     def _clipped(self, n: int) -> BoolArray:
         """The block's samples (n,) with a reading at full scale; counted while excited (the
@@ -812,6 +938,7 @@ class VehicleEstimator(BatchEstimator):
         scale[0] = 0.03 * abs(theta[0])
         scale[1:3] = 0.05
         scale[5] = 0.1 * math.sqrt(abs(theta[3] * theta[4]))
+        scale[RIGID_THETA:] = 0.15  # ln k_t: 15 % of the frame's stiffness
         return scale * self.config.keep_radius
 
     def _solve(self, gens: list[_Quadratic], prior: _Quadratic | None = None) -> _Fit:
@@ -832,15 +959,41 @@ class VehicleEstimator(BatchEstimator):
         try:
             step = scale * np.linalg.solve(hs, rhs * scale)
             h_inv = scale[:, None] * np.linalg.inv(hs) * scale[None, :]
+            theta = self._inside_box(anchor, step, hs, rhs * scale)
         except np.linalg.LinAlgError:
             return self._fit
-        theta = np.clip(anchor + step, self._box_lo, self._box_hi)
         score_var = _psd(0.25 * (total.score_var + prior.score_var), scale)
         cov = h_inv @ score_var @ h_inv
         n = total.n
         ready = n >= self.config.min_samples_s / self.config.sample_time
         ready = ready and bool(np.all(np.diag(cov) > 0.0))
         return _Fit(theta, hess, cov, ready, n)
+
+    def _inside_box(
+        self, anchor: FloatArray, step: FloatArray, hs: FloatArray, rhs: FloatArray
+    ) -> FloatArray:
+        """The minimum inside the search box: parameters the unconstrained step puts beyond
+        it are held at its edge and the others solved again with them held (an active set).
+        Clipping alone would leave the others where they compensate for the held one's
+        excess: a frame found rigid sits at its ``ln k_t``'s edge, and clipped alone it
+        dragged the mass and the CG with it (measured: -13 % on a rigid truck at 1.5 m/s).
+        ``hs``, ``rhs``: the Hessian and the gradient in units of the prior's scale."""
+        lo, hi, scale = self._box_lo, self._box_hi, self._prior_scale
+        theta = anchor + step
+        held = np.zeros(theta.shape[0], dtype=bool)
+        for _ in range(theta.shape[0]):
+            beyond = ~held & ((theta < lo) | (theta > hi))
+            if not beyond.any():
+                break
+            held |= beyond
+            theta = np.clip(theta, lo, hi)
+            fixed = (theta - anchor) / scale
+            free = ~held
+            if not free.any():
+                break
+            sub = rhs[free] - hs[np.ix_(free, held)] @ fixed[held]
+            theta[free] = anchor[free] + scale[free] * np.linalg.solve(hs[np.ix_(free, free)], sub)
+        return np.asarray(np.clip(theta, lo, hi))
 
     def _refresh(self, learnt: bool) -> None:
         """The estimate every block; every 2 s the model follows it (a new generation), stale
@@ -851,6 +1004,7 @@ class VehicleEstimator(BatchEstimator):
             # The quadratics describe the cost near the model's parameters: no step goes further.
             base = self._model.theta
             limit = self.config.step_limit * np.maximum(np.abs(base), self._min_step)
+            limit[RIGID_THETA:] = self.config.step_limit  # ln k_t: a factor 1.6 at most
             fit.theta = base + np.clip(fit.theta - base, -limit, limit)
             self._fit = fit
             self._theta = fit.theta
@@ -865,7 +1019,7 @@ class VehicleEstimator(BatchEstimator):
     @property
     def _min_step(self) -> FloatArray:
         """Parameters that may be 0 step by at least this (the CG's lateral offset, ``Ixy``)."""
-        out = np.zeros(N_THETA)
+        out = np.zeros(self._n)
         out[1:3] = 0.2
         out[5] = 0.05 * math.sqrt(abs(self._theta[3] * self._theta[4]))
         return out
@@ -879,7 +1033,8 @@ class VehicleEstimator(BatchEstimator):
         if np.max(moved) > self.config.retarget / self.config.keep_radius:
             rel = np.abs(theta - model_theta) / np.maximum(np.abs(model_theta), 1e-9)
             settle = self.config.settle_rel
-            big = rel[0] > settle or float(np.max(rel[6:])) > 5 * settle
+            big = rel[0] > settle or float(np.max(rel[6:RIGID_THETA])) > 5 * settle
+            big = big or bool(np.any(np.abs(theta - model_theta)[RIGID_THETA:] > 5 * settle))
             self._retarget(theta)
             self._gens.append(_Quadratic(theta, self._gens[-1].post_stop))
             if big:
@@ -935,7 +1090,7 @@ class VehicleEstimator(BatchEstimator):
         """The dampers a payload does not change, as a prior quadratic for the new load: the old
         fit's marginal curvature of the four branches at its estimate."""
         h = old.hess
-        body, damp = slice(0, 6), slice(6, N_THETA)
+        body, damp = slice(0, 6), slice(6, self._n)  # the dampers (and a frame's torsion)
         out = _Quadratic(old.theta)
         try:
             marg = h[damp, damp] - h[damp, body] @ np.linalg.solve(h[body, body], h[body, damp])
@@ -1058,7 +1213,8 @@ class VehicleEstimator(BatchEstimator):
         out[_R_BODY] = (mc, ac, ec, 0.0)
         out[_R_BODY_STD] = (total_std, a_std, e_std, 0.0)
         out[_R_INERTIA] = (theta[3], theta[4], std[3], std[4])
-        dampers = theta[6:]
+        dampers = theta[6:RIGID_THETA]
+        out[_R_FRAME] = self._frame_row(theta, std)
         out[_R_EXT] = dampers[[0, 0, 2, 2]]
         out[_R_CMP] = dampers[[1, 1, 3, 3]]
         out[_R_FLAGS] = (ready, beyond and ready, self.excited, self.verifying)
@@ -1067,6 +1223,17 @@ class VehicleEstimator(BatchEstimator):
         self.ready = ready
         self.out_of_prior = beyond and ready
         self._published += 1
+
+    def _frame_row(self, theta: FloatArray, std: FloatArray) -> FloatArray:
+        """The published row of the frame: ``(k_t, its 1-sigma, NaN, NaN)`` [N*m/rad]; inf
+        where the search found the frame rigid, all NaN for a rigid profile."""
+        row = np.full(4, np.nan)
+        if self._rigid_fit_of_a_frame:
+            row[:2] = (math.inf, 0.0)
+        elif self._n > RIGID_THETA:
+            torsion = math.exp(float(theta[RIGID_THETA]))
+            row[:2] = (torsion, torsion * std[RIGID_THETA])
+        return row
 
     def _with_tolerances(
         self,
@@ -1123,6 +1290,8 @@ class VehicleEstimator(BatchEstimator):
             sensor_inconsistent=h[:, _R_SENSOR] > 0.5,
             model_misfit=h[:, _R_MISFIT, 0] > 0.5,
             misfit_gain=h[:, _R_MISFIT, 1].copy(),
+            frame_torsion=h[:, _R_FRAME, 0].copy(),
+            frame_torsion_std=h[:, _R_FRAME, 1].copy(),
         )
 
     # ------------------------------------------------------------------ persistence
@@ -1157,15 +1326,15 @@ class VehicleEstimator(BatchEstimator):
         """Resume from :meth:`state_dict`; StateFileError if it does not fit (nothing changes)."""
         self._check_state_header(state)
         big = (-1e30, 1e30)
-        shape = (N_THETA, N_THETA)
-        theta = state_field(state, "theta", (N_THETA,), float, big)
-        prior_theta = state_field(state, "prior_theta", (N_THETA,), float, big)
+        shape = (self._n, self._n)
+        theta = state_field(state, "theta", (self._n,), float, big)
+        prior_theta = state_field(state, "prior_theta", (self._n,), float, big)
         for name, value in (("theta", theta), ("prior_theta", prior_theta)):
             if np.any(value < self._box_lo) or np.any(value > self._box_hi):
                 raise StateFileError(f"state field {name!r} lies outside the search box")
         merged = _Quadratic(theta)
         merged.sts = state_field(state, "sts", shape, float, big)
-        merged.str = state_field(state, "str", (N_THETA,), float, big)
+        merged.str = state_field(state, "str", (self._n,), float, big)
         merged.rr = float(state_field(state, "rr", (), float, (0.0, 1e30)))
         merged.n = float(state_field(state, "samples", (), float, (0.0, 1e13)))
         merged.score_var = state_field(state, "score_var", shape, float, big)
@@ -1185,6 +1354,7 @@ class VehicleEstimator(BatchEstimator):
         changes = int(state_field(state, "changes", (), int, (0, 10**9)))
         counts = state_field(state, "sensor_inconsistent_count", (4,), int, (0, 10**12))
         self.reset()
+        self._rivals = []  # the state knows its frame: no search
         self._theta = theta
         self._retarget(theta)
         self._gens = [merged, _Quadratic(theta)]
@@ -1211,8 +1381,8 @@ def _psd(matrix: FloatArray, scale: FloatArray) -> FloatArray:
 
 # Rows of the published array (_ROWS, 4): what run() records after each sample.
 (_R_LOAD, _R_LOAD_STD, _R_AXLE, _R_BODY, _R_BODY_STD, _R_INERTIA, _R_EXT, _R_CMP, _R_FLAGS,
- _R_SENSOR, _R_MISFIT) = range(11)  # fmt: skip
-_ROWS = 11
+ _R_SENSOR, _R_MISFIT, _R_FRAME) = range(12)  # fmt: skip
+_ROWS = 12
 
 
 __all__ = ["VehicleConfig", "VehicleEstimator", "VehicleRun"]

@@ -207,6 +207,11 @@ class PriorRanges:
     damping : (float, float)
         Each damper branch of one corner [N*s/m]. By default half the smallest nominal to
         1.5 times the largest.
+    frame_torsion : (float, float) or None
+        Torsional stiffness of the frame between the front and rear axles [N*m/rad], for a
+        vehicle whose frame twists (a ladder-frame truck): the vehicle estimator then fits it
+        as an eleventh unknown (:mod:`can_mass.estimation.rigid_body`), or finds it rigid.
+        None (the default): the body is rigid.
     """
 
     total_mass: tuple[float, float]
@@ -214,6 +219,7 @@ class PriorRanges:
     cg_lateral: tuple[float, float]
     corner_mass: tuple[float, float]
     damping: tuple[float, float]
+    frame_torsion: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -271,7 +277,7 @@ class VehicleProfile:
     #: A tolerance at or beyond this is no tolerance but an unknown spring or sensor.
     MAX_TOLERANCE = 0.5
     PRIOR_REQUIRED = frozenset({"total_mass", "cg_from_front", "cg_lateral"})
-    PRIOR_OPTIONAL = frozenset({"corner_mass", "damping"})
+    PRIOR_OPTIONAL = frozenset({"corner_mass", "damping", "frame_torsion"})
 
     # -- reading --------------------------------------------------------------------------
     @classmethod
@@ -431,7 +437,10 @@ class VehicleProfile:
                 c for axle in axles for c in (axle.damper_extension, axle.damper_compression)
             ]
             damping = (0.5 * min(nominal), 1.5 * max(nominal))
-        return PriorRanges(total, cg_x, cg_y, corner, damping)
+        frame = None
+        if "frame_torsion" in table:
+            frame = _range(where, "frame_torsion", table["frame_torsion"], positive=True)
+        return PriorRanges(total, cg_x, cg_y, corner, damping, frame)
 
     # -- writing --------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -465,6 +474,12 @@ class VehicleProfile:
                 "cg_lateral": list(prior.cg_lateral),
                 "corner_mass": list(prior.corner_mass),
                 "damping": list(prior.damping),
+                # only where given: a rigid profile keeps its tables (and fingerprints)
+                **(
+                    {}
+                    if prior.frame_torsion is None
+                    else {"frame_torsion": list(prior.frame_torsion)}
+                ),
             },
             **inputs,
             **calibration,
