@@ -28,6 +28,7 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from can_mass import VehicleProfile  # noqa: E402
 from can_mass.estimation import (  # noqa: E402
     EkfConfig,
     EkfEstimator,
@@ -164,6 +165,7 @@ def print_daemon_step(steps: int, repeats: int) -> None:
     from can_mass.sim import Scenario, simulate  # noqa: PLC0415  (only this section needs it)
 
     drive = simulate(Scenario(duration=(steps + 2000) * 0.005, seed=1))
+    truck = VehicleProfile.named("truck")
     zu, zs = drive.zu_dd, drive.zs_dd
     print("daemon step, four corners of one sample (lists of floats, a default drive):")
     cost = {}
@@ -172,6 +174,8 @@ def print_daemon_step(steps: int, repeats: int) -> None:
         ("PCE-ML (default)", partial(PceMlEstimator, PceMlConfig())),
         ("PCE (--method paper)", partial(PceEstimator, PceConfig())),
         ("vehicle (issue 19)", partial(VehicleEstimator, VehicleConfig())),
+        # a profile whose frame twists: three fits side by side in its first 60 s of learning
+        ("vehicle, truck search", partial(VehicleEstimator, VehicleConfig(profile=truck))),
     ):
         best = float("inf")
         for _ in range(repeats):
@@ -188,6 +192,8 @@ def print_daemon_step(steps: int, repeats: int) -> None:
     print(f"  ratio PCE-ML / paper: {ratio:.2f} (both measured in this run)")
     ratio = cost["vehicle (issue 19)"] / cost["PCE-ML (default)"]
     print(f"  ratio vehicle / PCE-ML: {ratio:.2f} (both measured in this run; issue 19: <= 1.5)")
+    ratio = cost["vehicle, truck search"] / cost["vehicle (issue 19)"]
+    print(f"  ratio truck's frame search / vehicle: {ratio:.2f} (the search's 60 s, then 1)")
     print()
 
 

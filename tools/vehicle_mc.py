@@ -282,16 +282,16 @@ def tables(results: list[dict[str, Any]]) -> str:
 
 
 def _by_frame(plain: list[dict[str, Any]]) -> list[str]:
-    """The vehicle estimator against issue 19's acceptance lines, by vehicle and frame (and the
-    truck's speeds that clip its sensors apart)."""
+    """The vehicle estimator against issue 19's acceptance lines, by vehicle and frame, the
+    truck's speeds apart (its wheel sensors clip at 8-12 m/s, docs/ml_design.md)."""
 
     def kind(r: dict[str, Any]) -> str:
         run = r["run"]
         if run["vehicle"] != "truck":
             return str(run["vehicle"])
-        if run["frame_torsion"] is not None:
-            return "truck, twisting frame"
-        return "truck, rigid, " + ("1.5-4 m/s" if run["speed"] < 6.0 else "8-12 m/s (clipping)")
+        frame = "rigid" if run["frame_torsion"] is None else "twisting frame"
+        speed = "1.5-4 m/s" if run["speed"] < 6.0 else f"{run['speed']:g} m/s"
+        return f"truck, {frame}, {speed}"
 
     title = ("Vehicle estimator by vehicle and frame (issue 19's acceptance: 3 / 2 / 1 / 0.5 %, "
              "CG 5 / 2 cm at 120 / 300 s, corners 2 %, split 0.5 pp, 1 sigma 55-85 %, "
@@ -301,7 +301,9 @@ def _by_frame(plain: list[dict[str, Any]]) -> list[str]:
                      "worst a 120 / 300 s [cm]", "worst corner 300 s [%]",
                      "worst split 300 s [pp]", "total in 1 / 2 sigma",
                      "corners in 1 / 2 sigma")  # fmt: skip
-    for group in sorted({kind(r) for r in plain}):
+    order = {kind(r): (r["run"]["vehicle"], r["run"]["frame_torsion"] is not None,
+                       min(r["run"]["speed"], 4.0)) for r in plain}  # fmt: skip
+    for group in sorted(order, key=order.__getitem__):
         rows = [r["methods"]["vehicle"] for r in plain if kind(r) == group]
         worst = [_worst([x["total"].get(c, float("nan")) for x in rows]) for c in CHECKS]
         cg = [100 * _worst([x["cg"].get(c, float("nan")) for x in rows]) for c in (120.0, 300.0)]

@@ -187,6 +187,11 @@ class VehicleConfig(EstimatorConfig):
         Newey-West lag window [s].
     model_floor : float
         Relative 1-sigma added in quadrature to the total and the corner loads.
+    frame_floor : float
+        Relative 1-sigma added on top where the fit holds a twisting frame: the frame model's
+        own error (its halves, its axis, its leak). Measured on the Monte Carlo's 15 twisting
+        trucks at 1.5-8 m/s (docs/ml_design.md, "A frame that twists"): 0.1-1.1 % at 300 s,
+        half of them beyond 0.5 %, where the fit's own 1-sigma was 0.1-0.3 %.
     cg_floor : float
         1-sigma [m] added in quadrature to the centre of gravity.
     converged_rel_std : float
@@ -231,6 +236,7 @@ class VehicleConfig(EstimatorConfig):
     change_confirm: int = 3
     score_lags_s: float = 3.0
     model_floor: float = 0.002
+    frame_floor: float = 0.006
     cg_floor: float = 0.005
     converged_rel_std: float = 0.02
     sensor_gain: float = 0.15
@@ -256,7 +262,8 @@ class VehicleConfig(EstimatorConfig):
                      "sensor_warp", "misfit_gain"):  # fmt: skip
             check_positive(name, getattr(self, name))
         check_positive("saturation", self.saturation)
-        for name in ("min_excitation", "change_rel", "model_floor", "cg_floor", "clip_hold_s",
+        for name in ("min_excitation", "change_rel", "model_floor", "frame_floor", "cg_floor",
+                     "clip_hold_s",
                      "clip_rel_std", "clip_cg_std"):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
@@ -273,11 +280,11 @@ class VehicleConfig(EstimatorConfig):
 
     def to_dict(self) -> dict[str, Any]:
         """JSON values; the profile as its TOML tables (not where it was read from). Without
-        ``misfit_gain``: it judges the fit and changes nothing learnt, so a state saved under
-        another threshold (or before it existed, issue 20) keeps its fingerprint."""
+        ``misfit_gain`` and ``frame_floor``: they judge the fit and change nothing learnt, so
+        a state saved under other values (or before they existed) keeps its fingerprint."""
         out: dict[str, Any] = {}
         for name in self.__dataclass_fields__:
-            if name.startswith("_") or name == "misfit_gain":
+            if name.startswith("_") or name in ("misfit_gain", "frame_floor"):
                 continue
             value = getattr(self, name)
             if name == "profile":
@@ -1181,7 +1188,7 @@ class VehicleEstimator(BatchEstimator):
         load_var = np.einsum("ij,jk,ik->i", jac, cov[:3, :3], jac)
         # The model's own floor and what clipping costs (see VehicleConfig.clip_rel_std).
         clip_share = self._clipped_n / max(self._excited_n, 1)
-        rel_var = cfg.model_floor**2 + (cfg.clip_rel_std * clip_share) ** 2
+        rel_var = self._relative_floor(clip_share)
         cg_floor = math.hypot(cfg.cg_floor, cfg.clip_cg_std * clip_share)
         load_std = np.sqrt(np.maximum(load_var, 0.0) + rel_var * loads**2)
         axle = np.array(prof.static_axle_loads(mc, ac))
@@ -1223,6 +1230,16 @@ class VehicleEstimator(BatchEstimator):
         self.ready = ready
         self.out_of_prior = beyond and ready
         self._published += 1
+
+    def _relative_floor(self, clip_share: float) -> float:
+        """The relative variance added to the total, corner and axle loads: the model's floor,
+        what clipping costs (:attr:`VehicleConfig.clip_rel_std`) and a twisting frame's own
+        model error (:attr:`VehicleConfig.frame_floor`)."""
+        cfg = self.config
+        rel_var = cfg.model_floor**2 + (cfg.clip_rel_std * clip_share) ** 2
+        if self._n > RIGID_THETA:
+            rel_var += cfg.frame_floor**2
+        return rel_var
 
     def _frame_row(self, theta: FloatArray, std: FloatArray) -> FloatArray:
         """The published row of the frame: ``(k_t, its 1-sigma, NaN, NaN)`` [N*m/rad]; inf

@@ -142,6 +142,11 @@ def test_a_twisting_frame_is_fitted_and_the_rigid_body_cannot_be() -> None:
     assert abs(total) < 0.015, total
     assert abs(r.cg_from_front[-1] - d.cg_from_front[-1]) < 0.02
     assert abs(r.frame_torsion[-1] / 5e5 - 1.0) < 0.1
+    # the frame model's own error is in the 1-sigma (with the profile's spring tolerance)
+    floor = VehicleConfig().frame_floor
+    assert r.total_mass_std[-1] / r.total_mass[-1] > math.hypot(
+        floor, TRUCK.mass_scale_tolerance(0)
+    )
     assert np.max(np.abs(rigid.total_mass[-2000:] / d.total_mass[-1] - 1.0)) > 2 * abs(total)
     assert not r.sensor_inconsistent.any()
     assert np.all(np.isnan(rigid.frame_torsion))
