@@ -108,6 +108,9 @@ SENSOR_AFTER_S = 10.0
 #: and the learnt time [s] after which only the best goes on (VehicleEstimator._search).
 START_TORSIONS = (1.0 / 6.0, 0.5)
 SEARCH_S = 60.0
+#: A rival whose residual is this many times a ready fit's stops before SEARCH_S (measured:
+#: the winner's 1.2-1.3 against 6-90 once it is ready, docs/ml_design.md).
+SEARCH_DROP = 5.0
 #: Memory [s of learning] of the residual power the search compares.
 SEARCH_MEMORY_S = 3.0
 #: Consecutive checks (2 s each) a corner must stand out for before it is named.
@@ -793,7 +796,8 @@ class VehicleEstimator(BatchEstimator):
         twists"): from one start a soft frame's fit walked to a stiff one, +-20 % in total
         mass; a rigid truck fitted as a stiff frame was 0.5 points further off than as a
         rigid body (the trapezoidal steps of a twist mode near the sample rate); a soft
-        frame's fit took 50 s of a harsh drive to settle."""
+        frame's fit took 50 s of a harsh drive to settle. A rival ``SEARCH_DROP`` times
+        worse than a ready fit stops earlier."""
         cfg = self.config
         if self._learnt < cfg.min_samples_s / cfg.sample_time:
             return
@@ -802,8 +806,15 @@ class VehicleEstimator(BatchEstimator):
         best = int(np.argmin(costs))
         if best:
             self._trade_places(self._rivals[best - 1])
+            costs[0], costs[best] = costs[best], costs[0]
         if self._learnt >= SEARCH_S / cfg.sample_time:
             self._rivals = []
+        elif self._fit.ready:  # a rival far behind a ready fit stops early (CPU)
+            self._rivals = [
+                rival
+                for rival, cost in zip(self._rivals, costs[1:], strict=True)
+                if cost <= SEARCH_DROP * costs[0]
+            ]
 
     def _cost_per_sample(self) -> float:
         """The model's residual power per learnt sample, the median over the blocks of the
