@@ -176,6 +176,11 @@ def print_daemon_step(steps: int, repeats: int) -> None:
         ("vehicle (issue 19)", partial(VehicleEstimator, VehicleConfig())),
         # a profile whose frame twists: three fits side by side in its first 60 s of learning
         ("vehicle, truck search", partial(VehicleEstimator, VehicleConfig(profile=truck))),
+        # ... and the one fit that goes on after it (eleven parameters, ten states)
+        (
+            "vehicle, truck frame",
+            partial(VehicleEstimator, VehicleConfig(profile=truck), start_torsion=1e6),
+        ),
     ):
         best = float("inf")
         for _ in range(repeats):
@@ -193,7 +198,9 @@ def print_daemon_step(steps: int, repeats: int) -> None:
     ratio = cost["vehicle (issue 19)"] / cost["PCE-ML (default)"]
     print(f"  ratio vehicle / PCE-ML: {ratio:.2f} (both measured in this run; issue 19: <= 1.5)")
     ratio = cost["vehicle, truck search"] / cost["vehicle (issue 19)"]
-    print(f"  ratio truck's frame search / vehicle: {ratio:.2f} (the search's 60 s, then 1)")
+    print(f"  ratio truck's frame search / vehicle: {ratio:.2f} (the first 60 s of learning)")
+    ratio = cost["vehicle, truck frame"] / cost["PCE-ML (default)"]
+    print(f"  ratio truck's frame fit / PCE-ML: {ratio:.2f} (after the search)")
     print()
 
 
