@@ -217,8 +217,6 @@ class VehicleConfig(EstimatorConfig):
     sensor_gain: float = 0.15
     sensor_warp: float = 1.5
     misfit_gain: float = 0.02
-    misfit_window_s: float = 60.0
-    misfit_curvature: float = 0.5
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -236,8 +234,7 @@ class VehicleConfig(EstimatorConfig):
         for name in ("noise_std_prior", "stop_s", "warmup_s", "min_samples_s", "change_min_s",
                      "verify_s",
                      "change_z", "score_lags_s", "converged_rel_std", "sensor_gain",
-                     "sensor_warp", "misfit_gain", "misfit_window_s",
-                     "misfit_curvature"):  # fmt: skip
+                     "sensor_warp", "misfit_gain"):  # fmt: skip
             check_positive(name, getattr(self, name))
         check_positive("saturation", self.saturation)
         for name in ("min_excitation", "change_rel", "model_floor", "cg_floor", "clip_hold_s",
@@ -261,7 +258,7 @@ class VehicleConfig(EstimatorConfig):
         another threshold (or before it existed, issue 20) keeps its fingerprint."""
         out: dict[str, Any] = {}
         for name in self.__dataclass_fields__:
-            if name.startswith("_") or name.startswith("misfit_"):
+            if name.startswith("_") or name == "misfit_gain":
                 continue
             value = getattr(self, name)
             if name == "profile":
@@ -363,8 +360,6 @@ class VehicleRun(EstimateRun):
     model_misfit: BoolArray = field(default_factory=lambda: np.empty(0, dtype=bool))
     #: Its statistic: the largest corner's ``|gamma|`` at the last check, shape (T,).
     misfit_gain: FloatArray = field(default_factory=lambda: np.empty(0))
-    #: The spring curvature the residual holds and the profile lacks [1/m], shape (T,).
-    misfit_curvature: FloatArray = field(default_factory=lambda: np.empty(0))
 
 
 class _Quadratic:
@@ -517,14 +512,6 @@ class VehicleEstimator(BatchEstimator):
         self._sensor_blocks = 0  # blocks in the sensor check's means
         self._sensor_run = np.zeros(4, dtype=np.int64)  # consecutive checks a corner stood out
         self._misfit_run = 0  # consecutive checks the model did not fit
-        # The misfit test's spring-curvature regressor (_curvature_response): its model state,
-        # the state before the block, its high-pass, and its sums with the residual.
-        self._curv_state = np.zeros(self._model.phi.shape[-1])
-        self._curv_prev = np.zeros(self._model.phi.shape[-1])
-        self._curv_hp = np.zeros((3, 1))
-        self._curv_fresh = True
-        self._curv_sums = np.zeros(3)  # running means of r.u, u.u, |x|^2 (learnt samples)
-        self.misfit_curvature = 0.0
         self.misfit_gain = 0.0
         self.model_misfit = False
         self.model_misfit_count = 0  # times the model was newly found not to fit
@@ -719,7 +706,6 @@ class VehicleEstimator(BatchEstimator):
         model = self._model
         states, sens = model.advance(zu)
         y, dy = model.outputs(states, sens)
-        curvature = self._curvature_response(states)  # the misfit test's (judges, learns nothing)
         both = np.concatenate((zs - y, dy.reshape(n, 4 * N_THETA), y), axis=1)
         if self._hp_fresh:
             self._hp_state = self._lfilter_zi(self._hp_b, self._hp_a)[:, None] * both[0][None, :]
@@ -728,7 +714,6 @@ class VehicleEstimator(BatchEstimator):
             self._hp_b, self._hp_a, both, axis=0, zi=self._hp_state
         )
         resid, sens_high = high[:, :4], high[:, 4:-4].reshape(n, 4, N_THETA)
-        curvature = self._curvature_highpass(curvature)
         noise_var = self._update_noise(zs)
         self.excited = self._update_excitation(zu, noise_var)
         weight = self._gate_buf[:n] * ~model.on_stops(states)  # a spring law's stops (gate)
@@ -761,7 +746,7 @@ class VehicleEstimator(BatchEstimator):
             gen.rr += float(np.sum(weight[:, None] * resid * resid))
             gen.n += float(weight.sum())
             gen.score_var += self._score_variance(-2.0 * (str_ - sts @ (self._theta - gen.theta)))
-            self._check_sensors(resid, high[:, -4:], weight, curvature)
+            self._check_sensors(resid, high[:, -4:], weight)
             self._learnt += float(weight.sum())
         self._pos = 0
         self._blocks += 1
@@ -963,68 +948,14 @@ class VehicleEstimator(BatchEstimator):
         return out
 
     # ------------------------------------------------------------------ sensor check
-    def _curvature_response(self, states: FloatArray) -> FloatArray:
-        """The misfit test's regressor (n, 4): the body accelerations the model would add if
-        each spring had a curvature it lacks, a force ``k_c x_c^2`` at each corner (``x_c`` the
-        model's deflection without its warp, ``k_c`` its rate), run through the model's own
-        dynamics (its trapezoidal step, its damper branches): a spring law's curvature is
-        mostly slow (``x^2`` has its power near 0 Hz, where the springs hold a force and the
-        body does not accelerate), so the instantaneous ``G k x^2`` alone misses most of it
-        (measured: 0.1-0.3 of the law's curvature seen on the light loads). Judges only."""
-        model = self._model
-        if self._hp_fresh:  # the model restarts from rest at this block: so does this
-            self._curv_state[:] = 0.0
-            self._curv_prev[:] = 0.0
-            self._curv_fresh = True
-        x = states[:, :4]
-        body = x - np.outer(x @ self._warp, self._warp)
-        push = (model.rates * body * body) @ model.gain.T  # (n, 4) accelerations of the force
-        n = states.shape[0]
-        out = np.empty((n, model.phi.shape[-1]))
-        d, prev = self._curv_state, self._curv_prev
-        push_prev = push[0] if self._curv_fresh else self._curv_push
-        weights = 1 << np.arange(4)
-        for k in range(n):
-            combo = int(weights @ (prev[4:8] > 0.0))  # the branch at the step's start, as advance
-            d = model.phi[combo] @ d - model.gamma[combo] @ (push_prev + push[k])
-            push_prev = push[k]
-            prev = states[k]
-            out[k] = d
-        self._curv_state, self._curv_prev, self._curv_push = d, states[-1].copy(), push[-1]
-        dx, dv = out[:, :4], out[:, 4:8]
-        v = states[:, 4:8]
-        ext = 2 * np.array(CORNER_AXLE)
-        damp = np.where(v > 0.0, model.theta[6:][ext], model.theta[6:][ext + 1])
-        return np.asarray((-dx @ model.stiffness.T - damp * dv) @ model.gain.T + push)
-
-    def _curvature_highpass(self, curvature: FloatArray) -> FloatArray:
-        """The regressor through the residual's high-pass, its own state (n, 4)."""
-        if self._curv_fresh:
-            self._curv_hp = self._lfilter_zi(self._hp_b, self._hp_a)[:, None] * curvature[0][None]
-            self._curv_fresh = False
-        out, self._curv_hp = self._lfilter(
-            self._hp_b, self._hp_a, curvature, axis=0, zi=self._curv_hp
-        )
-        return np.asarray(out)
-
-    def _check_sensors(
-        self, resid: FloatArray, model: FloatArray, weight: FloatArray, curvature: FloatArray
-    ) -> None:
+    def _check_sensors(self, resid: FloatArray, model: FloatArray, weight: FloatArray) -> None:
         """The warp power, and each corner's residual against the model's own output there:
         running means from ``SENSOR_AFTER_S`` of learning on (the fit's first seconds say
-        nothing of a sensor), then a 10 s exponential window; the residual against the
-        curvature regressor (:meth:`_curvature_response`) over a ``misfit_window_s`` one."""
+        nothing of a sensor), then a 10 s exponential window."""
         cfg = self.config
         if self._learnt < SENSOR_AFTER_S / cfg.sample_time:
             return
-        if self._sensor_blocks == 0:  # the first after a reset
-            self._curv_sums[:] = 0.0
         self._sensor_blocks += 1
-        w_sum = max(float(weight.sum()), 1.0)
-        beta = max(1.0 / self._sensor_blocks, REFRESH_S / cfg.misfit_window_s)
-        block = np.array([float(weight @ np.sum(resid * curvature, axis=1)),
-                          float(weight @ np.sum(curvature * curvature, axis=1)), 0.0]) / w_sum
-        self._curv_sums += beta * (block - self._curv_sums)
         alpha = max(1.0 / self._sensor_blocks, REFRESH_S / 10.0)
         w = weight / max(float(weight.sum()), 1.0)
         warp = resid @ self._warp
@@ -1067,8 +998,6 @@ class VehicleEstimator(BatchEstimator):
         sensor reading 5 % high gives ``gamma`` 0.03-0.04 at its corner on the hmmwv."""
         gain = np.abs(self._resid_model / np.maximum(self._model_power, 1e-12))
         self.misfit_gain = float(np.max(gain)) if enough else 0.0
-        ru, uu, _ = self._curv_sums
-        self.misfit_curvature = float(ru / uu) if enough and uu > 0.0 else 0.0
         # A corner the sensor check named is reported already (SensorInconsistent, that corner
         # DEGRADED), and its error spreads through the fit to the others: no misfit on top.
         named = bool(self.sensor_inconsistent.any())
@@ -1134,7 +1063,7 @@ class VehicleEstimator(BatchEstimator):
         out[_R_CMP] = dampers[[1, 1, 3, 3]]
         out[_R_FLAGS] = (ready, beyond and ready, self.excited, self.verifying)
         out[_R_SENSOR] = self.sensor_inconsistent
-        out[_R_MISFIT] = (self.model_misfit, self.misfit_gain, self.misfit_curvature, 0.0)
+        out[_R_MISFIT] = (self.model_misfit, self.misfit_gain, 0.0, 0.0)
         self.ready = ready
         self.out_of_prior = beyond and ready
         self._published += 1
@@ -1194,7 +1123,6 @@ class VehicleEstimator(BatchEstimator):
             sensor_inconsistent=h[:, _R_SENSOR] > 0.5,
             model_misfit=h[:, _R_MISFIT, 0] > 0.5,
             misfit_gain=h[:, _R_MISFIT, 1].copy(),
-            misfit_curvature=h[:, _R_MISFIT, 2].copy(),
         )
 
     # ------------------------------------------------------------------ persistence
