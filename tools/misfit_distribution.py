@@ -43,9 +43,9 @@ GAINS = {
 }
 
 
-def one(run: tuple[str, float, int, float]) -> dict[str, Any]:
+def one(run: tuple[str, float, int, float, dict[str, Any]]) -> dict[str, Any]:
     """One drive, the estimator on its four sets of sensor gains."""
-    vehicle, speed, seed, duration = run
+    vehicle, speed, seed, duration, judge = run
     prof = VehicleProfile.named(vehicle)
     rng = np.random.default_rng(seed)
     d = simulate(Scenario(
@@ -59,7 +59,8 @@ def one(run: tuple[str, float, int, float]) -> dict[str, Any]:
     t = np.arange(1, d.zu_dd.shape[0] + 1) * TS
     out: dict[str, Any] = {"vehicle": vehicle, "speed": speed, "seed": seed}
     for label, gain in GAINS.items():
-        r = VehicleEstimator(VehicleConfig(profile=prof)).run(d.zu_dd, d.zs_dd * np.array(gain))
+        cfg = VehicleConfig(profile=prof, **judge)
+        r = VehicleEstimator(cfg).run(d.zu_dd, d.zs_dd * np.array(gain))
         flagged = np.flatnonzero(r.model_misfit)
         out[label] = {
             "max": float(r.misfit_gain.max()),
@@ -73,13 +74,13 @@ def one(run: tuple[str, float, int, float]) -> dict[str, Any]:
 PROGRESSIVE = "hmmwv_progressive.toml"
 
 
-def law_missing(run: tuple[float, int, float]) -> dict[str, Any]:
+def law_missing(run: tuple[float, int, float, dict[str, Any]]) -> dict[str, Any]:
     """One progressive-spring drive, the estimator without and with the spring's law."""
     from pathlib import Path  # noqa: PLC0415
 
     import can_mass.vehicles  # noqa: PLC0415
 
-    speed, seed, duration = run
+    speed, seed, duration, judge = run
     truth = VehicleProfile.from_toml(
         Path(can_mass.vehicles.__file__).parent / "examples" / PROGRESSIVE
     )
@@ -92,7 +93,7 @@ def law_missing(run: tuple[float, int, float]) -> dict[str, Any]:
     t = np.arange(1, d.zu_dd.shape[0] + 1) * TS
     out: dict[str, Any] = {"speed": speed, "seed": seed, "mass": mass}
     for label, prof in (("missing", VehicleProfile.named("hmmwv")), ("given", truth)):
-        r = VehicleEstimator(VehicleConfig(profile=prof)).run(d.zu_dd, d.zs_dd)
+        r = VehicleEstimator(VehicleConfig(profile=prof, **judge)).run(d.zu_dd, d.zs_dd)
         flagged = np.flatnonzero(r.model_misfit)
         out[label] = {
             "first_s": float(t[flagged[0]]) if flagged.size else None,
@@ -142,6 +143,11 @@ def table(results: list[dict[str, Any]]) -> str:
             v = r[label]
             return f"{v['median']:.3f}, {_first_flag(v)}"
 
+        if max(r[label]["max"] for label in GAINS) == 0.0:
+            # Never 10 s of samples to judge (the clip hold, VehicleConfig.misfit_clip_hold_s).
+            lines.append(f"| {r['vehicle']} | {r['speed']:g} | {r['seed']} | not judged |"
+                         " not judged | not judged | not judged |")  # fmt: skip
+            continue
         lines.append(
             f"| {r['vehicle']} | {r['speed']:g} | {r['seed']} | {ok['max']:.3f} / "
             f"{ok['median']:.3f}, {100 * ok['share']:.0f} % of samples | {wrong('FL +5 %')} | "
@@ -156,20 +162,48 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=200.0)
     parser.add_argument("--speeds", type=float, nargs="+", default=[3.0, 8.0, 12.0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[11, 12])
+    parser.add_argument("--vehicles", nargs="+", default=["hmmwv", "truck"])
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument(
         "--law-missing",
         action="store_true",
         help="a progressive-spring drive, estimated without and with its law",
     )
+    parser.add_argument(
+        "--clip-hold",
+        type=float,
+        default=None,
+        help="VehicleConfig.misfit_clip_hold_s [s] (default: the config's)",
+    )
+    parser.add_argument(
+        "--window",
+        type=float,
+        default=None,
+        help="VehicleConfig.misfit_window_s [s] (default: the config's)",
+    )
+    parser.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help="VehicleConfig.misfit_gain (default: the config's)",
+    )
+    parser.add_argument(
+        "--after",
+        type=float,
+        default=None,
+        help="VehicleConfig.misfit_after_s [s] (default: the config's)",
+    )
     args = parser.parse_args(argv)
+    given = {"misfit_clip_hold_s": args.clip_hold, "misfit_window_s": args.window,
+             "misfit_gain": args.threshold, "misfit_after_s": args.after}  # fmt: skip
+    judge = {name: value for name, value in given.items() if value is not None}
     if args.law_missing:
         with ProcessPoolExecutor(args.jobs) as pool:
-            laws = list(pool.map(law_missing, [(s, seed, args.duration) for s in args.speeds
+            laws = list(pool.map(law_missing, [(s, seed, args.duration, judge) for s in args.speeds
                                                for seed in args.seeds]))  # fmt: skip
         print(law_table(laws))
         return 0
-    runs = [(v, s, seed, args.duration) for v in ("hmmwv", "truck") for s in args.speeds
+    runs = [(v, s, seed, args.duration, judge) for v in args.vehicles for s in args.speeds
             for seed in args.seeds]  # fmt: skip
     with ProcessPoolExecutor(args.jobs) as pool:
         results = list(pool.map(one, runs))

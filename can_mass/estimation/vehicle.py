@@ -183,6 +183,15 @@ class VehicleConfig(EstimatorConfig):
         output there (the sensor check's gain ``gamma``: a gain error, a spring law or rate
         the model lacks), exceeds this in magnitude for ``SENSOR_CONFIRM`` consecutive checks
         (6 s). Set from data: see :meth:`VehicleEstimator._judge_misfit`.
+    misfit_clip_hold_s : float
+        Time after a clipped reading [s] whose samples the sensor check and the misfit test
+        do not judge from (the fit's own hold, ``clip_hold_s``, is 0.1 s): the model driven
+        by a clipped ``zu''`` carries the peak's lost area for seconds, and its residual then
+        is neither a sensor's error nor the model's. Measured (docs/ml_design.md, "The
+        residual-misfit test"): the truck at 8-12 m/s, correct model, was flagged on 0-71 %
+        of its samples with 0.1-0.5 s, on none with 1 s (where it clips this often, little
+        or nothing is left to judge: the test stands aside, and the clipping's cost is in
+        the 1-sigma, ``clip_rel_std``).
     """
 
     profile: VehicleProfile = DEFAULT_VEHICLE
@@ -217,6 +226,9 @@ class VehicleConfig(EstimatorConfig):
     sensor_gain: float = 0.15
     sensor_warp: float = 1.5
     misfit_gain: float = 0.02
+    misfit_clip_hold_s: float = 1.0
+    misfit_window_s: float = 30.0
+    misfit_after_s: float = 30.0
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -234,11 +246,12 @@ class VehicleConfig(EstimatorConfig):
         for name in ("noise_std_prior", "stop_s", "warmup_s", "min_samples_s", "change_min_s",
                      "verify_s",
                      "change_z", "score_lags_s", "converged_rel_std", "sensor_gain",
-                     "sensor_warp", "misfit_gain"):  # fmt: skip
+                     "sensor_warp", "misfit_gain", "misfit_window_s",
+                     "misfit_after_s"):  # fmt: skip
             check_positive(name, getattr(self, name))
         check_positive("saturation", self.saturation)
         for name in ("min_excitation", "change_rel", "model_floor", "cg_floor", "clip_hold_s",
-                     "clip_rel_std", "clip_cg_std"):  # fmt: skip
+                     "clip_rel_std", "clip_cg_std", "misfit_clip_hold_s"):  # fmt: skip
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"{name} {value!r} must be a finite number >= 0")
@@ -254,11 +267,12 @@ class VehicleConfig(EstimatorConfig):
 
     def to_dict(self) -> dict[str, Any]:
         """JSON values; the profile as its TOML tables (not where it was read from). Without
-        ``misfit_gain``: it judges the fit and changes nothing learnt, so a state saved under
-        another threshold (or before it existed, issue 20) keeps its fingerprint."""
+        the ``misfit_*`` fields (``misfit_gain``, ``misfit_clip_hold_s``): they judge the fit
+        and change nothing learnt, so a state saved under other values (or before they
+        existed, issue 20) keeps its fingerprint."""
         out: dict[str, Any] = {}
         for name in self.__dataclass_fields__:
-            if name.startswith("_") or name == "misfit_gain":
+            if name.startswith(("_", "misfit_")):
                 continue
             value = getattr(self, name)
             if name == "profile":
@@ -512,6 +526,13 @@ class VehicleEstimator(BatchEstimator):
         self._sensor_blocks = 0  # blocks in the sensor check's means
         self._sensor_run = np.zeros(4, dtype=np.int64)  # consecutive checks a corner stood out
         self._misfit_run = 0  # consecutive checks the model did not fit
+        # The judges' own: samples since the last clipped reading, this block's samples
+        # within their hold of it, and the misfit test's means of r y and y y per corner.
+        self._since_clip, self._unjudged, self._misfit_means = (
+            10**9,
+            np.zeros(self._block, dtype=bool),
+            np.zeros((2, 4)),
+        )
         self.misfit_gain = 0.0
         self.model_misfit = False
         self.model_misfit_count = 0  # times the model was newly found not to fit
@@ -746,7 +767,7 @@ class VehicleEstimator(BatchEstimator):
             gen.rr += float(np.sum(weight[:, None] * resid * resid))
             gen.n += float(weight.sum())
             gen.score_var += self._score_variance(-2.0 * (str_ - sts @ (self._theta - gen.theta)))
-            self._check_sensors(resid, high[:, -4:], weight)
+            self._check_sensors(resid, high[:, -4:], np.where(self._unjudged, 0.0, weight))
             self._learnt += float(weight.sum())
         self._pos = 0
         self._blocks += 1
@@ -759,6 +780,7 @@ class VehicleEstimator(BatchEstimator):
         """The block's samples (n,) with a reading at full scale; counted while excited (the
         clipped share enters the 1-sigma, see :attr:`VehicleConfig.clip_rel_std`)."""
         clipped = np.max(np.abs(self._buf[:, :n]), axis=(0, 2)) >= self.config.saturation
+        self._unjudged = self._after_clip(clipped)  # the judges' own hold (misfit_clip_hold_s)
         if self.excited:
             self._excited_n += n
             self._clipped_n += int(np.count_nonzero(clipped))
@@ -953,7 +975,7 @@ class VehicleEstimator(BatchEstimator):
         running means from ``SENSOR_AFTER_S`` of learning on (the fit's first seconds say
         nothing of a sensor), then a 10 s exponential window."""
         cfg = self.config
-        if self._learnt < SENSOR_AFTER_S / cfg.sample_time:
+        if self._learnt < SENSOR_AFTER_S / cfg.sample_time or not weight.any():
             return
         self._sensor_blocks += 1
         alpha = max(1.0 / self._sensor_blocks, REFRESH_S / 10.0)
@@ -962,6 +984,23 @@ class VehicleEstimator(BatchEstimator):
         self._warp_power += alpha * (float(w @ (warp * warp)) - self._warp_power)
         self._resid_model += alpha * (w @ (resid * model) - self._resid_model)
         self._model_power += alpha * (w @ (model * model) - self._model_power)
+        # The misfit test's own means of the same products, over its longer window.
+        alpha = max(1.0 / self._sensor_blocks, REFRESH_S / cfg.misfit_window_s)
+        self._misfit_means += alpha * (np.stack((w @ (resid * model), w @ (model * model)))
+                                       - self._misfit_means)  # fmt: skip
+
+    def _after_clip(self, clipped: BoolArray) -> BoolArray:
+        """The block's samples (n,) within ``misfit_clip_hold_s`` after a clipped reading
+        (``clipped`` (n,)), every block; the sensor check and the misfit test do not judge
+        from them. The fit's 0.1 s hold keeps a clipped ``zu''`` from what is learnt, but the
+        model driven by it carries the lost area for seconds, and its residual then is no
+        sensor's and no model's error (the truck at 8-12 m/s). Nothing learnt changes."""
+        n = clipped.shape[0]
+        hold = round(self.config.misfit_clip_hold_s / self.config.sample_time)
+        last = np.maximum.accumulate(np.where(clipped, np.arange(n), -(10**9)))
+        since = np.where(last >= 0, np.arange(n) - last, self._since_clip + 1 + np.arange(n))
+        self._since_clip = int(since[-1])
+        return np.asarray(since <= hold)
 
     def _judge_sensors(self) -> None:
         """Name a corner whose sensor disagrees (every 2 s): the warp residual exceeds the noise,
@@ -996,7 +1035,11 @@ class VehicleEstimator(BatchEstimator):
         Measured (docs/ml_design.md, "The residual-misfit test"): on correct-model drives
         (hmmwv 3-12 m/s, truck) ``|gamma|`` stays below the threshold ``misfit_gain``; one body
         sensor reading 5 % high gives ``gamma`` 0.03-0.04 at its corner on the hmmwv."""
-        gain = np.abs(self._resid_model / np.maximum(self._model_power, 1e-12))
+        resid_model, model_power = self._misfit_means
+        gain = np.abs(resid_model / np.maximum(model_power, 1e-12))
+        # Its own minimum of judged time: the means of the first tens of seconds are
+        # noisy at low speed (measured: the correct truck at 1.5 m/s over 0.02 at 32-46 s).
+        enough = self._sensor_blocks * REFRESH_S >= self.config.misfit_after_s
         self.misfit_gain = float(np.max(gain)) if enough else 0.0
         # A corner the sensor check named is reported already (SensorInconsistent, that corner
         # DEGRADED), and its error spreads through the fit to the others: no misfit on top.

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 from dataclasses import replace
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import can_mass.vehicles
 from can_mass import VehicleProfile
 from can_mass.core.corners import RUN, CornerState, Thresholds, Validity, judge
 from can_mass.estimation import PceMlConfig, PceMlEstimator, VehicleConfig, VehicleEstimator
@@ -41,6 +43,42 @@ def test_a_body_sensor_5_percent_off_is_flagged_and_the_correct_model_is_not() -
     assert est.model_misfit and est.model_misfit_count == 1
     # Not named as a broken sensor: 5 % is below the sensor check's 15 %.
     assert not off.sensor_inconsistent.any()
+
+
+def test_a_missing_spring_law_is_flagged_where_the_body_reaches_its_stops() -> None:
+    """The example progressive spring and bump stops at 5052 kg, estimated on the plain
+    hmmwv (its law missing): flagged within 60 s (acceptance: 120 s; measured 38-44 s at 4 and
+    8 m/s, docs/ml_design.md). On the light loads the missing law is not flagged (measured
+    there too): a one-rate model fits those data as well as the law's linearization does."""
+    truth = VehicleProfile.from_toml(
+        Path(can_mass.vehicles.__file__).parent / "examples" / "hmmwv_progressive.toml"
+    )
+    d = simulate(Scenario(duration=60.0, speed=4.0, vehicle=truth, total_mass=5052.0,
+                          cg_from_front=2.33, seed=1))  # fmt: skip
+    est = VehicleEstimator(VehicleConfig(profile=HMMWV))
+    run = est.run(d.zu_dd, d.zs_dd)
+    first = np.flatnonzero(run.model_misfit)
+    assert first.size and first[0] * TS < 60.0, "the missing law not flagged within 60 s"
+    assert est.model_misfit_count >= 1
+
+
+def test_the_judges_clip_hold_changes_no_estimate_and_no_fingerprint() -> None:
+    """A reading at full scale every 0.5 s (FL's unsprung sensor): with the judges' 1 s hold
+    after each, nothing is left to judge (the misfit statistic stays 0); without it the same
+    drive is judged. The estimates are bit for bit the same, and so is the fingerprint."""
+    d = drive()
+    zu = d.zu_dd.copy()
+    zu[::100, 0] = 163.84  # clipped, every 0.5 s
+    runs = {}
+    for hold in (0.0, 1.0):
+        cfg = VehicleConfig(profile=HMMWV, misfit_clip_hold_s=hold)
+        runs[hold] = VehicleEstimator(cfg).run(zu, d.zs_dd)
+    assert runs[0.0].misfit_gain.max() > 0.0
+    assert runs[1.0].misfit_gain.max() == 0.0 and not runs[1.0].model_misfit.any()
+    np.testing.assert_array_equal(runs[0.0].total_mass, runs[1.0].total_mass)
+    np.testing.assert_array_equal(runs[0.0].corner_load_std, runs[1.0].corner_load_std)
+    judged = VehicleConfig(misfit_gain=0.5, misfit_clip_hold_s=3.0, misfit_window_s=30.0)
+    assert judged.fingerprint() == VehicleConfig().fingerprint()
 
 
 def test_a_misfit_makes_the_status_degraded_not_converged() -> None:
