@@ -210,6 +210,13 @@ class VehicleConfig(EstimatorConfig):
         output there (the sensor check's gain ``gamma``: a gain error, a spring law or rate
         the model lacks), exceeds this in magnitude for ``SENSOR_CONFIRM`` consecutive checks
         (6 s). Set from data: see :meth:`VehicleEstimator._judge_misfit`.
+    misfit_window_s, misfit_after_s : float
+        The misfit test's own exponential window of the residual-output products [s], and the
+        judged time it needs before it judges [s]; 10 s each, as the sensor check's. Measured
+        (docs/ml_design.md, "The residual-misfit test"): 30 s each cut the false flags of the
+        correct model at 1.5 m/s (the hmmwv's from up to 37 % to up to 19 % of the samples),
+        but they average a misfit that comes and goes (the bump stops' impacts) away: a
+        missing spring law was then flagged within 120 s on 11 of 16 drives, against 14.
     misfit_clip_hold_s : float
         Time after a clipped reading [s] whose samples the sensor check and the misfit test
         do not judge from (the fit's own hold, ``clip_hold_s``, is 0.1 s): the model driven
@@ -255,8 +262,8 @@ class VehicleConfig(EstimatorConfig):
     sensor_warp: float = 1.5
     misfit_gain: float = 0.02
     misfit_clip_hold_s: float = 1.0
-    misfit_window_s: float = 30.0
-    misfit_after_s: float = 30.0
+    misfit_window_s: float = 10.0
+    misfit_after_s: float = 10.0
     _derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -1203,11 +1210,17 @@ class VehicleEstimator(BatchEstimator):
         """The residual-misfit test (issue 20): a model that fits leaves a residual that is
         the sensors' noise, uncorrelated with its own output; one whose springs, gains or
         geometry are wrong leaves a part of its output in it at some corner. The statistic is
-        the largest corner's regression ``|gamma|`` of residual on output (10 s window).
+        the largest corner's regression ``|gamma|`` of residual on output (``misfit_window_s``,
+        from ``misfit_after_s`` of judged data on; the samples after a clipped reading are not
+        judged, ``misfit_clip_hold_s``).
 
         Measured (docs/ml_design.md, "The residual-misfit test"): on correct-model drives
-        (hmmwv 3-12 m/s, truck) ``|gamma|`` stays below the threshold ``misfit_gain``; one body
-        sensor reading 5 % high gives ``gamma`` 0.03-0.04 at its corner on the hmmwv."""
+        (hmmwv 3-12 m/s, truck 1.5-3 m/s) ``|gamma|`` stays below the threshold
+        ``misfit_gain`` but for a few checks; one body sensor reading 5 % high gives ``gamma``
+        0.03-0.05 at its corner. A spring law missing from the profile shows only where the
+        body reaches the bump stops; tried and measured not to separate on the light loads:
+        the residual's power against the noise, and its regression on a spring curvature
+        ``k x^2`` run through the model's dynamics."""
         resid_model, model_power = self._misfit_means
         gain = np.abs(resid_model / np.maximum(model_power, 1e-12))
         # Its own minimum of judged time: the means of the first tens of seconds are
