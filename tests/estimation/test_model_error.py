@@ -47,9 +47,10 @@ def test_a_body_sensor_5_percent_off_is_flagged_and_the_correct_model_is_not() -
 
 def test_a_missing_spring_law_is_flagged_where_the_body_reaches_its_stops() -> None:
     """The example progressive spring and bump stops at 5052 kg, estimated on the plain
-    hmmwv (its law missing): flagged within 60 s (acceptance: 120 s; measured 38-44 s at 4 and
-    8 m/s, docs/ml_design.md). On the light loads the missing law is not flagged (measured
-    there too): a one-rate model fits those data as well as the law's linearization does."""
+    hmmwv (its law missing): flagged within 60 s (acceptance: 120 s; measured 38 and 46 s at
+    4 and 8 m/s, docs/ml_design.md). What the test sees there are the bump stops' impacts; on
+    a light load the missing law is not reliably flagged (3951 kg: never, measured there
+    too): a one-rate model fits those data as well as the law's linearization does."""
     truth = VehicleProfile.from_toml(
         Path(can_mass.vehicles.__file__).parent / "examples" / "hmmwv_progressive.toml"
     )
