@@ -1,15 +1,17 @@
 """The residual-misfit statistic on correct-model and wrong-gain drives (issue 20):
 ``python -m tools.misfit_distribution``.
 
-Per drive (200 s of the full-vehicle simulator, a load drawn over the prior, the hmmwv and the
-truck at 3, 8 and 12 m/s, two seeds) the vehicle estimator runs four times: on the correct
-sensors, with FL's body sensor reading 5 % high, with RR's 5 % low, and with all four body
-sensors 5 % high. Printed per run: the statistic (``VehicleRun.misfit_gain``, the largest
-corner's regression of residual on model output) on the correct model, its largest value and
-median from 20 s on, the share of samples flagged (the false-flag rate), and on the wrong
-gains its median and the first flag. This set the threshold ``VehicleConfig.misfit_gain``
-(docs/ml_design.md, "The residual-misfit test"). Run it nice'd: ``nice -n 10 python -m
-tools.misfit_distribution``.
+Per drive (200 s of the full-vehicle simulator, a load drawn over the prior; ``--vehicles``,
+``--speeds``, ``--seeds``) the vehicle estimator runs four times: on the correct sensors, with
+FL's body sensor reading 5 % high, with RR's 5 % low, and with all four body sensors 5 % high.
+Printed per run: the statistic (``VehicleRun.misfit_gain``, the largest corner's regression of
+residual on model output) on the correct model, its largest value and median from 20 s on, the
+share of samples flagged (the false-flag rate), and on the wrong gains its median and the first
+flag; "not judged" where the test never had 10 s of samples to judge (the clip hold). This set
+the threshold ``VehicleConfig.misfit_gain`` (docs/ml_design.md, "The residual-misfit test").
+``--clip-hold``, ``--window``, ``--after`` and ``--threshold`` run it with other values of the
+judge-only fields ``misfit_clip_hold_s``, ``misfit_window_s``, ``misfit_after_s`` and
+``misfit_gain``. Run it nice'd: ``nice -n 10 python -m tools.misfit_distribution``.
 
 ``--law-missing``: issue 20's other wrong profile. The drive is the example hmmwv with a
 progressive spring and bump stops (``vehicles/examples/hmmwv_progressive.toml``), a load drawn
