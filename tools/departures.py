@@ -54,6 +54,8 @@ from numpy.typing import NDArray  # noqa: E402
 from can_mass import VehicleProfile  # noqa: E402
 from can_mass.estimation import PceMlConfig, PceMlEstimator  # noqa: E402
 from can_mass.sim import Scenario, SimResult, simulate  # noqa: E402
+from can_mass.vehicles import AxleProfile  # noqa: E402
+from tools.results_md import RESULTS as RESULTS_MD  # noqa: E402
 from tools.results_md import printed_tables, write_section  # noqa: E402
 
 TS = 0.005
@@ -78,6 +80,7 @@ DEPARTURES: dict[str, tuple[str, ...]] = {
 }
 ESTIMATORS = ("shipped", "tol 0")
 ACCEPT_POINTS = 0.5
+RESULTS = RESULTS_MD
 ISSUE_POINTS = 0.3
 BEGIN, END = "<!-- departures:begin -->", "<!-- departures:end -->"
 INTRO = (
@@ -92,15 +95,16 @@ INTRO = (
 
 def vehicle(parts: tuple[str, ...]) -> VehicleProfile:
     """The simulated vehicle: the hmmwv with its axles' tyre and unsprung mass departed."""
-    changes: dict[str, float] = {}
-    if "tyre" in parts:
-        changes["tyre_stiffness"] = HMMWV.front.tyre_stiffness * TYRE_FACTOR
-    if "unsprung" in parts:
-        changes["unsprung_mass"] = HMMWV.front.unsprung_mass * UNSPRUNG_FACTOR
-    if not changes:
+    if not {"tyre", "unsprung"} & set(parts):
         return HMMWV
-    return replace(HMMWV, front=replace(HMMWV.front, **changes),
-                   rear=replace(HMMWV.rear, **changes))  # fmt: skip
+
+    def depart(axle: AxleProfile) -> AxleProfile:
+        tyre = TYRE_FACTOR if "tyre" in parts else 1.0
+        unsprung = UNSPRUNG_FACTOR if "unsprung" in parts else 1.0
+        return replace(axle, tyre_stiffness=axle.tyre_stiffness * tyre,
+                       unsprung_mass=axle.unsprung_mass * unsprung)  # fmt: skip
+
+    return replace(HMMWV, front=depart(HMMWV.front), rear=depart(HMMWV.rear))
 
 
 def scenario(parts: tuple[str, ...], seed: int, duration: float) -> Scenario:
@@ -170,10 +174,12 @@ def shifts(results: list[dict[str, Any]]) -> dict[tuple[str, int], dict[str, Any
         truth = np.asarray(r["truth"])
         out[(r["name"], r["seed"])] = {
             label: {
-                "shift": 100.0 * (np.asarray(e["mass"]) - np.asarray(base["est"][label]["mass"]))
+                "shift": 100.0
+                * (np.asarray(e["mass"]) - np.asarray(base["est"][label]["mass"]))
                 / truth,
                 "in2": np.asarray(e["in2"]),
                 "rel_std": np.asarray(e["std"]) / np.asarray(e["mass"]),
+                "error": 100.0 * (np.asarray(e["mass"]) / truth - 1.0),
             }
             for label, e in r["est"].items()
         }
@@ -181,8 +187,9 @@ def shifts(results: list[dict[str, Any]]) -> dict[tuple[str, int], dict[str, Any
 
 
 def _span(values: NDArray[np.float64], fmt: str, scale: float = 1.0) -> str:
-    lo, hi = float(np.min(values)) * scale, float(np.max(values)) * scale
-    return f"{lo:{fmt}}" if lo == hi else f"{lo:{fmt}} to {hi:{fmt}}"
+    """``lo to hi`` of ``values * scale``, or one number where they print alike."""
+    lo, hi = (f"{float(f(values)) * scale:{fmt}}" for f in (np.min, np.max))
+    return lo if lo == hi else f"{lo} to {hi}"
 
 
 def tables(results: list[dict[str, Any]], duration: float, cover_from: float) -> str:
@@ -192,22 +199,27 @@ def tables(results: list[dict[str, Any]], duration: float, cover_from: float) ->
     seeds = sorted({r["seed"] for r in results})
     names = [n for n in DEPARTURES if any(k[0] == n for k in by)]
     corners = " / ".join(f"{m:.0f}" for m in MASSES)
-    lines = [
+    head = (
         f"| departure | seed | shift at {duration:g} s, corners {corners} kg [points] | "
-        f"2-sigma from {cover_from:g} s, shipped | 2-sigma, tol 0 | 1-sigma shipped / tol 0 [%] |",
-        "|---|---|---|---|---|---|",
-    ]
+        f"error against the true mass [%] | 2-sigma from {cover_from:g} s, shipped | "
+        "2-sigma, tol 0 | 1-sigma shipped / tol 0 [%] |"
+    )
+    lines = [head, "|---|---|---|---|---|---|---|"]
     for name in names:
         for seed in seeds:
             s = by[(name, seed)]
             sh, t0 = s["shipped"], s["tol 0"]
             lines.append(
                 f"| {name} | {seed} | " + " / ".join(f"{x:+.2f}" for x in sh["shift"])
+                + " | " + " / ".join(f"{x:+.2f}" for x in sh["error"])
                 + f" | {_span(sh['in2'], '.0f', 100)} % | {_span(t0['in2'], '.0f', 100)} % | "
                 f"{_span(sh['rel_std'], '.1f', 100)} / {_span(t0['rel_std'], '.2f', 100)} |"
             )  # fmt: skip
-    lines += ["", "| departure | worst shift [points] | 2-sigma shipped | 2-sigma tol 0 | "
-              "tol 0 estimate = shipped |", "|---|---|---|---|---|"]  # fmt: skip
+    summary = (
+        "| departure | worst shift [points] | 2-sigma shipped | 2-sigma tol 0 "
+        "| tol 0 estimate = shipped |"
+    )
+    lines += ["", summary, "|---|---|---|---|---|"]
     worst: dict[str, float] = {}
     for name in names:
         runs = [by[(name, seed)] for seed in seeds]
@@ -226,17 +238,22 @@ def tables(results: list[dict[str, Any]], duration: float, cover_from: float) ->
         verdict = "PASS" if w <= ACCEPT_POINTS else "FAIL"
         lines += [
             "",
-            f"The issue's row: within {ISSUE_POINTS:g} points, 2-sigma 80-100 %. Now: worst "
-            f"shift {w:.2f} points over {len(seeds)} seed(s), {len(departed)} departures and "
-            f"{len(MASSES)} corners. Acceptance (the robust row stays within "
-            f"{ACCEPT_POINTS:g} points): **{verdict}**.",
+            (
+                f"The issue's row: within {ISSUE_POINTS:g} points, 2-sigma 80-100 %. Now: worst "
+                f"shift {w:.2f} points over {len(seeds)} seed(s), {len(departed)} departures "
+                f"and {len(MASSES)} corners. Acceptance (the robust row stays within "
+                f"{ACCEPT_POINTS:g} points): **{verdict}**."
+            ),
         ]
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.departures", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser = argparse.ArgumentParser(
+        prog="python -m tools.departures",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--seeds", type=int, default=2, help="seeds 0..N-1 (default 2)")
     parser.add_argument("--duration", type=float, default=300.0, help="[s] (default 300)")
     parser.add_argument("--vibration", type=float, default=VIBRATION_AMPLITUDE,
@@ -256,11 +273,15 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[{i}/{len(jobs)}] {res['name']} seed {res['seed']} "
                   f"({res['cpu_s']:.0f} s CPU)", file=sys.stderr, flush=True)  # fmt: skip
     text, command = printed_tables(
-        "tools.departures", argv, tables(results, args.duration, args.cover_from), len(jobs),
+        "tools.departures",
+        argv,
+        tables(results, args.duration, args.cover_from),
+        len(jobs),
         started,
     )
     if args.write:
-        write_section((BEGIN, END), "Model departures (issue 20)", INTRO, command, text)
+        write_section((BEGIN, END), "Model departures (issue 20)", INTRO, command, text,
+                      RESULTS)  # fmt: skip
     return 0
 
 
