@@ -15,15 +15,19 @@ together (:data:`DEPARTURES`):
 * ``bias``: a constant accelerometer offset (``Scenario.bias``), +0.2 m/s^2 on the sprung and
   -0.2 m/s^2 on the unsprung sensor (about 20 mg, a MEMS sensor's zero-g offset);
 * ``37 Hz vibration``: a sine added to every measured channel (see :func:`vibration`), by
-  default 1.0 m/s^2 amplitude (0.1 g; 0.71 m/s^2 RMS, above the 0.54 m/s^2 noise, a sixth of
-  the body's 3-6 m/s^2 RMS on this road), each channel with its own phase;
+  default 1.0 m/s^2 amplitude (0.1 g; 0.71 m/s^2 RMS: above the 0.54 m/s^2 noise, a fifth to a
+  ninth of the body's 3.3-6.5 m/s^2 RMS on this road), each channel with its own phase;
 * ``noise x3``: ``Scenario.noise_std`` three times the default 0.54 m/s^2.
 
-Issue 20's row also has Coulomb friction 200 N and a digressive damper. The quarter-car
-simulator (:class:`can_mass.sim.model.QuarterCarBank`) cannot make them: it integrates each
-damper branch exactly as a linear system and switches at ``v = 0``; friction needs a stick
-phase and a digressive damper two more branches with knee crossings, more than a small optional
-Scenario feature. They are left out, and ``all`` is the others together.
+Issue 20's row also has Coulomb friction 200 N and a digressive damper. Neither simulator can
+make them (nothing in ``can_mass.sim`` has friction or a knee), and the quarter car
+(:class:`can_mass.sim.model.QuarterCarBank`) cannot take them as a small option: it steps each
+damper branch exactly as a linear system and switches branch once per step, at ``v = 0``.
+Sliding friction would fit those branches as a constant force, but a friction that holds the
+corner (``v = 0`` while the spring force is below 200 N) needs a stick state, without which the
+step chatters between the branches; a digressive damper needs a second slope in each direction
+and switches at their knee velocities; both need the energy-balance test redone. They are left
+out, and ``all`` is the other five together.
 
 On each drive the per-corner PCE-ML (``can-mass ... --model corner``) twice: ``shipped``, the
 configuration the hmmwv profile gives (``PceMlConfig().for_vehicle``, ``mass_scale_tolerance``
@@ -86,10 +90,15 @@ BEGIN, END = "<!-- departures:begin -->", "<!-- departures:end -->"
 INTRO = (
     "Issue 20's robust row re-measured (`tools/departures.py`): quarter-car drives of the hmmwv "
     "at 8 m/s, corner masses 803, 1100, 1400 and 1650 kg, each departing from the estimator's "
-    "profile in one way, then all together; the per-corner PCE-ML as shipped (its std with the "
-    "profile's tolerances) and with the tolerance 0. Coulomb friction and the digressive damper "
-    "of the issue's row are not in it: the quarter-car simulator cannot make them (the tool's "
-    "docstring says why). Made by"
+    "profile in one way (tyre stiffness -20 %, unsprung mass +15 %, accelerometer bias +0.2 / "
+    "-0.2 m/s^2 on the sprung / unsprung sensor, a 37 Hz sine of 1.0 m/s^2 amplitude added to "
+    "every measured channel, noise 1.62 m/s^2, three times the default), then all together; "
+    "the per-corner PCE-ML as shipped (its std with the profile's tolerances, about 5 %) and "
+    "with the tolerance 0 (the fit's own std). Shift: the estimate at the end minus the same "
+    "seed's nominal estimate, in points of the true corner mass. 2-sigma: the share of samples "
+    "whose error against the true mass lies within 2 sigma. Coulomb friction and the "
+    "digressive damper of the issue's row are not in it: the quarter-car simulator cannot "
+    "make them (the tool's docstring says why). Made by"
 )
 
 
