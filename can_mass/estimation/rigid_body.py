@@ -42,20 +42,14 @@ BODY_PARAMETERS = ("total_mass", "cg_from_front", "cg_lateral", "pitch_inertia",
                    "product_inertia")  # fmt: skip
 #: The damper branches, per axle (left and right pooled).
 DAMPER_PARAMETERS = ("front_extension", "front_compression", "rear_extension", "rear_compression")
-#: The eleventh parameter of a vehicle whose frame twists: ``ln k_t`` (k_t in N*m/rad).
-FRAME_PARAMETER = "log_frame_torsion"
-#: Parameters of a rigid body: six of the body, four damper branches.
+#: Parameters of a rigid body: six of the body, four damper branches; a fit of a frame that
+#: twists has an eleventh, ``ln k_t`` (k_t in N*m/rad), and the model takes it from len(theta).
 RIGID_THETA = 10
 
 
 def twists(profile: VehicleProfile) -> bool:
     """Does the profile's frame twist (``[prior] frame_torsion`` given)?"""
     return profile.prior.frame_torsion is not None
-
-
-def parameter_count(profile: VehicleProfile) -> int:
-    """Length of ``theta``: 10 for a rigid body, 11 with the frame's torsion."""
-    return RIGID_THETA + int(twists(profile))
 
 
 def frame_twist(
@@ -265,7 +259,6 @@ def corner_load_jacobian(
 __all__ = [
     "BODY_PARAMETERS",
     "DAMPER_PARAMETERS",
-    "FRAME_PARAMETER",
     "RIGID_THETA",
     "SensitivityModel",
     "body_of_mass_matrix",
@@ -275,7 +268,6 @@ __all__ = [
     "frame_twist",
     "mass_matrix",
     "mass_matrix_derivatives",
-    "parameter_count",
     "spring_rates",
     "stiffness_matrix",
     "twists",
@@ -287,14 +279,13 @@ def _continuous(
     profile: VehicleProfile,
     theta: FloatArray,
     warp_hz: float,
+    springs: tuple[FloatArray, FloatArray],
     warp_zeta: float = 0.7,
-    springs: tuple[FloatArray, FloatArray] | None = None,
 ) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
     """The deflection dynamics ``A_b`` (16, S, S) of every damper branch combination, the
     derivatives ``dA_b / dtheta`` (16, n, S, S) and the output maps (see
     :class:`SensitivityModel`; ``S`` 8, or 10 with a frame's twist; ``n`` the parameters);
-    ``springs`` the rates and their derivatives (4,), (4, n) (:func:`spring_rates`, default
-    at ``theta``)."""
+    ``springs`` the rates and their derivatives (4,), (4, n) (:func:`spring_rates`)."""
     n = len(theta)
     frame = n > RIGID_THETA
     size = 10 if frame else 8
@@ -305,11 +296,7 @@ def _continuous(
     dm = mass_matrix_derivatives(theta)
     dg = np.zeros((n, 4, 4))
     dg[:6] = -np.einsum("ab,jbc,cd,ed->jae", jac @ w0, dm, w0, jac)
-    if springs is None:
-        rates, dk = spring_rates(profile, theta)[:2]
-        dk = _padded(dk, n)
-    else:
-        rates, dk = springs
+    rates, dk = springs
     k = stiffness_matrix(profile, theta, rates)  # dk (4, n): K's derivative is diagonal
     # The twist (a frame): z'' = G F + j tau'', I_w tau'' = j^T F - k_t tau, so the corners
     # see H = G + j j^T / I_w and the frame's spring through g_t = j / I_w.
@@ -342,11 +329,12 @@ def _continuous(
     da[:, :, 4:8, 4:8] = -dg[None] * c[:, None, None, :]
     for b in range(4):
         da[:, 6 + b, 4:8, 4:8] -= g[None] * (branch == b)[:, None, :]
+    # the frame's spring as the corners see it, k_t j / I_w, and its derivatives (n, 4)
+    frame_gain, dframe_gain = twist * kt, dtwist * kt + np.outer(dkt, twist)
     if frame:
-        _add_twist(a, da, (twist, dtwist, kt, dkt, iw, diw), k, dk, c, branch, w,
+        _add_twist(a, da, (twist, dtwist, kt, dkt, iw, diw), dframe_gain, k, dk, c, branch, w,
                    (om, warp_zeta, float(w @ j)))  # fmt: skip
-    dframe = dtwist * kt + np.outer(dkt, twist)
-    maps = {"gain": g, "dgain": dg, "twist": twist * kt, "dtwist": dframe}
+    maps = {"gain": g, "dgain": dg, "twist": frame_gain, "dtwist": dframe_gain}
     return a, da, maps
 
 
@@ -354,6 +342,7 @@ def _add_twist(
     a: FloatArray,
     da: FloatArray,
     mode: tuple[FloatArray, FloatArray, float, FloatArray, float, FloatArray],
+    dframe_gain: FloatArray,
     k: FloatArray,
     dk: FloatArray,
     c: FloatArray,
@@ -362,8 +351,9 @@ def _add_twist(
     leak: tuple[float, float, float],
 ) -> None:
     """The frame's rows and columns of ``A_b`` and ``dA_b`` (:func:`_continuous`, in place):
-    ``mode`` is ``(j / I_w, its derivatives, k_t, dk_t, I_w, dI_w)``, ``leak`` the warp
-    leak's ``(omega, zeta)`` and ``beta = w^T j``."""
+    ``mode`` is ``(j / I_w, its derivatives, k_t, dk_t, I_w, dI_w)``, ``dframe_gain`` the
+    derivatives (n, 4) of ``k_t j / I_w``, ``leak`` the warp leak's ``(omega, zeta)`` and
+    ``beta = w^T j``."""
     twist, dtwist, kt, dkt, iw, diw = mode
     om, warp_zeta, beta = leak
     # The leak holds the road's twist only, ``w^T x - beta tau`` (beta a constant): leaking
@@ -375,7 +365,7 @@ def _add_twist(
     a[:, 9, :4] = -twist @ k
     a[:, 9, 4:8] = -twist[None] * c
     a[:, 9, 8] = -kt / iw
-    da[:, :, 4:8, 8] = -(dtwist * kt + np.outer(dkt, twist))[None]
+    da[:, :, 4:8, 8] = -dframe_gain[None]
     da[:, :, 9, :4] = -(dtwist @ k)[None]
     if np.any(dk):
         da[:, :, 9, :4] -= (twist[None, :] * dk.T)[None]
@@ -464,7 +454,7 @@ class SensitivityModel:
         self.count = len(self.theta)  # 10, or 11 with a frame's twist
         self.stiffness_slopes = _padded(self.stiffness_slopes, self.count)
         springs = (self.rates, self.stiffness_slopes)
-        a, da, maps = _continuous(profile, self.theta, warp_hz, springs=springs)
+        a, da, maps = _continuous(profile, self.theta, warp_hz, springs)
         size = a.shape[1]
         h = 0.5 * sample_time
         n_inv = np.linalg.inv(np.eye(size)[None] - h * a)

@@ -89,7 +89,7 @@ from .rigid_body import (
     RIGID_THETA,
     SensitivityModel,
     corner_load_jacobian,
-    parameter_count,
+    twists,
     warp_vector,
 )
 
@@ -97,9 +97,6 @@ from .rigid_body import (
 REFRESH_S = 0.1
 #: Seconds between the global solutions and the load-change checks (as PCE-ML's CHECK_S).
 CHECK_S = 2.0
-#: Parameters of a rigid body: six of the body, four damper branches (an eleventh, the
-#: frame's ``ln k_t``, where the profile's frame twists: :func:`.rigid_body.parameter_count`).
-N_THETA = RIGID_THETA
 #: A sample beyond this [m/s^2] (about 1000 g) is no suspension's: refused.
 ABSURD_ACCELERATION = 1.0e4
 #: Learnt time [s] before the sensor check's means start, and their length before it judges.
@@ -537,7 +534,7 @@ class VehicleEstimator(BatchEstimator):
         # A twisting frame (``[prior] frame_torsion``): the fit starts from each of
         # START_TORSIONS and from a rigid body (``start_torsion`` inf: ten parameters), and
         # the best goes on (_search); ``start_torsion`` given, from there alone.
-        twisting = parameter_count(prof) > RIGID_THETA
+        twisting = twists(prof)
         self._rival_starts: list[float] = []
         self._rivals: list[VehicleEstimator] = []
         if twisting and start_torsion is None:

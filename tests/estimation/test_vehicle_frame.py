@@ -24,7 +24,7 @@ from can_mass.estimation.rigid_body import (
     RIGID_THETA,
     SensitivityModel,
     frame_twist,
-    parameter_count,
+    twists,
     warp_vector,
 )
 from can_mass.sim import Scenario, SimResult, simulate
@@ -60,8 +60,12 @@ def model_outputs(profile: VehicleProfile, theta: np.ndarray, zu: np.ndarray):  
 
 
 def test_the_profile_says_whether_the_frame_twists() -> None:
-    assert parameter_count(TRUCK) == RIGID_THETA + 1
-    assert parameter_count(VehicleProfile.named("hmmwv")) == RIGID_THETA
+    assert twists(TRUCK) and VehicleEstimator(VehicleConfig(profile=TRUCK)).theta.shape == (
+        RIGID_THETA + 1,
+    )
+    hmmwv = VehicleProfile.named("hmmwv")
+    assert not twists(hmmwv)
+    assert VehicleEstimator(VehicleConfig(profile=hmmwv)).theta.shape == (RIGID_THETA,)
     data = TRUCK.to_dict()
     assert data["prior"]["frame_torsion"] == [1.0e5, 1.0e9]
     assert VehicleProfile.from_dict(data).prior.frame_torsion == (1.0e5, 1.0e9)
